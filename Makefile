@@ -1,0 +1,33 @@
+# Two entry points, each sets itself up on a fresh clone:
+#   make demo   - run the three baseline controllers on a 40-bottle scene (table + PNG)
+#   make test   - run the whole test suite
+#
+# TORCH_SPEC picks the torch wheel installed before the package. The default pin is a CPU
+# build on the project's machines; elsewhere override it, e.g. `make test TORCH_SPEC=torch`.
+PYTHON ?= python3
+VENV ?= .venv
+TORCH_SPEC ?= torch==2.13.0
+BIN := $(VENV)/bin
+
+.PHONY: demo test setup clean bench
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet "$(TORCH_SPEC)"
+	$(BIN)/pip install --quiet -e ".[dev]"
+	touch $@
+
+setup: $(BIN)/.installed
+
+demo: setup
+	$(BIN)/dcbf demo --objects 40 --seed 0 --out demo.png
+
+test: setup
+	$(BIN)/python -m pytest -q
+
+bench: setup
+	$(BIN)/python benchmarks/sim_throughput.py
+
+clean:
+	rm -rf $(VENV)

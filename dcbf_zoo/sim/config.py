@@ -1,0 +1,151 @@
+"""Scene configuration: the table, the bottles' distributions, the end effector, the physics.
+
+Every field is checked when the config is made; an out-of-range value raises
+:class:`SceneConfigError` naming the field, its value and the allowed range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+# Random sequential placement of equal discs stalls well before the jamming limit (~0.547 of
+# the area covered); 0.40 is reached in a few hundred tries per bottle at any N we allow.
+MAX_COVERAGE = 0.40
+MAX_OBJECTS = 2000
+
+
+class SceneConfigError(ValueError):
+    """A scene setting is out of its allowed range."""
+
+
+def _check_range(name: str, value: float, low: float, high: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
+        raise SceneConfigError(f"SceneConfig.{name}={value!r} is out of range: expected a number in [{low}, {high}]")
+
+
+def _check_interval(name: str, value: tuple[float, float], low: float, high: float) -> None:
+    if len(value) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
+        raise SceneConfigError(f"SceneConfig.{name}={value!r}: expected a pair (low, high) of finite numbers")
+    if not (low <= value[0] <= value[1] <= high):
+        raise SceneConfigError(
+            f"SceneConfig.{name}={value!r} is out of range: expected low <= high, both in [{low}, {high}]"
+        )
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """One clutter scene family. Lengths in metres, masses in kg, times in seconds."""
+
+    n_objects: int = 4
+    """Number of bottles on the table."""
+    area: tuple[float, float] = (1.0, 1.0)
+    """Size (x, y) of the rectangle, centred on the origin, that holds the bottles' centres' discs."""
+    table_margin: float = 0.1
+    """Table beyond the bottle area on each side; start and goal lie in this margin."""
+    bottle_radius: float = 0.05
+    """Radius of every bottle (stored per object, so later scenes may vary it)."""
+    bottle_height: float = 0.20
+    """Height of every bottle (stored per object)."""
+    mass_range: tuple[float, float] = (1.3, 2.0)
+    """Uniform range of each bottle's mass, drawn per bottle per episode."""
+    static_friction_range: tuple[float, float] = (0.5, 0.7)
+    """The paper's static friction range, drawn per bottle per episode."""
+    dynamic_friction_range: tuple[float, float] = (0.3, 0.49)
+    """The paper's dynamic friction range, drawn per bottle per episode."""
+    placement_gap: float = 0.005
+    """Minimum clearance between two bottles when they are placed."""
+    ee_radius: float = 0.02
+    """Radius of the spherical end effector."""
+    ee_height: float = 0.12
+    """Height of the end effector's centre above the table (where it pushes a bottle)."""
+    max_step: float = 0.01
+    """Longest waypoint displacement per control step; longer actions are clipped to it."""
+    timestep: float = 0.002
+    """MuJoCo integration timestep."""
+    substeps: int = 20
+    """MuJoCo steps per control step (control period = timestep * substeps)."""
+    settle_steps: int = 50
+    """MuJoCo steps run at reset so that the bottles rest on the table before the first action."""
+    sleep: bool = False
+    """Let MuJoCo put resting bottles to sleep: about 10x faster in large scenes, but a state
+    restored with `set_state` then no longer replays bit for bit, so data collection keeps it off."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int):
+            raise SceneConfigError(f"SceneConfig.n_objects={self.n_objects!r}: expected an integer")
+        object.__setattr__(self, "area", tuple(float(v) for v in self.area))
+        for name in ("mass_range", "static_friction_range", "dynamic_friction_range"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        _check_interval("area", self.area, 0.05, 20.0)
+        _check_range("table_margin", self.table_margin, 0.0, 5.0)
+        _check_range("bottle_radius", self.bottle_radius, 0.005, 0.5)
+        _check_range("bottle_height", self.bottle_height, 0.01, 2.0)
+        _check_interval("mass_range", self.mass_range, 1e-3, 100.0)
+        _check_interval("static_friction_range", self.static_friction_range, 0.0, 5.0)
+        _check_interval("dynamic_friction_range", self.dynamic_friction_range, 0.0, 5.0)
+        _check_range("placement_gap", self.placement_gap, 0.0, 1.0)
+        _check_range("ee_radius", self.ee_radius, 0.001, 0.5)
+        _check_range("ee_height", self.ee_height, self.ee_radius, 2.0)
+        _check_range("max_step", self.max_step, 1e-4, 0.01)
+        _check_range("timestep", self.timestep, 1e-4, 0.01)
+        _check_range("substeps", self.substeps, 1, 1000)
+        _check_range("settle_steps", self.settle_steps, 0, 100000)
+        if self.table_margin < 2 * self.ee_radius + 0.01:
+            raise SceneConfigError(
+                f"SceneConfig.table_margin={self.table_margin} is too small: start and goal lie in the middle of "
+                f"the margin, so it must be at least 2 * ee_radius + 0.01 = {2 * self.ee_radius + 0.01:.3f} m"
+            )
+        capacity = self.capacity()
+        if not 1 <= self.n_objects <= min(capacity, MAX_OBJECTS):
+            needed = math.sqrt(self.n_objects * self._footprint() / MAX_COVERAGE)
+            raise SceneConfigError(
+                f"SceneConfig.n_objects={self.n_objects} is out of range: an area of {self.area[0]} x {self.area[1]} m "
+                f"holds 1 to {min(capacity, MAX_OBJECTS)} bottles of radius {self.bottle_radius} m; "
+                f"for {self.n_objects} bottles use an area of at least {needed:.2f} x {needed:.2f} m"
+            )
+
+    def _footprint(self) -> float:
+        return math.pi * (self.bottle_radius + self.placement_gap / 2) ** 2
+
+    def capacity(self) -> int:
+        """The most bottles this config's area holds (placement keeps coverage <= MAX_COVERAGE)."""
+        return int(MAX_COVERAGE * self.area[0] * self.area[1] / self._footprint())
+
+    @property
+    def control_period(self) -> float:
+        """Seconds of simulated time per control step."""
+        return self.timestep * self.substeps
+
+    @property
+    def table_size(self) -> tuple[float, float]:
+        """Full size (x, y) of the table top."""
+        return (self.area[0] + 2 * self.table_margin, self.area[1] + 2 * self.table_margin)
+
+    def with_objects(self, n_objects: int) -> SceneConfig:
+        """The same scene family with another number of bottles."""
+        return replace(self, n_objects=n_objects)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> SceneConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise SceneConfigError(f"unknown SceneConfig field(s) {unknown}; known fields: {sorted(known)}")
+        return cls(**values)
+
+
+def friction_coefficient(static: float, dynamic: float) -> float:
+    """MuJoCo's one sliding coefficient for a bottle with the paper's static and dynamic draws.
+
+    MuJoCo's contact model uses one Coulomb coefficient both for sticking and for sliding. We
+    use the midpoint of the two draws: a bottle at rest resists a push with slightly less than
+    its static friction, and a sliding one drags with slightly more than its dynamic friction.
+    With the paper's ranges this gives coefficients in [0.40, 0.595].
+    """
+    return 0.5 * (static + dynamic)
+

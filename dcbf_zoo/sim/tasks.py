@@ -1,0 +1,62 @@
+"""Seeded reach tasks whose straight path crosses the clutter.
+
+The start lies in the table margin left of the bottle area and the goal in the margin right of
+it, so the straight line from one to the other crosses the whole area; it is redrawn until it
+passes close enough to some bottle for the end effector to touch it, so that going straight
+is never trivially safe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.scene import SceneSpec, sample_scene
+
+TASK_TRIES = 1000
+REACH_TOLERANCE = 0.02
+"""An episode has reached its goal when the end effector is within 2 cm of it (two control steps)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    start: np.ndarray
+    """(2,) end-effector start position."""
+    goal: np.ndarray
+    """(2,) goal position."""
+
+    @property
+    def distance(self) -> float:
+        return float(np.linalg.norm(self.goal - self.start))
+
+
+def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from each of (N, 2) points to the segment a-b. Returns (N,)."""
+    ab = b - a
+    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
+def sample_task(spec: SceneSpec, config: SceneConfig, rng: np.random.Generator) -> Task:
+    """Draw a start and goal on opposite sides of the bottle area whose segment touches a bottle."""
+    half_x = config.area[0] / 2 + config.table_margin / 2
+    half_y = config.area[1] / 2
+    reach = spec.radius + config.ee_radius
+    for _ in range(TASK_TRIES):
+        start = np.array([-half_x, rng.uniform(-half_y, half_y)])
+        goal = np.array([half_x, rng.uniform(-half_y, half_y)])
+        if np.any(segment_distances(spec.positions, start, goal) < 0.8 * reach):
+            return Task(start=start, goal=goal)
+    # Cannot happen for a non-empty area of bottles; aim straight through bottle 0 if it does.
+    through = spec.positions[0]
+    start = np.array([-half_x, through[1]])
+    return Task(start=start, goal=np.array([half_x, through[1]]))
+
+
+def make_episode(config: SceneConfig, seed: int) -> tuple[SceneSpec, Task]:
+    """The scene and task of episode `seed`: the same seed always gives the same pair."""
+    rng = np.random.default_rng(seed)
+    spec = sample_scene(config, rng)
+    return spec, sample_task(spec, config, rng)

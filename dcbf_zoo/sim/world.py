@@ -1,0 +1,137 @@
+"""The simulated clutter world: one MuJoCo model of a table, bottles and a planar end effector.
+
+The end effector is a kinematic (mocap) sphere at a fixed height. An action is a planar
+waypoint displacement; `step` clips it to `max_step` (by its length, keeping its direction)
+and moves the end effector along it at constant speed over the control period's substeps, so
+contacts never see a jump. Everything that determines the future lives in MuJoCo's
+integration state, which `get_state` / `set_state` save and restore exactly.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.scene import SceneSpec, scene_mjcf
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class ActionError(ValueError):
+    """An action that cannot be applied (wrong shape or not finite)."""
+
+
+def tilt_from_quat(quat: np.ndarray) -> np.ndarray:
+    """Angle between each body's z axis and world z, radians. quat: (..., 4) as (w, x, y, z).
+
+    The body z axis in world coordinates has z component 1 - 2(x^2 + y^2); writing the angle
+    as 2 atan2(|(x, y)|, |(w, z)|) keeps it exact near zero, where arccos is not.
+    """
+    q = np.asarray(quat)
+    return 2.0 * np.arctan2(np.hypot(q[..., 1], q[..., 2]), np.hypot(q[..., 0], q[..., 3]))
+
+
+def clip_action(action: np.ndarray, max_step: float) -> np.ndarray:
+    """Check a planar action and scale it down to length `max_step` if it is longer. (2,) -> (2,)."""
+    u = np.asarray(action, dtype=np.float64)
+    if u.shape != (2,):
+        raise ActionError(f"action has shape {u.shape}, expected (2,) planar displacement in metres")
+    if not np.all(np.isfinite(u)):
+        raise ActionError(f"action {u.tolist()} is not finite; the simulator state was left untouched")
+    norm = float(np.hypot(u[0], u[1]))
+    return u * (max_step / norm) if norm > max_step else u
+
+
+class ClutterWorld:
+    """A MuJoCo clutter scene built from a :class:`SceneSpec`."""
+
+    def __init__(self, spec: SceneSpec, config: SceneConfig) -> None:
+        self.spec = spec
+        self.config = config
+        self.model = mujoco.MjModel.from_xml_string(scene_mjcf(spec, config))
+        self.data = mujoco.MjData(self.model)
+        self._initial_qpos = self.model.qpos0.copy()
+        n = spec.n_objects
+        # Free joints come first and in bottle order: qpos = [x y z qw qx qy qz] * N.
+        self._qpos_bottles = self.data.qpos[: 7 * n].reshape(n, 7)
+        self._mocap = self.data.mocap_pos
+        self._state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
+        self._waypoint_fractions = np.arange(1, config.substeps + 1, dtype=np.float64)[:, None] / config.substeps
+
+    # -- physics accessors --------------------------------------------------------------
+
+    @property
+    def n_objects(self) -> int:
+        """Number of bottles."""
+        return self.spec.n_objects
+
+    @property
+    def robot_xy(self) -> np.ndarray:
+        """(2,) end-effector planar position (a copy)."""
+        return self._mocap[0, :2].copy()
+
+    def object_states(self) -> np.ndarray:
+        """(N, 4) per bottle: x, y, z of its centre and tilt in radians."""
+        q = self._qpos_bottles
+        out = np.empty((self.n_objects, 4))
+        out[:, :3] = q[:, :3]
+        out[:, 3] = tilt_from_quat(q[:, 3:7])
+        return out
+
+    def tilts(self) -> np.ndarray:
+        """(N,) tilt of every bottle, radians."""
+        return tilt_from_quat(self._qpos_bottles[:, 3:7])
+
+    # -- episode control ---------------------------------------------------------------
+
+    def reset(self, robot_xy: np.ndarray) -> None:
+        """Stand every bottle upright at its spec position, put the end effector at `robot_xy`,
+        and let the bottles settle onto the table for `settle_steps` MuJoCo steps."""
+        robot_xy = np.asarray(robot_xy, dtype=np.float64)
+        if robot_xy.shape != (2,) or not np.all(np.isfinite(robot_xy)):
+            raise ValueError(f"robot_xy={robot_xy!r}: expected a finite (2,) position")
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = self._initial_qpos
+        self._mocap[0] = (robot_xy[0], robot_xy[1], self.config.ee_height)
+        mujoco.mj_forward(self.model, self.data)
+        for _ in range(self.config.settle_steps):
+            mujoco.mj_step(self.model, self.data)
+        self.data.time = 0.0
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """Apply one planar waypoint displacement (clipped to `max_step`) and return the applied one.
+
+        Raises ActionError, before touching the simulator, when the action is not a finite (2,).
+        """
+        u = clip_action(action, self.config.max_step)
+        start = self._mocap[0, :2].copy()
+        waypoints = start + self._waypoint_fractions * u
+        mocap = self._mocap[0]
+        model, data = self.model, self.data
+        for wx, wy in waypoints:
+            mocap[0] = wx
+            mocap[1] = wy
+            mujoco.mj_step(model, data)
+        return u
+
+    # -- full state ---------------------------------------------------------------------
+
+    @property
+    def state_size(self) -> int:
+        """Length of the vector returned by `get_state`."""
+        return self._state_size
+
+    def get_state(self) -> np.ndarray:
+        """The full integration state (time, qpos, qvel, warm start, mocap, ...) as float64."""
+        state = np.empty(self._state_size)
+        mujoco.mj_getState(self.model, self.data, state, STATE_SPEC)
+        return state
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore a state from `get_state`; stepping on from it reproduces the original run exactly."""
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != (self._state_size,):
+            raise ValueError(f"state has shape {state.shape}, expected ({self._state_size},) for this scene")
+        mujoco.mj_setState(self.model, self.data, state, STATE_SPEC)
+        mujoco.mj_forward(self.model, self.data)
