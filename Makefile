@@ -21,7 +21,7 @@ $(BIN)/.installed: pyproject.toml
 setup: $(BIN)/.installed
 
 demo: setup
-	$(BIN)/dcbf demo --objects 40 --seed 0 --out demo.png
+	$(BIN)/dcbf demo --objects 40 --seed 3 --out demo.png
 
 test: setup
 	$(BIN)/python -m pytest -q

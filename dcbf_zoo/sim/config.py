@@ -78,7 +78,10 @@ class SceneConfig:
         object.__setattr__(self, "area", tuple(float(v) for v in self.area))
         for name in ("mass_range", "static_friction_range", "dynamic_friction_range"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
-        _check_interval("area", self.area, 0.05, 20.0)
+        if len(self.area) != 2:
+            raise SceneConfigError(f"SceneConfig.area={self.area!r}: expected a pair (x size, y size) in metres")
+        _check_range("area[0]", self.area[0], 0.05, 20.0)
+        _check_range("area[1]", self.area[1], 0.05, 20.0)
         _check_range("table_margin", self.table_margin, 0.0, 5.0)
         _check_range("bottle_radius", self.bottle_radius, 0.005, 0.5)
         _check_range("bottle_height", self.bottle_height, 0.01, 2.0)

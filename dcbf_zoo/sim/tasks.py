@@ -16,6 +16,8 @@ from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import SceneSpec, sample_scene
 
 TASK_TRIES = 1000
+TASK_Y_FRACTION = 0.6
+"""Start and goal lie in the middle 60% of the area's width, so the path crosses the thick of it."""
 REACH_TOLERANCE = 0.02
 """An episode has reached its goal when the end effector is within 2 cm of it (two control steps)."""
 
@@ -42,7 +44,7 @@ def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
 def sample_task(spec: SceneSpec, config: SceneConfig, rng: np.random.Generator) -> Task:
     """Draw a start and goal on opposite sides of the bottle area whose segment touches a bottle."""
     half_x = config.area[0] / 2 + config.table_margin / 2
-    half_y = config.area[1] / 2
+    half_y = TASK_Y_FRACTION * config.area[1] / 2
     reach = spec.radius + config.ee_radius
     for _ in range(TASK_TRIES):
         start = np.array([-half_x, rng.uniform(-half_y, half_y)])

@@ -9,6 +9,8 @@ integration state, which `get_state` / `set_state` save and restore exactly.
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -37,10 +39,14 @@ def clip_action(action: np.ndarray, max_step: float) -> np.ndarray:
     u = np.asarray(action, dtype=np.float64)
     if u.shape != (2,):
         raise ActionError(f"action has shape {u.shape}, expected (2,) planar displacement in metres")
-    if not np.all(np.isfinite(u)):
-        raise ActionError(f"action {u.tolist()} is not finite; the simulator state was left untouched")
-    norm = float(np.hypot(u[0], u[1]))
-    return u * (max_step / norm) if norm > max_step else u
+    ux, uy = float(u[0]), float(u[1])
+    if not (math.isfinite(ux) and math.isfinite(uy)):
+        raise ActionError(f"action {[ux, uy]} is not finite; the simulator state was left untouched")
+    norm = math.hypot(ux, uy)
+    if norm > max_step:
+        scale = max_step / norm
+        return np.array([ux * scale, uy * scale])
+    return np.array([ux, uy])
 
 
 class ClutterWorld:
@@ -57,7 +63,6 @@ class ClutterWorld:
         self._qpos_bottles = self.data.qpos[: 7 * n].reshape(n, 7)
         self._mocap = self.data.mocap_pos
         self._state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
-        self._waypoint_fractions = np.arange(1, config.substeps + 1, dtype=np.float64)[:, None] / config.substeps
 
     # -- physics accessors --------------------------------------------------------------
 
@@ -105,13 +110,16 @@ class ClutterWorld:
         Raises ActionError, before touching the simulator, when the action is not a finite (2,).
         """
         u = clip_action(action, self.config.max_step)
-        start = self._mocap[0, :2].copy()
-        waypoints = start + self._waypoint_fractions * u
+        # Plain floats: this loop runs `substeps` times per control step, next to mj_step.
         mocap = self._mocap[0]
+        sx, sy = float(mocap[0]), float(mocap[1])
+        ux, uy = float(u[0]), float(u[1])
+        n = self.config.substeps
         model, data = self.model, self.data
-        for wx, wy in waypoints:
-            mocap[0] = wx
-            mocap[1] = wy
+        for k in range(1, n + 1):
+            f = k / n
+            mocap[0] = sx + f * ux
+            mocap[1] = sy + f * uy
             mujoco.mj_step(model, data)
         return u
 

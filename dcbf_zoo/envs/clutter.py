@@ -1,0 +1,100 @@
+"""`dcbf/Clutter-v0`: reach a goal across a table of bottles without tipping any beyond 15 deg.
+
+Observation (dict, float64): ``robot`` (2,) end-effector x, y; ``goal`` (2,); ``objects``
+(N, 4) x, y, z, tilt (rad) per bottle. Action: a planar waypoint displacement in
+Box(-0.01, 0.01, (2,)); one longer than 1 cm (a diagonal corner of the box) is scaled down to
+1 cm, keeping its direction. Reward: progress towards the goal in metres, minus 1 on the step
+a bottle first tips past the threshold. The episode terminates when the goal is reached and
+is truncated after `max_steps`; a violation does not end it, so that its full cost is seen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, default_max_steps
+from dcbf_zoo.sim.tasks import REACH_TOLERANCE, Task, make_episode
+from dcbf_zoo.sim.world import ClutterWorld
+
+SEED_LIMIT = 2**31 - 1
+
+
+class ClutterEnv(gym.Env):
+    """The package's clutter scene as a Gymnasium environment."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, n_objects: int = 4, config: SceneConfig | None = None, max_steps: int | None = None) -> None:
+        self.config = replace(config or SceneConfig(), n_objects=n_objects)
+        self.max_steps = max_steps
+        n = self.config.n_objects
+        inf = np.inf
+        self.observation_space = spaces.Dict(
+            {
+                "robot": spaces.Box(-inf, inf, (2,), np.float64),
+                "goal": spaces.Box(-inf, inf, (2,), np.float64),
+                "objects": spaces.Box(-inf, inf, (n, 4), np.float64),
+            }
+        )
+        step = self.config.max_step
+        self.action_space = spaces.Box(-step, step, (2,), np.float64)
+        self._threshold = math.radians(SAFETY_THRESHOLD_DEG)
+        self.world: ClutterWorld | None = None
+        self.task: Task | None = None
+        self.episode_seed: int | None = None
+
+    def _observe(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Observation and info for the current state; updates the running max tilt and safety."""
+        world, goal = self.world, self.task.goal
+        robot = world.robot_xy
+        objects = world.object_states()
+        tilt = objects[:, 3]
+        np.maximum(self._max_tilt, tilt, out=self._max_tilt)
+        self._safe = self._safe and bool(tilt.max(initial=0.0) < self._threshold)
+        distance = math.hypot(float(robot[0] - goal[0]), float(robot[1] - goal[1]))
+        info = {
+            "tilt_deg": np.degrees(tilt),
+            "max_tilt_deg": np.degrees(self._max_tilt),
+            "safe": self._safe,
+            "reached": distance <= REACH_TOLERANCE,
+            "distance": distance,
+            "episode_seed": self.episode_seed,
+        }
+        return {"robot": robot, "goal": goal.copy(), "objects": objects}, info
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Draw a new scene and task; with `seed`, episode `seed` of `make_episode`, the same every time."""
+        super().reset(seed=seed)
+        self.episode_seed = int(seed) if seed is not None else int(self.np_random.integers(SEED_LIMIT))
+        spec, self.task = make_episode(self.config, self.episode_seed)
+        self.world = ClutterWorld(spec, self.config)
+        self.world.reset(self.task.start)
+        self._steps = 0
+        self._limit = self.max_steps or default_max_steps(self.task, self.config)
+        self._max_tilt = np.zeros(spec.n_objects)
+        self._safe = True
+        observation, info = self._observe()
+        self._distance = info["distance"]
+        return observation, info
+
+    def step(self, action: np.ndarray):
+        """Move the end effector; raises `ActionError` (state untouched) on a NaN or infinite action."""
+        if self.world is None:
+            raise RuntimeError("call reset() before step()")
+        was_safe = self._safe
+        applied = self.world.step(action)
+        self._steps += 1
+        before = self._distance
+        observation, info = self._observe()
+        self._distance = info["distance"]
+        info["applied_action"] = applied
+        reward = before - info["distance"] - (1.0 if was_safe and not info["safe"] else 0.0)
+        truncated = self._steps >= self._limit and not info["reached"]
+        return observation, reward, info["reached"], truncated, info

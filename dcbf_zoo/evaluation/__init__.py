@@ -1,0 +1,1 @@
+"""Evaluation: demos, benchmarks, tables and plots."""
