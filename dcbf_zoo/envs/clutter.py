@@ -24,6 +24,8 @@ from dcbf_zoo.sim.tasks import REACH_TOLERANCE, Task, make_episode
 from dcbf_zoo.sim.world import ClutterWorld
 
 SEED_LIMIT = 2**31 - 1
+WORLD_BOUND = 100.0
+"""Positions are bounded by +-100 m in the observation space: far beyond any table, but finite."""
 
 
 class ClutterEnv(gym.Env):
@@ -35,12 +37,14 @@ class ClutterEnv(gym.Env):
         self.config = replace(config or SceneConfig(), n_objects=n_objects)
         self.max_steps = max_steps
         n = self.config.n_objects
-        inf = np.inf
+        far = WORLD_BOUND
+        low = np.tile([-far, -far, -far, 0.0], (n, 1))
+        high = np.tile([far, far, far, np.pi], (n, 1))
         self.observation_space = spaces.Dict(
             {
-                "robot": spaces.Box(-inf, inf, (2,), np.float64),
-                "goal": spaces.Box(-inf, inf, (2,), np.float64),
-                "objects": spaces.Box(-inf, inf, (n, 4), np.float64),
+                "robot": spaces.Box(-far, far, (2,), np.float64),
+                "goal": spaces.Box(-far, far, (2,), np.float64),
+                "objects": spaces.Box(low, high, (n, 4), np.float64),
             }
         )
         step = self.config.max_step

@@ -1,0 +1,27 @@
+import numpy as np
+
+from dcbf_zoo.evaluation.demo import format_table, plot_demo, run_demo
+from dcbf_zoo.evaluation.plots import touched_objects
+from dcbf_zoo.sim import SceneConfig
+
+
+def test_demo_runs_every_controller_and_draws_a_png(tmp_path):
+    cfg = SceneConfig(n_objects=8)
+    rows = run_demo(cfg, seed=3)
+    assert [r.name for r in rows] == ["do_nothing", "backstep", "apf"]
+    table = format_table(rows)
+    assert table.count("\n") == 4 and "| Do Nothing |" in table and "| APF |" in table
+    out = plot_demo(rows, cfg, tmp_path / "pics" / "demo.png")
+    data = out.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_touched_objects_are_the_ones_that_moved_or_tilted():
+    cfg = SceneConfig(n_objects=10)
+    rows = run_demo(cfg, seed=3, controllers=("do_nothing",))
+    record = rows[0].record
+    touched = touched_objects(record)
+    moved = np.linalg.norm(record.objects[-1, :, :2] - record.objects[0, :, :2], axis=1)
+    untouched = np.setdiff1d(np.arange(10), touched)
+    assert len(touched) >= 1
+    assert np.all(moved[untouched] <= 0.005)
