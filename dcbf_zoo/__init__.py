@@ -10,3 +10,18 @@ __version__ = "0.1.0"
 from dcbf_zoo.envs.registration import register_envs as _register_envs
 
 _register_envs()
+
+_LAZY = {"open_dataset": ("dcbf_zoo.data.dataset", "open_dataset")}
+
+
+def __getattr__(name: str):
+    # Heavy pieces (zarr, mujoco, torch) load on first use, not at `import dcbf_zoo`.
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'dcbf_zoo' has no attribute {name!r}")
+
+
+__all__ = ["open_dataset"]

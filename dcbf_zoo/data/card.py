@@ -1,0 +1,104 @@
+"""The dataset card: `README.md` with YAML front matter, generated from the manifest alone."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from dcbf_zoo.data.atomic import atomic_write_text
+from dcbf_zoo.data.format import CARD, FORMAT_VERSION, DatasetError
+
+
+def version_counts(parts: list[dict[str, Any]]) -> dict[str, int]:
+    """Counts of a version as the sum of its parts' (ground truth, before any label override)."""
+    keys = ("episodes", "steps", "transitions", "safe", "unsafe", "overrides")
+    return {k: int(sum(p["counts"][k] for p in parts)) for k in keys}
+
+
+def card_fields(manifest: dict[str, Any], version: str | None = None) -> dict[str, Any]:
+    """The front matter for `version` (default: the newest)."""
+    parts = manifest["parts"]
+    ids = [p["id"] for p in parts]
+    upto = ids.index(version) + 1 if version is not None else len(parts)
+    prefix = parts[:upto]
+    base = prefix[0]
+    info = manifest.get("info", {})
+    return {
+        "name": manifest["name"],
+        "version": prefix[-1]["id"],
+        "license": info.get("license", "cc-by-4.0"),
+        "format_version": FORMAT_VERSION,
+        "scene": base["producer"].get("scene_config", {}),
+        "object_counts": sorted({int(p["n_objects"]) for p in prefix}),
+        "counts": version_counts(prefix),
+        "collection_policy": base["producer"].get("name", "unknown"),
+        "lineage": [
+            {"id": p["id"], "kind": p["kind"], "parent": p["parent"], "producer": p["producer"].get("name"), "checksum": p["checksum"]}
+            for p in prefix
+        ],
+        "regenerate": info.get("regenerate", ""),
+        "tags": ["robotics", "mujoco", "safety", "control-barrier-function", "clutter"],
+    }
+
+
+def render_card(manifest: dict[str, Any]) -> str:
+    fields = card_fields(manifest)
+    counts = fields["counts"]
+    info = manifest.get("info", {})
+    balance = counts["unsafe"] / max(counts["transitions"], 1)
+    lines = [
+        "---",
+        yaml.safe_dump(fields, sort_keys=False).rstrip(),
+        "---",
+        "",
+        f"# {fields['name']}",
+        "",
+        info.get("description") or "Object-centric robot–bottle interaction episodes for Dense Contact Barrier Functions.",
+        "",
+        "| version | kind | producer | episodes | steps | transitions | unsafe |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for part in manifest["parts"]:
+        c = part["counts"]
+        lines.append(
+            f"| {part['id']} | {part['kind']} | {part['producer'].get('name')} | {c['episodes']} | {c['steps']} | "
+            f"{c['transitions']} | {c['unsafe']} ({c['unsafe'] / max(c['transitions'], 1):.1%}) |"
+        )
+    lines += [
+        "",
+        f"Newest version `{fields['version']}`: {counts['transitions']} transitions, "
+        f"{counts['unsafe']} unsafe ({balance:.1%}), {counts['safe']} safe (ground truth; a transition is "
+        "unsafe when the object's tilt at the next step is at least 15°).",
+        "",
+        "Read it with `dcbf_zoo.open_dataset(path, version=...)`, or with plain `zarr` (each part under "
+        "`parts/` is a Zarr v3 group whose attributes describe it). Check it with `dcbf dataset validate`.",
+    ]
+    if fields["regenerate"]:
+        lines += ["", "Regenerate (paper scale):", "", "```bash", fields["regenerate"], "```"]
+    return "\n".join(lines) + "\n"
+
+
+def write_card(root: Path, manifest: dict[str, Any]) -> None:
+    atomic_write_text(Path(root) / CARD, render_card(manifest))
+
+
+def read_card_fields(root: Path) -> dict[str, Any]:
+    """The YAML front matter of a dataset card; raises DatasetError naming what is wrong."""
+    path = Path(root) / CARD
+    if not path.is_file():
+        raise DatasetError(f"{path}: missing dataset card")
+    text = path.read_text()
+    if not text.startswith("---\n"):
+        raise DatasetError(f"{path}: no YAML front matter (the file must start with '---')")
+    end = text.find("\n---", 4)
+    if end < 0:
+        raise DatasetError(f"{path}: YAML front matter is not closed by '---'")
+    try:
+        fields = yaml.safe_load(text[4:end])
+    except yaml.YAMLError as error:
+        raise DatasetError(f"{path}: front matter is not valid YAML ({error})") from None
+    if not isinstance(fields, dict):
+        raise DatasetError(f"{path}: front matter is not a mapping")
+    return fields

@@ -1,0 +1,177 @@
+"""Reading datasets: a version is a prefix of the manifest's parts, opened read-only.
+
+`open_dataset(path, version=None)` opens the newest version by default. Opening checks the
+manifest's and every part's format version and refuses, with `FormatVersionError`, a store
+this code does not understand. Arrays are read when asked for, not at open time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.data.format import (
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    DatasetError,
+    FormatVersionError,
+    VersionNotFoundError,
+)
+from dcbf_zoo.data.store import read_manifest, version_checksum
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.scene import SceneSpec
+from dcbf_zoo.sim.tasks import Task
+
+
+@dataclass
+class Part:
+    """One part of a dataset, opened read-only."""
+
+    index: int
+    entry: dict[str, Any]
+    group: Any
+
+    @property
+    def id(self) -> str:
+        return self.entry["id"]
+
+    @property
+    def n_objects(self) -> int:
+        return int(self.group.attrs["n_objects"])
+
+    @cached_property
+    def attrs(self) -> dict[str, Any]:
+        return dict(self.group.attrs)
+
+    @cached_property
+    def scene_config(self) -> SceneConfig:
+        return SceneConfig.from_dict(self.attrs["scene_config"])
+
+    def read(self, name: str) -> np.ndarray:
+        """The whole array `name` (e.g. "steps/objects") as numpy."""
+        try:
+            return self.group[name][...]
+        except KeyError:
+            raise DatasetError(f"part {self.id}: array {name} is missing") from None
+
+    @cached_property
+    def ends(self) -> np.ndarray:
+        return self.read("episodes/ends")
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.ends[-1]) if len(self.ends) else 0
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.ends)
+
+    def episode_rows(self, episode: int) -> slice:
+        """Rows of steps/* that belong to `episode`."""
+        start = int(self.ends[episode - 1]) if episode > 0 else 0
+        return slice(start, int(self.ends[episode]))
+
+    def episode_of_row(self, row: int) -> int:
+        return int(np.searchsorted(self.ends, row, side="right"))
+
+    def scene_spec(self, episode: int) -> SceneSpec:
+        """The per-object parameters that rebuild `episode`'s MuJoCo scene."""
+        group = self.group
+        return SceneSpec(
+            positions=group["episodes/positions"][episode],
+            radius=group["episodes/radius"][episode],
+            height=group["episodes/height"][episode],
+            mass=group["episodes/mass"][episode],
+            static_friction=group["episodes/static_friction"][episode],
+            dynamic_friction=group["episodes/dynamic_friction"][episode],
+        )
+
+    def task(self, episode: int) -> Task:
+        return Task(start=self.group["episodes/start"][episode], goal=self.group["episodes/goal"][episode])
+
+    def sim_state(self, row: int) -> np.ndarray:
+        """The full MuJoCo integration state saved at step `row`."""
+        return self.group["steps/sim_state"][row]
+
+
+def _open_part(root: Path, index: int, entry: dict[str, Any]) -> Part:
+    import zarr
+
+    path = root / entry["path"]
+    if not path.exists():
+        raise DatasetError(f"part {entry['id']}: store {path} is missing")
+    try:
+        group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
+    except Exception as error:  # zarr raises several types for unreadable metadata
+        raise DatasetError(f"part {entry['id']}: {path} is not a readable Zarr v3 group ({error})") from None
+    attrs = group.attrs
+    if attrs.get("format") != FORMAT_NAME:
+        raise DatasetError(f"part {entry['id']}: {path} has format {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
+    if attrs.get("format_version") != FORMAT_VERSION:
+        raise FormatVersionError(f"part {entry['id']} ({path})", attrs.get("format_version"))
+    return Part(index=index, entry=entry, group=group)
+
+
+class DatasetVersion:
+    """The parts of one version of a dataset, in order."""
+
+    def __init__(self, root: Path, manifest: dict[str, Any], version: str) -> None:
+        self.root = Path(root)
+        self.manifest = manifest
+        self.version = version
+        ids = [p["id"] for p in manifest["parts"]]
+        entries = manifest["parts"][: ids.index(version) + 1]
+        self.parts = [_open_part(self.root, i, entry) for i, entry in enumerate(entries)]
+
+    @property
+    def name(self) -> str:
+        return self.manifest["name"]
+
+    @property
+    def versions(self) -> list[str]:
+        """Every version of the dataset, oldest first."""
+        return [p["id"] for p in self.manifest["parts"]]
+
+    @property
+    def checksum(self) -> str:
+        """A hash of the version's parts and their content checksums: same name, same bytes."""
+        return version_checksum([p.entry for p in self.parts])
+
+    def part(self, part_id: str) -> Part:
+        for part in self.parts:
+            if part.id == part_id:
+                return part
+        raise VersionNotFoundError(f"{self.root}: version {self.version} has no part {part_id!r}")
+
+    def counts(self) -> dict[str, int]:
+        from dcbf_zoo.data.card import version_counts
+
+        return version_counts([p.entry for p in self.parts])
+
+    def overrides(self) -> dict[str, np.ndarray]:
+        """Every label override of this version's parts, in part order (a later one wins)."""
+        names = ("part", "step", "object", "label")
+        chunks = {n: [p.read(f"overrides/{n}") for p in self.parts] for n in names}
+        return {n: np.concatenate(chunks[n]) for n in names}
+
+    def __repr__(self) -> str:
+        c = self.counts()
+        return f"DatasetVersion({self.name!r}, version={self.version!r}, parts={len(self.parts)}, transitions={c['transitions']})"
+
+
+def open_dataset(path: str | Path, version: str | None = None) -> DatasetVersion:
+    """Open dataset `path` at `version` (a part id such as "base" or "r003"; default: the newest)."""
+    root = Path(path)
+    manifest = read_manifest(root)
+    ids = [p["id"] for p in manifest["parts"]]
+    if not ids:
+        raise DatasetError(f"{root}: the dataset has no complete version yet")
+    if version is None:
+        version = ids[-1]
+    if version not in ids:
+        raise VersionNotFoundError(f"{root}: no version {version!r}; versions are {ids}")
+    return DatasetVersion(root, manifest, version)

@@ -1,0 +1,347 @@
+"""Writing datasets: parts as Zarr v3 groups, the manifest, checksums, the writer lock.
+
+Zarr promises no atomicity across files, so every part is written under `.tmp/`, hashed, and
+renamed into `parts/` only when complete; the manifest (and the card) are then replaced with
+`os.replace`. A writer killed at any moment leaves the manifest naming only complete parts, so
+readers always see the last complete version. One writer at a time holds `.lock` (an flock,
+released by the kernel when the holder dies, so a crash never leaves a stale lock).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from dcbf_zoo.data.atomic import atomic_write_text
+from dcbf_zoo.data.format import (
+    BASE_ID,
+    EPISODE_PARAMS,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    LOCK_FILE,
+    MANIFEST,
+    PARTS_DIR,
+    SCHEMA,
+    STATE_SPEC,
+    TMP_DIR,
+    DatasetError,
+    DatasetLockedError,
+    FormatVersionError,
+)
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, EpisodeRecord
+
+CHUNK_ROWS = 16384
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+
+
+# -- checksums --------------------------------------------------------------------------
+
+
+def tree_checksum(root: Path) -> str:
+    """sha256 over every file under `root`: its path relative to `root`, then its bytes, in sorted order."""
+    digest = hashlib.sha256()
+    root = Path(root)
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
+        with open(path, "rb") as handle:
+            for block in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(block)
+        digest.update(b"\0")
+    return "sha256:" + digest.hexdigest()
+
+
+def version_checksum(parts: Sequence[dict[str, Any]]) -> str:
+    """The checksum of a version: a hash of its parts' ids and checksums, in order."""
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(f"{part['id']}:{part['checksum']}\n".encode())
+    return "sha256:" + digest.hexdigest()
+
+
+# -- manifest ---------------------------------------------------------------------------
+
+
+def read_manifest(root: Path) -> dict[str, Any]:
+    """The manifest of dataset `root`; raises DatasetError / FormatVersionError with the file named."""
+    path = Path(root) / MANIFEST
+    if not path.is_file():
+        raise DatasetError(f"{path}: no manifest; is {root} a dcbf_zoo dataset?")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise DatasetError(f"{path}: not valid JSON ({error})") from None
+    if manifest.get("format") != FORMAT_NAME:
+        raise DatasetError(f"{path}: format is {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
+    if manifest.get("format_version") != FORMAT_VERSION:
+        raise FormatVersionError(str(path), manifest.get("format_version"))
+    return manifest
+
+
+def write_manifest(root: Path, manifest: dict[str, Any]) -> None:
+    """Replace the manifest atomically."""
+    atomic_write_text(Path(root) / MANIFEST, json.dumps(manifest, indent=2, sort_keys=False) + "\n")
+
+
+DEFAULT_INFO = {"license": "cc-by-4.0", "description": "", "regenerate": ""}
+
+
+def new_manifest(name: str) -> dict[str, Any]:
+    return {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "name": name,
+        "info": dict(DEFAULT_INFO),
+        "parts": [],
+    }
+
+
+# -- the lock ---------------------------------------------------------------------------
+
+
+@contextmanager
+def writer_lock(root: Path) -> Iterator[None]:
+    """Hold the dataset's single-writer lock; raises DatasetLockedError if another process has it."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    handle = open(root / LOCK_FILE, "a+")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise DatasetLockedError(
+                f"{root} is being written by {holder}; wait for it to finish (one writer at a time)"
+            ) from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} since {_now()}")
+        handle.flush()
+        yield
+    finally:
+        handle.close()
+
+
+# -- parts ------------------------------------------------------------------------------
+
+
+@dataclass
+class PartArrays:
+    """The arrays of one part (see `dcbf_zoo.data.format`), before they are written."""
+
+    arrays: dict[str, np.ndarray]
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.arrays["steps/robot"])
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.arrays["episodes/ends"])
+
+    @property
+    def n_objects(self) -> int:
+        return self.arrays["steps/objects"].shape[1]
+
+
+def empty_overrides() -> dict[str, np.ndarray]:
+    return {
+        "overrides/part": np.zeros(0, np.int64),
+        "overrides/step": np.zeros(0, np.int64),
+        "overrides/object": np.zeros(0, np.int64),
+        "overrides/label": np.zeros(0, np.int8),
+    }
+
+
+def episodes_to_arrays(
+    records: Sequence[EpisodeRecord],
+    origins: Sequence[tuple[int, int]] | None = None,
+    overrides: dict[str, np.ndarray] | None = None,
+) -> PartArrays:
+    """Stack episode records (all with the same number of objects) into part arrays."""
+    if not records:
+        raise DatasetError("a part needs at least one episode")
+    n = records[0].spec.n_objects
+    for record in records:
+        if record.spec.n_objects != n:
+            raise DatasetError(f"episode {record.seed} has {record.spec.n_objects} objects; this part holds {n}")
+        if record.states is None:
+            raise DatasetError(f"episode {record.seed} was run without record_states; datasets need the full states")
+    actions = []
+    for record in records:
+        padded = np.zeros((len(record.robot), 2))
+        padded[:-1] = record.actions
+        actions.append(padded)
+    origins = origins or [(-1, -1)] * len(records)
+    arrays: dict[str, np.ndarray] = {
+        "steps/robot": np.concatenate([r.robot for r in records]).astype(np.float64),
+        "steps/action": np.concatenate(actions),
+        "steps/objects": np.concatenate([r.objects for r in records]).astype(np.float64),
+        "steps/sim_state": np.concatenate([r.states for r in records]).astype(np.float64),
+        "episodes/ends": np.cumsum([len(r.robot) for r in records]).astype(np.int64),
+        "episodes/seed": np.array([r.seed for r in records], np.int64),
+        "episodes/n_objects": np.full(len(records), n, np.int64),
+        "episodes/start": np.stack([r.task.start for r in records]).astype(np.float64),
+        "episodes/goal": np.stack([r.task.goal for r in records]).astype(np.float64),
+        "episodes/positions": np.stack([r.spec.positions for r in records]).astype(np.float64),
+        "episodes/origin_part": np.array([o[0] for o in origins], np.int64),
+        "episodes/origin_step": np.array([o[1] for o in origins], np.int64),
+    }
+    for name in EPISODE_PARAMS:
+        arrays[f"episodes/{name}"] = np.stack([getattr(r.spec, name) for r in records]).astype(np.float64)
+    arrays.update(overrides if overrides is not None else empty_overrides())
+    return PartArrays(arrays)
+
+
+def count_part(part: PartArrays) -> dict[str, int]:
+    """Counts recorded in the manifest: episodes, steps, transitions (step, object pairs) and ground-truth unsafe."""
+    ends = part.arrays["episodes/ends"]
+    n = part.n_objects
+    tilt = part.arrays["steps/objects"][:, :, 3]
+    # transition (t, i) of an episode is labelled by the tilt at t + 1: every row but each episode's first
+    is_first = np.zeros(part.n_steps, bool)
+    is_first[np.concatenate([[0], ends[:-1]])] = True
+    unsafe = int(np.sum(tilt[~is_first] >= np.radians(SAFETY_THRESHOLD_DEG)))
+    transitions = int((part.n_steps - part.n_episodes) * n)
+    return {
+        "episodes": part.n_episodes,
+        "steps": part.n_steps,
+        "transitions": transitions,
+        "unsafe": unsafe,
+        "safe": transitions - unsafe,
+        "overrides": int(len(part.arrays["overrides/label"])),
+    }
+
+
+def _chunks(shape: tuple[int, ...]) -> tuple[int, ...]:
+    return (max(1, min(CHUNK_ROWS, shape[0])),) + tuple(max(1, s) for s in shape[1:])
+
+
+def write_part_store(path: Path, part: PartArrays, attrs: dict[str, Any]) -> None:
+    """Write a part as a Zarr v3 group at `path` (which must not exist)."""
+    import zarr
+    from zarr.codecs import ZstdCodec
+
+    group = zarr.open_group(store=str(path), mode="w-", zarr_format=3)
+    group.attrs.update(attrs)
+    for name, (dtype, _) in SCHEMA.items():
+        data = np.ascontiguousarray(part.arrays[name], dtype=dtype)
+        group.create_array(
+            name, data=data, chunks=_chunks(data.shape), compressors=ZstdCodec(level=3, checksum=True)
+        )
+
+
+def part_attrs(
+    part_id: str,
+    kind: str,
+    parent: str | None,
+    producer: dict[str, Any],
+    config: SceneConfig,
+    part: PartArrays,
+    state_size: int,
+) -> dict[str, Any]:
+    import mujoco
+
+    import dcbf_zoo
+
+    return {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "part_id": part_id,
+        "kind": kind,
+        "parent": parent,
+        "producer": producer,
+        "scene_config": config.to_dict(),
+        "n_objects": part.n_objects,
+        "state_spec": STATE_SPEC,
+        "state_size": state_size,
+        "safety_threshold_deg": SAFETY_THRESHOLD_DEG,
+        "mujoco_version": mujoco.__version__,
+        "dcbf_zoo_version": dcbf_zoo.__version__,
+        "created": _now(),
+    }
+
+
+def next_part_id(manifest: dict[str, Any]) -> str:
+    """`base` for an empty dataset, then r001, r002, ..."""
+    parts = manifest["parts"]
+    return BASE_ID if not parts else f"r{len(parts):03d}"
+
+
+def commit_part(
+    root: Path,
+    part: PartArrays,
+    *,
+    kind: str,
+    producer: dict[str, Any],
+    config: SceneConfig,
+    part_id: str | None = None,
+    info: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Write `part` as the dataset's next part and publish it. The caller holds `writer_lock`.
+
+    The part is complete on disk and hashed before the manifest names it; a crash before the
+    final `os.replace` of the manifest leaves the previous version as it was. `info` updates
+    the dataset-level facts the card shows (license, description, how to regenerate it).
+    Returns the manifest entry of the new part.
+    """
+    from dcbf_zoo.data.card import write_card
+
+    root = Path(root)
+    manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(root.name)
+    expected_id = next_part_id(manifest)
+    part_id = part_id or expected_id
+    if part_id != expected_id:
+        raise DatasetError(f"{root}: the next part must be {expected_id!r}, not {part_id!r}")
+    if (kind == "base") != (part_id == BASE_ID):
+        raise DatasetError(f"{root}: part {part_id!r} cannot be of kind {kind!r}")
+    parent = manifest["parts"][-1]["id"] if manifest["parts"] else None
+    state_size = part.arrays["steps/sim_state"].shape[1]
+    attrs = part_attrs(part_id, kind, parent, producer, config, part, state_size)
+
+    tmp_root = root / TMP_DIR
+    tmp_root.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_root / f"{part_id}-{uuid.uuid4().hex}.zarr"
+    final = root / PARTS_DIR / f"{part_id}.zarr"
+    try:
+        write_part_store(tmp, part, attrs)
+        checksum = tree_checksum(tmp)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        if final.exists():  # an orphan from a writer killed between rename and manifest update
+            shutil.rmtree(final)
+        os.rename(tmp, final)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    entry = {
+        "id": part_id,
+        "kind": kind,
+        "parent": parent,
+        "producer": producer,
+        "path": f"{PARTS_DIR}/{part_id}.zarr",
+        "n_objects": part.n_objects,
+        "counts": count_part(part),
+        "checksum": checksum,
+        "created": attrs["created"],
+    }
+    manifest["parts"].append(entry)
+    manifest.setdefault("info", {}).update(info or {})
+    write_manifest(root, manifest)
+    write_card(root, manifest)
+    return entry

@@ -1,0 +1,255 @@
+"""Object-centric transitions cut from a dataset version (DESIGN §2; paper Sec. IV-C, V-B).
+
+A sample (t, i) of an episode is the pair x_t = (r_i^{t+1}, O_i^t): the robot's next position
+and object i's history of the last `history` steps up to t, with every planar position
+expressed relative to object i's position at the oldest step of the window. Its label is
+unsafe iff the object's tilt at t + 1 is at least 15 deg (ground truth), unless a delta
+overrides it. Its successor is x_{t+1}, cut the same way, when t + 1 is itself a transition.
+
+Storage is step-major and objects are few, so each object's states are laid out once as a
+*track*: rows of (x, y, z, tilt), one row per step, episode after episode. A window is then
+`history` consecutive track rows, clipped at the episode's first row (the object rested
+before the episode began; the clipped rows are masked). Everything here is vectorised over
+samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Iterator
+
+import numpy as np
+
+from dcbf_zoo.data.dataset import DatasetVersion
+from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+
+
+@dataclass(frozen=True)
+class TransitionConfig:
+    """How samples are cut from a dataset version."""
+
+    history: int = 10
+    """T: object states per window, the newest at the sample's step."""
+    free_space_keep: float = 0.1
+    """Fraction of free-space samples kept (robot far from the object and the object still)."""
+    free_space_radius: float = 0.25
+    """The robot is far from an object when its next position is farther than this, m."""
+    still_motion: float = 1e-3
+    """An object is still when no step of its window moved it by more than this, m ..."""
+    still_tilt_deg: float = 1.0
+    """... and its tilt stayed under this, degrees."""
+    seed: int = 0
+    """Seed of the free-space subsampling."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.history, int) and 1 <= self.history <= 1000):
+            raise ValueError(f"TransitionConfig.history={self.history!r}: expected an integer in [1, 1000]")
+        if not (0.0 <= self.free_space_keep <= 1.0):
+            raise ValueError(f"TransitionConfig.free_space_keep={self.free_space_keep!r}: expected a fraction in [0, 1]")
+        for name in ("free_space_radius", "still_motion", "still_tilt_deg"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"TransitionConfig.{name}={value!r}: expected a positive number")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class SampleIndex:
+    """Per-sample integer arrays, all of length B."""
+
+    track_row: np.ndarray
+    """Row of the sample's step t in the track array."""
+    start_row: np.ndarray
+    """Track row of the episode's first step (windows are clipped there)."""
+    robot_row: np.ndarray
+    """Row of step t in the robot array (the sample uses the robot at t + 1)."""
+    label: np.ndarray
+    """int8: 1 unsafe, 0 safe."""
+    has_next: np.ndarray
+    """bool: the successor x_{t+1} is a transition of the same episode."""
+    part: np.ndarray
+    step: np.ndarray
+    object: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.track_row)
+
+    def take(self, keep: np.ndarray) -> "SampleIndex":
+        return SampleIndex(**{name: value[keep] for name, value in vars(self).items()})
+
+    @staticmethod
+    def concat(parts: list["SampleIndex"]) -> "SampleIndex":
+        names = vars(parts[0]).keys()
+        return SampleIndex(**{n: np.concatenate([getattr(p, n) for p in parts]) for n in names})
+
+
+def window_rows(track_row: np.ndarray, start_row: np.ndarray, history: int) -> tuple[np.ndarray, np.ndarray]:
+    """Track rows of each sample's window, oldest first, clipped at the episode start.
+
+    (B,), (B,) -> rows (B, T) and mask (B, T), False where a row was clipped.
+    """
+    offsets = np.arange(1 - history, 1)
+    raw = track_row[:, None] + offsets
+    return np.maximum(raw, start_row[:, None]), raw >= start_row[:, None]
+
+
+def cut_windows(
+    tracks: np.ndarray, robot: np.ndarray, track_row: np.ndarray, start_row: np.ndarray, robot_row: np.ndarray, history: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Object-centric windows.
+
+    tracks (R, 4), robot (S, 2) -> robot_next (B, 2), history (B, T, 4), mask (B, T): the robot
+    at t + 1 and the object states over the window, planar positions relative to the object's
+    position at the window's oldest step.
+    """
+    rows, mask = window_rows(track_row, start_row, history)
+    hist = tracks[rows]
+    origin = hist[:, 0, :2].copy()
+    hist[:, :, :2] -= origin[:, None, :]
+    robot_next = robot[robot_row + 1] - origin
+    return robot_next, hist, mask
+
+
+def _moving_cumsum(tracks: np.ndarray, motion: float, tilt: float) -> np.ndarray:
+    """Cumulative count of rows where the object moved more than `motion` since the previous row or is tilted."""
+    step = np.zeros(len(tracks), bool)
+    step[1:] = np.hypot(*(tracks[1:, :2] - tracks[:-1, :2]).T) > motion
+    moving = step | (tracks[:, 3] > tilt)
+    return np.cumsum(moving)
+
+
+class TransitionSet:
+    """Every sample of a dataset version, held in memory as tracks plus index arrays."""
+
+    def __init__(self, tracks: np.ndarray, robot: np.ndarray, index: SampleIndex, config: TransitionConfig, stats: dict) -> None:
+        self.tracks = tracks
+        self.robot = robot
+        self.index = index
+        self.config = config
+        self.stats = stats
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def windows(self, which: np.ndarray) -> dict[str, np.ndarray]:
+        """Samples `which` (indices into this set) and their successors, as float32 / int arrays.
+
+        robot (B, 2), history (B, T, 4), mask (B, T), next_robot, next_history, next_mask,
+        label (B,) int8, has_next (B,) bool.
+        """
+        ix = self.index
+        t, s, r = ix.track_row[which], ix.start_row[which], ix.robot_row[which]
+        h = self.config.history
+        robot, hist, mask = cut_windows(self.tracks, self.robot, t, s, r, h)
+        # The successor of the last transition would read past the episode; clamp, it is masked by has_next.
+        has_next = ix.has_next[which]
+        t1 = np.where(has_next, t + 1, t)
+        r1 = np.where(has_next, r + 1, r)
+        next_robot, next_hist, next_mask = cut_windows(self.tracks, self.robot, t1, s, r1, h)
+        return {
+            "robot": robot,
+            "history": hist,
+            "mask": mask,
+            "next_robot": next_robot,
+            "next_history": next_hist,
+            "next_mask": next_mask,
+            "label": ix.label[which],
+            "has_next": has_next,
+        }
+
+    def batches(self, batch_size: int, shuffle: bool = True, seed: int = 0, as_torch: bool = True) -> Iterator[dict]:
+        """One epoch of batches (the last may be smaller)."""
+        order = np.random.default_rng(seed).permutation(len(self)) if shuffle else np.arange(len(self))
+        for start in range(0, len(order), batch_size):
+            batch = self.windows(order[start : start + batch_size])
+            if as_torch:
+                import torch
+
+                batch = {k: torch.from_numpy(v) for k, v in batch.items()}
+            yield batch
+
+    @property
+    def balance(self) -> dict[str, int]:
+        unsafe = int(self.index.label.sum())
+        return {"transitions": len(self), "unsafe": unsafe, "safe": len(self) - unsafe}
+
+
+def _part_samples(
+    part_index: int,
+    objects: np.ndarray,
+    robot: np.ndarray,
+    ends: np.ndarray,
+    track_base: int,
+    robot_base: int,
+    overrides: dict[str, np.ndarray],
+    config: TransitionConfig,
+) -> tuple[SampleIndex, np.ndarray]:
+    """Samples of one part (before free-space subsampling) and their free-space flags."""
+    n_steps, n_obj = objects.shape[:2]
+    starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+    episode = np.searchsorted(ends, np.arange(n_steps), side="right")
+    last = ends[episode] - 1
+    rows = np.arange(n_steps)
+    valid = rows != last  # the last step of an episode has no next robot position or label
+    steps = rows[valid]
+
+    threshold = math.radians(SAFETY_THRESHOLD_DEG)
+    label_grid = np.zeros((n_steps, n_obj), np.int8)
+    label_grid[:-1] = objects[1:, :, 3] >= threshold
+    mine = overrides["part"] == part_index
+    label_grid[overrides["step"][mine], overrides["object"][mine]] = overrides["label"][mine]
+
+    obj_ids = np.repeat(np.arange(n_obj), len(steps))
+    step_ids = np.tile(steps, n_obj)
+    track_row = track_base + obj_ids * n_steps + step_ids
+    start_row = track_base + obj_ids * n_steps + starts[episode[step_ids]]
+    index = SampleIndex(
+        track_row=track_row.astype(np.int64),
+        start_row=start_row.astype(np.int64),
+        robot_row=(robot_base + step_ids).astype(np.int64),
+        label=label_grid[step_ids, obj_ids],
+        has_next=(step_ids + 1) != last[step_ids],
+        part=np.full(len(step_ids), part_index, np.int16),
+        step=step_ids.astype(np.int64),
+        object=obj_ids.astype(np.int16),
+    )
+    # free space: robot far at t + 1 and the object still over the whole window
+    far = np.hypot(*(robot[step_ids + 1] - objects[step_ids, obj_ids, :2]).T) > config.free_space_radius
+    return index, far
+
+
+def build_transitions(version: DatasetVersion, config: TransitionConfig | None = None) -> TransitionSet:
+    """Cut every sample of `version`, apply label overrides, subsample free space."""
+    config = config or TransitionConfig()
+    overrides = version.overrides()
+    tracks_list, robot_list, indices = [], [], []
+    track_base = robot_base = 0
+    kept_free = total_free = 0
+    for part in version.parts:
+        objects = part.read("steps/objects")
+        robot = part.read("steps/robot")
+        ends = part.ends
+        index, far = _part_samples(part.index, objects, robot, ends, track_base, robot_base, overrides, config)
+        tracks = objects.transpose(1, 0, 2).reshape(-1, 4)  # object-major: one track per object
+        moving = _moving_cumsum(tracks, config.still_motion, math.radians(config.still_tilt_deg))
+        window_start = np.maximum(index.track_row - (config.history - 1), index.start_row) - track_base
+        local = index.track_row - track_base
+        # moves counted over the window's rows after its first (motion is measured from the row before)
+        moved = moving[local] - moving[window_start] + (tracks[window_start, 3] > math.radians(config.still_tilt_deg))
+        free = far & (moved == 0) & (index.label == 0)
+        rng = np.random.default_rng([config.seed, part.index])
+        keep = ~free | (rng.random(len(free)) < config.free_space_keep)
+        total_free += int(free.sum())
+        kept_free += int((free & keep).sum())
+        indices.append(index.take(keep))
+        tracks_list.append(tracks.astype(np.float32))
+        robot_list.append(robot.astype(np.float32))
+        track_base += len(tracks)
+        robot_base += len(robot)
+    stats = {"free_space": total_free, "free_space_kept": kept_free, "config": config.to_dict(), "version": version.version}
+    return TransitionSet(
+        np.concatenate(tracks_list), np.concatenate(robot_list), SampleIndex.concat(indices), config, stats
+    )
