@@ -20,6 +20,56 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _collect(args: argparse.Namespace) -> int:
+    from dcbf_zoo.data.collect import CollectRequest, collect
+    from dcbf_zoo.sim.config import SceneConfig
+
+    scene = {"n_objects": args.objects}
+    if args.area:
+        scene["area"] = tuple(args.area)
+    config = SceneConfig(**scene)
+    request = CollectRequest(scene=config.to_dict(), policy=args.policy, episodes=args.episodes, seed=args.seed)
+    entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet)
+    c = entry["counts"]
+    print(
+        f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "
+        f"{c['transitions']} transitions, {c['unsafe']} unsafe"
+    )
+    return 0
+
+
+def _dataset_info(args: argparse.Namespace) -> int:
+    from dcbf_zoo.data.info import format_info
+
+    print(format_info(args.path))
+    return 0
+
+
+def _dataset_validate(args: argparse.Namespace) -> int:
+    from dcbf_zoo.data.validate import orphans, validate_dataset
+
+    problems = validate_dataset(args.path)
+    for line in problems:
+        print(f"{args.path}: {line}")
+    if problems:
+        print(f"{len(problems)} problem(s) found", file=sys.stderr)
+        return 1
+    for orphan in orphans(args.path):
+        print(f"{args.path}: note: {orphan} is not in the manifest (left by an interrupted writer; ignored)")
+    print(f"{args.path}: valid")
+    return 0
+
+
+def _dataset_export(args: argparse.Namespace) -> int:
+    from dcbf_zoo.data.export import export_hf
+    from dcbf_zoo.data.transitions import TransitionConfig
+
+    config = TransitionConfig(history=args.history, free_space_keep=args.free_space_keep)
+    dataset = export_hf(args.path, args.out, version=args.version, config=config, parquet=args.parquet)
+    print(f"{args.out}: {len(dataset)} transitions ({'parquet' if args.parquet else 'datasets.load_from_disk'})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dcbf_zoo.control.baselines import CONTROLLERS
 
@@ -31,14 +81,45 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", default="demo.png", help="where to write the picture (default demo.png)")
     demo.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, help="which controllers to run")
     demo.set_defaults(run=_demo)
+
+    collect = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")
+    collect.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
+    collect.add_argument("--objects", type=int, default=4, help="bottles per scene (default 4)")
+    collect.add_argument("--area", type=float, nargs=2, metavar=("X", "Y"), help="bottle area in metres (default 1.0 1.0)")
+    collect.add_argument("--episodes", type=int, required=True, help="number of episodes")
+    collect.add_argument("--policy", default="backstep", choices=CONTROLLERS, help="collection policy (default backstep)")
+    collect.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    collect.add_argument("--seed", type=int, default=0, help="seed of the run; episode k uses a seed derived from it")
+    collect.add_argument("--resume", action="store_true", help="continue an interrupted run with the same settings")
+    collect.add_argument("--quiet", action="store_true", help="no progress bar")
+    collect.set_defaults(run=_collect)
+
+    dataset = commands.add_parser("dataset", help="inspect, check and export datasets")
+    dataset_commands = dataset.add_subparsers(dest="dataset_command", required=True)
+    info = dataset_commands.add_parser("info", help="versions, counts and safe/unsafe balance")
+    info.add_argument("path")
+    info.set_defaults(run=_dataset_info)
+    validate = dataset_commands.add_parser("validate", help="check a dataset; one line per problem, non-zero exit if any")
+    validate.add_argument("path")
+    validate.set_defaults(run=_dataset_validate)
+    export = dataset_commands.add_parser("export-hf", help="write transitions as a Hugging Face dataset")
+    export.add_argument("path")
+    export.add_argument("--out", required=True)
+    export.add_argument("--version", default=None, help="dataset version (default: newest)")
+    export.add_argument("--history", type=int, default=10, help="history length T (default 10)")
+    export.add_argument("--free-space-keep", type=float, default=0.1, help="fraction of free-space samples kept")
+    export.add_argument("--parquet", action="store_true", help="write transitions.parquet instead")
+    export.set_defaults(run=_dataset_export)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from dcbf_zoo.data.format import DatasetError
+
     try:
         return args.run(args)
-    except ValueError as error:  # bad settings: one clear line, no traceback
+    except (ValueError, DatasetError) as error:  # bad settings or data: one clear line, no traceback
         print(f"dcbf {args.command}: error: {error}", file=sys.stderr)
         return 2
 

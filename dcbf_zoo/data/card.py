@@ -31,7 +31,7 @@ def card_fields(manifest: dict[str, Any], version: str | None = None) -> dict[st
         "license": info.get("license", "cc-by-4.0"),
         "format_version": FORMAT_VERSION,
         "scene": base["producer"].get("scene_config", {}),
-        "object_counts": sorted({int(p["n_objects"]) for p in prefix}),
+        "object_counts": sorted({int(p["n_objects"]) for p in prefix if p["counts"]["episodes"]}),
         "counts": version_counts(prefix),
         "collection_policy": base["producer"].get("name", "unknown"),
         "lineage": [

@@ -105,9 +105,9 @@ def _prepare_staging(staging: Path, request: CollectRequest, resume: bool) -> se
                 f"{staging}: an interrupted collection with {len(staged)} finished episodes is staged here; "
                 "rerun with --resume to finish it, or delete that folder to start over"
             )
-        found = json.loads(run_file.read_text())
-        if json.dumps(found, sort_keys=True) != wanted:
-            differ = sorted(k for k in found if found.get(k) != request.__dict__.get(k))
+        found, asked = json.loads(run_file.read_text()), json.loads(wanted)
+        if found != asked:
+            differ = sorted(k for k in set(found) | set(asked) if found.get(k) != asked.get(k))
             raise DatasetError(f"{staging}: --resume with different settings ({', '.join(differ)}) than the interrupted run")
         return staged
     staging.mkdir(parents=True, exist_ok=True)

@@ -209,6 +209,30 @@ def episodes_to_arrays(
     return PartArrays(arrays)
 
 
+def label_overrides(part: Sequence[int], step: Sequence[int], obj: Sequence[int], label: Sequence[int]) -> dict[str, np.ndarray]:
+    """Override arrays keyed by (part index in the manifest, step row in that part, object)."""
+    arrays = {
+        "overrides/part": np.asarray(part, np.int64),
+        "overrides/step": np.asarray(step, np.int64),
+        "overrides/object": np.asarray(obj, np.int64),
+        "overrides/label": np.asarray(label, np.int8),
+    }
+    if len({len(v) for v in arrays.values()}) != 1:
+        raise DatasetError("label overrides: part, step, object and label must have the same length")
+    if np.any((arrays["overrides/label"] != 0) & (arrays["overrides/label"] != 1)):
+        raise DatasetError("label overrides: labels must be 0 (safe) or 1 (unsafe)")
+    return arrays
+
+
+def labels_only(overrides: dict[str, np.ndarray]) -> PartArrays:
+    """A delta that adds no episodes and only overrides labels of earlier samples."""
+    arrays: dict[str, np.ndarray] = {}
+    for name, (dtype, shape) in SCHEMA.items():
+        arrays[name] = np.zeros(tuple(0 if isinstance(d, str) else d for d in shape), dtype)
+    arrays.update(overrides)
+    return PartArrays(arrays)
+
+
 def count_part(part: PartArrays) -> dict[str, int]:
     """Counts recorded in the manifest: episodes, steps, transitions (step, object pairs) and ground-truth unsafe."""
     ends = part.arrays["episodes/ends"]
@@ -216,7 +240,7 @@ def count_part(part: PartArrays) -> dict[str, int]:
     tilt = part.arrays["steps/objects"][:, :, 3]
     # transition (t, i) of an episode is labelled by the tilt at t + 1: every row but each episode's first
     is_first = np.zeros(part.n_steps, bool)
-    is_first[np.concatenate([[0], ends[:-1]])] = True
+    is_first[np.concatenate([[0], ends[:-1]]).astype(np.int64)[: len(ends)]] = True
     unsafe = int(np.sum(tilt[~is_first] >= np.radians(SAFETY_THRESHOLD_DEG)))
     transitions = int((part.n_steps - part.n_episodes) * n)
     return {

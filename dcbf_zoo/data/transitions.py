@@ -229,6 +229,8 @@ def build_transitions(version: DatasetVersion, config: TransitionConfig | None =
     track_base = robot_base = 0
     kept_free = total_free = 0
     for part in version.parts:
+        if part.n_steps == 0:  # a labels-only delta: its overrides act on earlier parts
+            continue
         objects = part.read("steps/objects")
         robot = part.read("steps/robot")
         ends = part.ends

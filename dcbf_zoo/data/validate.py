@@ -1,0 +1,224 @@
+"""`dcbf dataset validate`: every check a contributed dataset must pass, one line per problem.
+
+Each problem names where it is (the card, the manifest, or a part and its array or field)
+and what was expected. The checks: card fields and their agreement with the manifest;
+manifest structure and lineage; per part: the store exists, its content checksum, format
+version and attributes, every schema array's presence, dtype and shape, readability (a
+corrupted chunk fails to decompress), finiteness, monotonic episode ends that cover every
+step, tilt in [0, pi], per-episode object counts, label overrides pointing at real earlier
+samples, and the manifest's counts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.data.card import card_fields, read_card_fields
+from dcbf_zoo.data.format import (
+    BASE_ID,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    MANIFEST,
+    PARTS_DIR,
+    REQUIRED_CARD_FIELDS,
+    REQUIRED_PART_ATTRS,
+    SCHEMA,
+    DatasetError,
+)
+from dcbf_zoo.data.store import PartArrays, count_part, read_manifest, tree_checksum
+
+REQUIRED_ENTRY_KEYS = ("id", "kind", "parent", "producer", "path", "n_objects", "counts", "checksum")
+
+
+def validate_dataset(path: str | Path) -> list[str]:
+    """All problems found in dataset `path`; an empty list means it is valid."""
+    root = Path(path)
+    try:
+        manifest = read_manifest(root)
+    except DatasetError as error:
+        return [str(error)]
+    problems = _check_manifest(manifest)
+    if problems:
+        return problems
+    sizes: list[int] = []
+    for index, entry in enumerate(manifest["parts"]):
+        problems += _check_part(root, index, entry, sizes)
+    problems += _check_card(root, manifest)
+    return problems
+
+
+def orphans(path: str | Path) -> list[str]:
+    """Part stores on disk that the manifest does not name (left by a writer killed mid-commit)."""
+    root = Path(path)
+    named = {entry["path"] for entry in read_manifest(root)["parts"]}
+    return sorted(f"{PARTS_DIR}/{p.name}" for p in (root / PARTS_DIR).glob("*.zarr") if f"{PARTS_DIR}/{p.name}" not in named)
+
+
+def _check_manifest(manifest: dict[str, Any]) -> list[str]:
+    problems = []
+    parts = manifest.get("parts")
+    if not isinstance(parts, list) or not parts:
+        return [f"{MANIFEST}: 'parts' must be a non-empty list"]
+    seen: list[str] = []
+    for i, entry in enumerate(parts):
+        missing = [k for k in REQUIRED_ENTRY_KEYS if k not in entry]
+        if missing:
+            problems.append(f"{MANIFEST}: part #{i} lacks field(s) {missing}")
+            continue
+        expected_parent = seen[-1] if seen else None
+        if entry["parent"] != expected_parent:
+            problems.append(f"{MANIFEST}: part {entry['id']} has parent {entry['parent']!r}, expected {expected_parent!r}")
+        if i == 0 and (entry["id"] != BASE_ID or entry["kind"] != "base"):
+            problems.append(f"{MANIFEST}: the first part must be id 'base' of kind 'base', found {entry['id']!r} ({entry['kind']})")
+        if entry["id"] in seen:
+            problems.append(f"{MANIFEST}: part id {entry['id']!r} appears twice")
+        seen.append(entry["id"])
+    return problems
+
+
+def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int]) -> list[str]:
+    import zarr
+
+    pid = entry["id"]
+    where = f"part {pid}"
+    path = root / entry["path"]
+    if not path.exists():
+        sizes.append(0)
+        return [f"{where}: store {entry['path']} is missing"]
+    problems = []
+    checksum = tree_checksum(path)
+    if checksum != entry["checksum"]:
+        problems.append(f"{where}: content checksum {checksum} disagrees with the manifest's {entry['checksum']}")
+    try:
+        group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
+    except Exception as error:
+        sizes.append(0)
+        return problems + [f"{where}: {entry['path']} is not a readable Zarr v3 group ({error})"]
+    attrs = dict(group.attrs)
+    for key in REQUIRED_PART_ATTRS:
+        if key not in attrs:
+            problems.append(f"{where}: attribute {key!r} is missing")
+    if attrs.get("format") != FORMAT_NAME:
+        problems.append(f"{where}: attribute format is {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
+    if attrs.get("format_version") != FORMAT_VERSION:
+        problems.append(f"{where}: attribute format_version is {attrs.get('format_version')!r}, expected {FORMAT_VERSION}")
+    if attrs.get("part_id", pid) != pid:
+        problems.append(f"{where}: attribute part_id is {attrs.get('part_id')!r}, expected {pid!r}")
+
+    arrays, shape_problems = _read_arrays(group, where)
+    problems += shape_problems
+    if shape_problems:
+        sizes.append(0)
+        return problems
+    ends = arrays["episodes/ends"]
+    symbols = {
+        "S": int(ends[-1]) if len(ends) else len(arrays["steps/robot"]),
+        "E": len(arrays["episodes/ends"]),
+        "N": attrs.get("n_objects"),
+        "K": attrs.get("state_size", arrays["steps/sim_state"].shape[1]),
+        "M": len(arrays["overrides/label"]),
+    }
+    shape_problems = []
+    for name, (_, shape) in SCHEMA.items():
+        expected = tuple(symbols[s] if isinstance(s, str) else s for s in shape)
+        if arrays[name].shape != expected:
+            rows = f"{arrays[name].shape[0]} rows" if arrays[name].ndim else "a scalar"
+            shape_problems.append(f"{where}, array {name}: shape {arrays[name].shape} ({rows}), expected {expected}")
+    sizes.append(symbols["S"])
+    if shape_problems:
+        return problems + shape_problems
+    problems += _check_values(where, arrays, symbols, index, sizes)
+    counts = count_part(PartArrays(arrays))
+    if counts != entry["counts"]:
+        differ = {k: (entry["counts"].get(k), v) for k, v in counts.items() if entry["counts"].get(k) != v}
+        problems.append(f"{where}: manifest counts disagree with the arrays (field: manifest, arrays) {differ}")
+    return problems
+
+
+def _read_arrays(group, where: str) -> tuple[dict[str, np.ndarray], list[str]]:
+    arrays, problems = {}, []
+    for name, (dtype, shape) in SCHEMA.items():
+        try:
+            array = group[name]
+        except KeyError:
+            problems.append(f"{where}, array {name}: missing")
+            continue
+        if str(array.dtype) != dtype:
+            problems.append(f"{where}, array {name}: dtype {array.dtype}, expected {dtype}")
+            continue
+        if array.ndim != len(shape):
+            problems.append(f"{where}, array {name}: {array.ndim} dimensions, expected {len(shape)}")
+            continue
+        try:
+            arrays[name] = array[...]
+        except Exception as error:  # a flipped byte fails zstd's checksum or decompression
+            problems.append(f"{where}, array {name}: cannot be read ({type(error).__name__}: {error})")
+    return arrays, problems
+
+
+def _check_values(where: str, arrays: dict[str, np.ndarray], symbols: dict, index: int, sizes: list[int]) -> list[str]:
+    problems = []
+    for name, value in arrays.items():
+        if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
+            bad = int(np.sum(~np.isfinite(value)))
+            problems.append(f"{where}, array {name}: {bad} non-finite values, expected all finite")
+    ends = arrays["episodes/ends"]
+    if len(ends) == 0:
+        if index == 0:
+            problems.append(f"{where}, array episodes/ends: empty, expected at least one episode in the base")
+    else:
+        if np.any(np.diff(ends) <= 0) or ends[0] <= 0:
+            problems.append(f"{where}, array episodes/ends: not strictly increasing from > 0")
+        if ends[-1] != symbols["S"]:
+            problems.append(f"{where}, array episodes/ends: last end {int(ends[-1])}, expected {symbols['S']} (rows of steps/*)")
+    tilt = arrays["steps/objects"][:, :, 3]
+    if tilt.size and (np.nanmin(tilt) < 0 or np.nanmax(tilt) > math.pi):
+        problems.append(
+            f"{where}, array steps/objects: tilt (field 3) in [{np.nanmin(tilt):.3f}, {np.nanmax(tilt):.3f}] rad, "
+            "expected within [0, pi]"
+        )
+    if np.any(arrays["episodes/n_objects"] != symbols["N"]):
+        problems.append(f"{where}, array episodes/n_objects: expected every episode to have {symbols['N']} objects")
+    problems += _check_overrides(where, arrays, index, sizes)
+    return problems
+
+
+def _check_overrides(where: str, arrays: dict[str, np.ndarray], index: int, sizes: list[int]) -> list[str]:
+    part, step, obj, label = (arrays[f"overrides/{n}"] for n in ("part", "step", "object", "label"))
+    if len(label) == 0:
+        return []
+    problems = []
+    if np.any((part < 0) | (part > index)):
+        problems.append(f"{where}, array overrides/part: values must name this or an earlier part (0..{index})")
+        return problems
+    if np.any((label != 0) & (label != 1)):
+        problems.append(f"{where}, array overrides/label: values must be 0 (safe) or 1 (unsafe)")
+    limits = np.array(sizes[: index + 1])
+    if np.any((step < 0) | (step >= limits[part])):
+        problems.append(f"{where}, array overrides/step: a step row lies outside its part's steps")
+    if np.any(obj < 0):
+        problems.append(f"{where}, array overrides/object: negative object index")
+    return problems
+
+
+def _check_card(root: Path, manifest: dict[str, Any]) -> list[str]:
+    try:
+        fields = read_card_fields(root)
+    except DatasetError as error:
+        return [str(error)]
+    problems = [f"README.md: front matter lacks field {key!r}" for key in REQUIRED_CARD_FIELDS if key not in fields]
+    if problems:
+        return problems
+    ids = [p["id"] for p in manifest["parts"]]
+    if fields["version"] not in ids:
+        return [f"README.md: version {fields['version']!r} is not in the manifest (versions {ids})"]
+    expected = card_fields(manifest, fields["version"])
+    for key in ("name", "counts", "object_counts", "format_version"):
+        if fields[key] != expected[key]:
+            problems.append(f"README.md: field {key} is {json.dumps(fields[key])}, the manifest says {json.dumps(expected[key])}")
+    return problems
