@@ -29,7 +29,18 @@ def _collect(args: argparse.Namespace) -> int:
         scene["area"] = tuple(args.area)
     config = SceneConfig(**scene)
     request = CollectRequest(scene=config.to_dict(), policy=args.policy, episodes=args.episodes, seed=args.seed)
-    entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet)
+    area = f" --area {config.area[0]:g} {config.area[1]:g}"
+    made_with = (
+        f"dcbf collect --out {args.out} --objects {args.objects}{area} --episodes {args.episodes} "
+        f"--policy {args.policy} --workers {args.workers} --seed {args.seed}"
+    )
+    paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
+        f"--episodes {args.episodes} ", "--episodes 1200 "
+    )
+    info = {"regenerate": paper_scale} if args.episodes < 1200 else {"regenerate": made_with}
+    entry = collect(
+        args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info
+    )
     c = entry["counts"]
     print(
         f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "

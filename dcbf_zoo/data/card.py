@@ -75,8 +75,19 @@ def render_card(manifest: dict[str, Any]) -> str:
         "Read it with `dcbf_zoo.open_dataset(path, version=...)`, or with plain `zarr` (each part under "
         "`parts/` is a Zarr v3 group whose attributes describe it). Check it with `dcbf dataset validate`.",
     ]
+    made = [(p["id"], p["producer"]["command"]) for p in manifest["parts"] if p["producer"].get("command")]
+    if made:
+        lines += ["", "Made with:", "", "```bash"] + [f"{command}   # {pid}" for pid, command in made] + ["```"]
     if fields["regenerate"]:
-        lines += ["", "Regenerate (paper scale):", "", "```bash", fields["regenerate"], "```"]
+        lines += ["", "A paper-scale version (1,200 episodes, the paper's size) comes from:", "", "```bash", fields["regenerate"], "```"]
+    lines += [
+        "",
+        "## Contributing a dataset",
+        "",
+        "Collect it with `dcbf collect` (or write parts in this format yourself), run `dcbf dataset validate PATH` "
+        "until it prints `valid`, and send the folder with its card. Every contributed dataset goes through the "
+        "same validator.",
+    ]
     return "\n".join(lines) + "\n"
 
 

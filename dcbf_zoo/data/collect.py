@@ -52,14 +52,18 @@ class CollectRequest:
         return SceneConfig.from_dict(self.scene)
 
 
-def _run_one(job: tuple[dict[str, Any], str, int, int]) -> tuple[int, bytes]:
-    """Worker: run episode `k` and return it serialised as npz bytes (numbers only, no pickles)."""
+def _staged_path(staging: Path, k: int) -> Path:
+    return staging / f"episode_{k:06d}.npz"
+
+
+def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> int:
+    """Worker: run episode `k` and stage it (numbers only, no pickles); returns k when it is on disk."""
     import io
 
     from dcbf_zoo.control import make_controller
     from dcbf_zoo.sim.episode import run_episode
 
-    scene, policy, seed, k = job
+    scene, policy, seed, k, staging = job
     config = SceneConfig.from_dict(scene)
     _, record = run_episode(config, seed, make_controller(policy, config))
     buffer = io.BytesIO()
@@ -74,7 +78,9 @@ def _run_one(job: tuple[dict[str, Any], str, int, int]) -> tuple[int, bytes]:
         goal=record.task.goal,
         **{f"spec_{name}": getattr(record.spec, name) for name in ("positions", "radius", "height", "mass", "static_friction", "dynamic_friction")},
     )
-    return k, buffer.getvalue()
+    # Not fsync'd: staging guards against a killed process, and a rerun redoes anything lost to a power cut.
+    atomic_write_bytes(_staged_path(Path(staging), k), buffer.getvalue(), durable=False)
+    return k
 
 
 def load_staged(path: Path) -> EpisodeRecord:
@@ -122,10 +128,14 @@ def collect(
     resume: bool = False,
     progress: bool = True,
     on_episode: Callable[[int], None] | None = None,
+    command: str | None = None,
+    info: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Collect `request.episodes` episodes into dataset `root` as its next part; returns its manifest entry.
 
     The first collection into a folder makes the `base` part; a later one adds an episode delta.
+    `command` (the command line that asked for it) is recorded with the producer; `info`
+    updates the dataset-level facts of the card.
     """
     root = Path(root)
     with writer_lock(root):
@@ -134,17 +144,16 @@ def collect(
         staging = root / STAGING_DIR / part_id
         done = _prepare_staging(staging, request, resume)
         todo = [k for k in range(request.episodes) if k not in done]
-        jobs = [(request.scene, request.policy, episode_seed(request.seed, k), k) for k in todo]
+        jobs = [(request.scene, request.policy, episode_seed(request.seed, k), k, str(staging)) for k in todo]
         bar = _progress(progress, request.episodes, len(done), f"collect {part_id}")
         try:
-            for k, blob in _map(jobs, workers):
-                atomic_write_bytes(staging / f"episode_{k:06d}.npz", blob)
+            for k in _map(jobs, workers):
                 bar.update(1)
                 if on_episode is not None:
                     on_episode(k)
         finally:
             bar.close()
-        records = [load_staged(staging / f"episode_{k:06d}.npz") for k in range(request.episodes)]
+        records = [load_staged(_staged_path(staging, k)) for k in range(request.episodes)]
         producer = {
             "type": "policy",
             "name": request.policy,
@@ -152,12 +161,15 @@ def collect(
             "episodes": request.episodes,
             "scene_config": request.scene,
         }
+        if command:
+            producer["command"] = command
         entry = commit_part(
             root,
             episodes_to_arrays(records),
             kind="base" if part_id == BASE_ID else "episodes",
             producer=producer,
             config=request.config,
+            info=info,
         )
         shutil.rmtree(staging)
         return entry

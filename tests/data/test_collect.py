@@ -74,3 +74,18 @@ def test_resume_with_other_settings_is_refused(dataset):
         collect(dataset, tiny_request(episodes=8, seed=2), resume=True, progress=False)
     entry = collect(dataset, tiny_request(episodes=6, seed=1), resume=True, progress=False)
     assert entry["counts"]["episodes"] == 6
+
+
+def test_collect_command_records_how_to_regenerate(tmp_path, capsys):
+    from dcbf_zoo.cli import main
+    from dcbf_zoo.data.card import read_card_fields
+
+    out = tmp_path / "bottles"
+    assert main(["collect", "--out", str(out), "--episodes", "2", "--objects", "3", "--area", "0.4", "0.4", "--quiet"]) == 0
+    assert "wrote part base (base): 2 episodes" in capsys.readouterr().out
+    fields = read_card_fields(out)
+    assert fields["regenerate"] == (
+        f"dcbf collect --out {out}-paper --objects 3 --area 0.4 0.4 --episodes 1200 --policy backstep --workers 1 --seed 0"
+    )
+    assert "Made with:" in (out / "README.md").read_text()
+    assert validate_dataset(out) == []
