@@ -79,7 +79,7 @@ def render_card(manifest: dict[str, Any]) -> str:
     if made:
         lines += ["", "Made with:", "", "```bash"] + [f"{command}   # {pid}" for pid, command in made] + ["```"]
     if fields["regenerate"]:
-        lines += ["", "A paper-scale version (1,200 episodes, the paper's size) comes from:", "", "```bash", fields["regenerate"], "```"]
+        lines += ["", "A paper-scale version (the paper's 1,200 episodes; its episodes were longer, 9.6 M pairs in all) comes from:", "", "```bash", fields["regenerate"], "```"]
     lines += [
         "",
         "## Contributing a dataset",
