@@ -1,9 +1,10 @@
 """Dataset speed and size: collection, reading windows, bytes per step, memory at paper scale.
 
 Prints, each measured in this run:
-  1. collection control steps per second with one worker, against a bare MuJoCo loop that
-     replays exactly the same physics (the pusher's waypoints written per substep, then
-     `mj_step`), as a ratio (target >= 0.8);
+  1. collection control steps per second with one worker (episodes run, staged, assembled and
+     committed), against a bare MuJoCo loop that does exactly the same physics (settling the
+     bottles at reset, then per substep the pusher's waypoint and `mj_step`), as a ratio
+     (target >= 0.8);
   2. the speed-up of collecting the same episodes with 2 workers instead of 1 (target >= 1.7);
   3. samples per second cut from a Zarr version into torch batches, T = 10, one thread; each
      sample carries two windows, x_t and its successor x_{t+1} (target >= 500,000 samples/s);
@@ -48,9 +49,9 @@ def bare_replay_seconds(root: Path) -> tuple[float, int]:
             for t in range(rows.start, rows.stop - 1)
             for k in range(1, n + 1)
         ]
-        world.set_state(part.sim_state(rows.start))
         model, data, mocap = world.model, world.data, world.data.mocap_pos[0]
         started = time.perf_counter()
+        world.reset(robot[rows.start])  # settling the bottles is physics the collection also does
         for wx, wy in waypoints:
             mocap[0] = wx
             mocap[1] = wy
