@@ -1,0 +1,64 @@
+"""Configuration of a Dense Contact Barrier: sizes and input layout, checked on creation."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+OBJECT_FEATURES = ("x", "y", "z", "tilt")
+ROBOT_FEATURES = ("x", "y")
+
+
+@dataclass(frozen=True)
+class BarrierConfig:
+    """B(r_i^{t+1}, O_i^t): an LSTM over the object's history, an MLP over the robot position,
+    fused by an MLP into one scalar (paper Sec. V-B). Positions are object-centric."""
+
+    history: int = 10
+    """T, object states per history window (oldest first)."""
+    object_features: tuple[str, ...] = OBJECT_FEATURES
+    """Layout of one object state in the history."""
+    robot_features: tuple[str, ...] = ROBOT_FEATURES
+    """Layout of the robot state."""
+    lstm_hidden: int = 64
+    """Width of the LSTM that encodes the history."""
+    lstm_layers: int = 1
+    robot_hidden: tuple[int, ...] = (64, 64)
+    """Hidden widths of the robot-state MLP (its last width is its output)."""
+    head_hidden: tuple[int, ...] = (128, 64)
+    """Hidden widths of the fusion MLP before the scalar output."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "object_features", tuple(self.object_features))
+        object.__setattr__(self, "robot_features", tuple(self.robot_features))
+        object.__setattr__(self, "robot_hidden", tuple(int(v) for v in self.robot_hidden))
+        object.__setattr__(self, "head_hidden", tuple(int(v) for v in self.head_hidden))
+        if not (isinstance(self.history, int) and 1 <= self.history <= 1000):
+            raise ValueError(f"BarrierConfig.history={self.history!r}: expected an integer in [1, 1000]")
+        if self.object_features != OBJECT_FEATURES:
+            raise ValueError(f"BarrierConfig.object_features={self.object_features}: this version reads {OBJECT_FEATURES}")
+        if self.robot_features != ROBOT_FEATURES:
+            raise ValueError(f"BarrierConfig.robot_features={self.robot_features}: this version reads {ROBOT_FEATURES}")
+        for name in ("lstm_hidden", "lstm_layers"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and 1 <= value <= 4096):
+                raise ValueError(f"BarrierConfig.{name}={value!r}: expected an integer in [1, 4096]")
+        for name in ("robot_hidden", "head_hidden"):
+            value = getattr(self, name)
+            if not value or any(v < 1 or v > 4096 for v in value):
+                raise ValueError(f"BarrierConfig.{name}={value!r}: expected one or more widths in [1, 4096]")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> BarrierConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown BarrierConfig field(s) {unknown}; known: {sorted(known)}")
+        return cls(**values)

@@ -1,0 +1,69 @@
+"""DenseContactBarrier: the learned object-centric barrier B (paper Sec. IV, V-B).
+
+B >= 0 means safe. The runtime needs two halves: `encode` a batch of histories once, then
+`score` many robot positions against each encoding (the history encoding does not depend on
+the candidate action). Input normalisation statistics are buffers, so they travel with the
+weights; `fit_normalisation` sets them from training data.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+
+
+def mlp(sizes: list[int], final_activation: bool) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2 or final_activation:
+            layers.append(nn.SiLU())
+    return nn.Sequential(*layers)
+
+
+class DenseContactBarrier(nn.Module):
+    def __init__(self, config: BarrierConfig) -> None:
+        super().__init__()
+        self.config = config
+        n_obj, n_rob = len(config.object_features), len(config.robot_features)
+        self.register_buffer("object_mean", torch.zeros(n_obj))
+        self.register_buffer("object_std", torch.ones(n_obj))
+        self.register_buffer("robot_mean", torch.zeros(n_rob))
+        self.register_buffer("robot_std", torch.ones(n_rob))
+        self.history_encoder = nn.LSTM(n_obj, config.lstm_hidden, num_layers=config.lstm_layers, batch_first=True)
+        self.robot_encoder = mlp([n_rob, *config.robot_hidden], final_activation=True)
+        self.head = mlp([config.lstm_hidden + config.robot_hidden[-1], *config.head_hidden, 1], final_activation=False)
+
+    @torch.no_grad()
+    def fit_normalisation(self, history: torch.Tensor, robot: torch.Tensor) -> None:
+        """Set the input statistics from training samples: history (B, T, F), robot (B, 2)."""
+        flat = history.reshape(-1, history.shape[-1]).double()
+        self.object_mean.copy_(flat.mean(0).float())
+        self.object_std.copy_(flat.std(0).clamp_min(1e-6).float())
+        self.robot_mean.copy_(robot.double().mean(0).float())
+        self.robot_std.copy_(robot.double().std(0).clamp_min(1e-6).float())
+
+    def encode(self, history: torch.Tensor) -> torch.Tensor:
+        """(B, T, F) object-centric histories -> (B, lstm_hidden) encodings."""
+        x = (history - self.object_mean) / self.object_std
+        _, (h, _) = self.history_encoder(x)
+        return h[-1]
+
+    def score(self, encoding: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
+        """Barrier values of robot positions against encodings.
+
+        encoding (B, E) with robot (B, 2) -> (B,); or encoding (B, E) with robot (B, C, 2) ->
+        (B, C): C candidate robot positions scored against each history.
+        """
+        r = self.robot_encoder((robot - self.robot_mean) / self.robot_std)
+        e = encoding if robot.dim() == 2 else encoding.unsqueeze(1).expand(-1, robot.shape[1], -1)
+        return self.head(torch.cat([e, r], dim=-1)).squeeze(-1)
+
+    def forward(self, robot: torch.Tensor, history: torch.Tensor) -> torch.Tensor:
+        """B(r, O): robot (B, 2), history (B, T, F) -> (B,)."""
+        return self.score(self.encode(history), robot)
+
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
