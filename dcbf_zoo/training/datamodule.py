@@ -1,0 +1,150 @@
+"""BarrierDataModule: a dataset version cut into transitions, split by episode, balanced.
+
+No episode is in two splits. Each training epoch visits every safe sample once and as many
+unsafe ones, cycling through the unsafe samples (reshuffled each pass) as often as needed, so
+an epoch is never silently cut down to the smaller class.
+"""
+
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from dcbf_zoo.data.dataset import open_dataset
+from dcbf_zoo.data.transitions import TransitionConfig, TransitionSet, build_transitions
+
+
+def episode_keys(transitions: TransitionSet, version) -> np.ndarray:
+    """(B,) an id per sample unique to its (part, episode)."""
+    keys = np.empty(len(transitions), np.int64)
+    for part in version.parts:
+        mine = transitions.index.part == part.index
+        if np.any(mine):
+            episode = np.searchsorted(part.ends, transitions.index.step[mine], side="right")
+            keys[mine] = (np.int64(part.index) << 32) + episode
+    return keys
+
+
+def split_by_episode(keys: np.ndarray, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sample indices of the training and validation splits; whole episodes go to one side."""
+    episodes = np.unique(keys)
+    n_val = max(1, int(round(val_fraction * len(episodes)))) if val_fraction > 0 else 0
+    if n_val >= len(episodes):
+        raise ValueError(f"val_fraction={val_fraction} leaves no training episode (the version has {len(episodes)})")
+    val_episodes = np.random.default_rng(seed).permutation(episodes)[:n_val]
+    is_val = np.isin(keys, val_episodes)
+    return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+def balanced_order(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Positions into `labels` for one epoch: every sample of the larger class once, the smaller
+    class cycled (each pass reshuffled) to the same count, all shuffled together."""
+    pos, neg = np.flatnonzero(labels == 1), np.flatnonzero(labels == 0)
+    if len(pos) == 0 or len(neg) == 0:
+        return rng.permutation(len(labels))
+    big, small = (neg, pos) if len(neg) >= len(pos) else (pos, neg)
+    passes = math.ceil(len(big) / len(small))
+    cycled = np.concatenate([rng.permutation(small) for _ in range(passes)])[: len(big)]
+    return rng.permutation(np.concatenate([big, cycled]))
+
+
+class TransitionBatches(Dataset):
+    """Map-style dataset whose item i is batch i of the current epoch (DataLoader batch_size=None)."""
+
+    def __init__(self, transitions: TransitionSet, which: np.ndarray, batch_size: int, balance: bool, shuffle: bool, seed: int) -> None:
+        self.transitions = transitions
+        self.which = which
+        self.batch_size = batch_size
+        self.balance = balance
+        self.shuffle = shuffle
+        self.seed = seed
+        self.set_epoch(0)
+
+    def set_epoch(self, epoch: int) -> None:
+        rng = np.random.default_rng([self.seed, epoch])
+        if self.balance:
+            order = self.which[balanced_order(self.transitions.index.label[self.which], rng)]
+        else:
+            order = rng.permutation(self.which) if self.shuffle else self.which
+        self.order = order
+
+    def __len__(self) -> int:
+        return math.ceil(len(self.order) / self.batch_size)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        rows = self.order[i * self.batch_size : (i + 1) * self.batch_size]
+        return {k: torch.from_numpy(v) for k, v in self.transitions.windows(rows).items()}
+
+
+class BarrierDataModule(L.LightningDataModule):
+    def __init__(
+        self,
+        dataset: str = "datasets/bottles-4",
+        version: str | None = None,
+        history: int = 10,
+        free_space_keep: float = 0.1,
+        val_fraction: float = 0.15,
+        batch_size: int = 1024,
+        balance: bool = True,
+        seed: int = 0,
+    ) -> None:
+        """
+        Args:
+            dataset: dataset folder.
+            version: dataset version (a part id); default the newest.
+            history: T, shared with the model (linked in the recipe).
+            free_space_keep: fraction of free-space samples kept.
+            val_fraction: fraction of episodes held out for validation.
+            batch_size: samples per batch.
+            balance: give each epoch as many unsafe as safe samples.
+            seed: seed of the split, the subsampling and the epoch order.
+        """
+        super().__init__()
+        self.save_hyperparameters()
+        self.transitions: TransitionSet | None = None
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.transitions is not None:
+            return
+        hp = self.hparams
+        version = open_dataset(hp.dataset, hp.version)
+        config = TransitionConfig(history=hp.history, free_space_keep=hp.free_space_keep, seed=hp.seed)
+        self.transitions = build_transitions(version, config)
+        self.train_idx, self.val_idx = split_by_episode(episode_keys(self.transitions, version), hp.val_fraction, hp.seed)
+        self.dataset_ref = {"name": version.name, "path": str(hp.dataset), "version": version.version, "checksum": version.checksum}
+        self.train_batches = TransitionBatches(self.transitions, self.train_idx, hp.batch_size, hp.balance, True, hp.seed)
+
+    def record(self) -> dict:
+        """What a trained barrier must remember of its data: the dataset id and how samples were cut."""
+        labels = self.transitions.index.label
+        return {
+            "dataset": self.dataset_ref,
+            "transitions": self.transitions.config.to_dict(),
+            "free_space": self.transitions.stats["free_space"],
+            "free_space_kept": self.transitions.stats["free_space_kept"],
+            "train_samples": int(len(self.train_idx)),
+            "val_samples": int(len(self.val_idx)),
+            "train_unsafe": int(labels[self.train_idx].sum()),
+            "val_unsafe": int(labels[self.val_idx].sum()),
+        }
+
+    def normalisation_sample(self, n: int = 65536) -> tuple[torch.Tensor, torch.Tensor]:
+        """Training windows for fitting input statistics: history (n, T, 4), robot (n, 2)."""
+        rng = np.random.default_rng(self.hparams.seed)
+        rows = rng.choice(self.train_idx, size=min(n, len(self.train_idx)), replace=False)
+        w = self.transitions.windows(rows)
+        return torch.from_numpy(w["history"]), torch.from_numpy(w["robot"])
+
+    def train_dataloader(self) -> DataLoader:
+        return DataLoader(self.train_batches, batch_size=None, shuffle=False)
+
+    def val_dataloader(self) -> DataLoader:
+        return DataLoader(
+            TransitionBatches(self.transitions, self.val_idx, self.hparams.batch_size, balance=False, shuffle=False, seed=0),
+            batch_size=None,
+            shuffle=False,
+        )

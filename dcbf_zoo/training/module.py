@@ -1,0 +1,157 @@
+"""BarrierModule: trains a DenseContactBarrier with the paper's losses (Sec. V-B).
+
+    L_s = mean over safe samples of [-B(x)]_+
+    L_u = mean over unsafe samples of [B(x)]_+
+    L_d = mean over pairs (x_t, x_{t+1}) of [(1 - gamma) B(x_t) - B(x_{t+1}) + sigma]_+
+    L   = eta_s L_s + eta_u L_u + eta_d L_d
+
+Logged per epoch: each term, accuracy on safe and on unsafe validation samples, and the rate
+at which validation pairs violate the discrete CBF condition B(x_{t+1}) >= (1 - gamma) B(x_t).
+"""
+
+from __future__ import annotations
+
+import time
+
+import lightning as L
+import torch
+from torch.nn import functional as F
+from torchmetrics import MeanMetric
+
+from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
+
+
+class BarrierModule(L.LightningModule):
+    def __init__(
+        self,
+        history: int = 10,
+        lstm_hidden: int = 64,
+        lstm_layers: int = 1,
+        robot_hidden: tuple[int, ...] = (64, 64),
+        head_hidden: tuple[int, ...] = (128, 64),
+        eta_s: float = 1.0,
+        eta_u: float = 1.0,
+        eta_d: float = 1.0,
+        gamma: float = 0.1,
+        sigma: float = 0.01,
+        lr: float = 1e-3,
+        weight_decay: float = 0.0,
+        fit_normalisation: bool = True,
+    ) -> None:
+        """
+        Args:
+            history: T, the history length (linked to the data's in the recipe).
+            lstm_hidden: LSTM width.
+            lstm_layers: LSTM depth.
+            robot_hidden: widths of the robot MLP.
+            head_hidden: widths of the fusion MLP.
+            eta_s: weight of L_s.
+            eta_u: weight of L_u.
+            eta_d: weight of L_d.
+            gamma: class-K rate of the discrete CBF condition, in (0, 1].
+            sigma: robustness margin of L_d (the paper uses 0.01 and 0.02).
+            lr: Adam learning rate.
+            weight_decay: AdamW weight decay.
+            fit_normalisation: fit the input statistics on the training data at the start of fit
+                (off when fine-tuning a barrier whose statistics must stay as they are).
+        """
+        super().__init__()
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma={gamma}: expected a rate in (0, 1]")
+        if sigma < 0:
+            raise ValueError(f"sigma={sigma}: expected a margin >= 0")
+        self.save_hyperparameters()
+        self.barrier = DenseContactBarrier(self.barrier_config)
+        self.data_record: dict = {}
+        for name in ("loss", "loss_s", "loss_u", "loss_d", "acc_safe", "acc_unsafe", "cbf_violation_rate"):
+            setattr(self, f"val_{name}", MeanMetric())
+
+    @property
+    def barrier_config(self) -> BarrierConfig:
+        hp = self.hparams
+        return BarrierConfig(
+            history=hp.history,
+            lstm_hidden=hp.lstm_hidden,
+            lstm_layers=hp.lstm_layers,
+            robot_hidden=tuple(hp.robot_hidden),
+            head_hidden=tuple(hp.head_hidden),
+        )
+
+    # -- the losses ----------------------------------------------------------------------
+
+    def terms(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        hp = self.hparams
+        b = self.barrier(batch["robot"], batch["history"])
+        b_next = self.barrier(batch["next_robot"], batch["next_history"])
+        unsafe = batch["label"].bool()
+        pairs = batch["has_next"]
+        zero = b.sum() * 0.0
+        loss_s = F.relu(-b[~unsafe]).mean() if (~unsafe).any() else zero
+        loss_u = F.relu(b[unsafe]).mean() if unsafe.any() else zero
+        decrease = (1 - hp.gamma) * b[pairs] - b_next[pairs]
+        loss_d = F.relu(decrease + hp.sigma).mean() if pairs.any() else zero
+        loss = hp.eta_s * loss_s + hp.eta_u * loss_u + hp.eta_d * loss_d
+        return {"loss": loss, "loss_s": loss_s, "loss_u": loss_u, "loss_d": loss_d, "b": b, "unsafe": unsafe, "decrease": decrease}
+
+    # -- Lightning hooks -----------------------------------------------------------------
+
+    def on_fit_start(self) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if datamodule is None:
+            return
+        self.data_record = datamodule.record()
+        if self.hparams.fit_normalisation:
+            history, robot = datamodule.normalisation_sample()
+            self.barrier.fit_normalisation(history.to(self.device), robot.to(self.device))
+
+    def on_train_epoch_start(self) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None)
+        if datamodule is not None:
+            datamodule.train_batches.set_epoch(self.current_epoch)
+        self._epoch_started, self._epoch_samples = time.perf_counter(), 0
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        t = self.terms(batch)
+        n = len(batch["label"])
+        self._epoch_samples += n
+        for name in ("loss", "loss_s", "loss_u", "loss_d"):
+            self.log(f"train/{name}", t[name], on_step=False, on_epoch=True, batch_size=n, sync_dist=True)
+        return t["loss"]
+
+    def on_train_epoch_end(self) -> None:
+        elapsed = time.perf_counter() - self._epoch_started
+        self.log("train/samples_per_s", self._epoch_samples / max(elapsed, 1e-9), sync_dist=True)
+
+    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+        t = self.terms(batch)
+        n = len(batch["label"])
+        for name in ("loss", "loss_s", "loss_u", "loss_d"):
+            getattr(self, f"val_{name}").update(t[name], weight=n)
+        safe = ~t["unsafe"]
+        if safe.any():
+            self.val_acc_safe.update((t["b"][safe] >= 0).float())
+        if t["unsafe"].any():
+            self.val_acc_unsafe.update((t["b"][t["unsafe"]] < 0).float())
+        if len(t["decrease"]):
+            self.val_cbf_violation_rate.update((t["decrease"] > 0).float())
+
+    def on_validation_epoch_end(self) -> None:
+        values = {}
+        for name in ("loss", "loss_s", "loss_u", "loss_d", "acc_safe", "acc_unsafe", "cbf_violation_rate"):
+            metric = getattr(self, f"val_{name}")
+            values[name] = metric.compute()
+            self.log(f"val/{name}", values[name])
+            metric.reset()
+        self.log("val/balanced_acc", 0.5 * (values["acc_safe"] + values["acc_unsafe"]))
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        # What publishing needs besides the weights; plain types only, so the checkpoint
+        # loads with torch.load(weights_only=True).
+        checkpoint["dcbf"] = {"barrier_config": self.barrier_config.to_dict(), "data": self.data_record}
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        self.data_record = checkpoint.get("dcbf", {}).get("data", {})
+
+    def configure_optimizers(self):
+        return torch.optim.AdamW(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)

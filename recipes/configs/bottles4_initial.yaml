@@ -1,0 +1,41 @@
+# The initial barrier on the shipped 4-bottle dataset (paper Sec. V-B, before refinement).
+seed_everything: 0
+trainer:
+  accelerator: cpu
+  devices: 1
+  max_epochs: 12
+  log_every_n_steps: 20
+  default_root_dir: runs/bottles4-initial
+  enable_progress_bar: true
+  logger:
+    class_path: lightning.pytorch.loggers.CSVLogger
+    init_args:
+      save_dir: runs
+      name: bottles4-initial
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        monitor: val/balanced_acc
+        mode: max
+        save_last: true
+        filename: "best-{epoch:02d}"
+model:
+  lstm_hidden: 64
+  lstm_layers: 1
+  robot_hidden: [64, 64]
+  head_hidden: [128, 64]
+  eta_s: 1.0
+  eta_u: 1.0
+  eta_d: 1.0
+  gamma: 0.1
+  sigma: 0.01
+  lr: 0.001
+data:
+  dataset: datasets/bottles-4
+  version: null
+  history: 10
+  free_space_keep: 0.1
+  val_fraction: 0.15
+  batch_size: 1024
+  balance: true
+  seed: 0
