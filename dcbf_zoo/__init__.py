@@ -11,7 +11,10 @@ from dcbf_zoo.envs.registration import register_envs as _register_envs
 
 _register_envs()
 
-_LAZY = {"open_dataset": ("dcbf_zoo.data.dataset", "open_dataset")}
+_LAZY = {
+    "open_dataset": ("dcbf_zoo.data.dataset", "open_dataset"),
+    "load_barrier": ("dcbf_zoo.zoo.load", "load_barrier"),
+}
 
 
 def __getattr__(name: str):
@@ -24,4 +27,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'dcbf_zoo' has no attribute {name!r}")
 
 
-__all__ = ["open_dataset"]
+__all__ = ["load_barrier", "open_dataset"]

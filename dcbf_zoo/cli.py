@@ -81,6 +81,32 @@ def _dataset_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _publish(args: argparse.Namespace) -> int:
+    from dcbf_zoo.zoo.publish import publish
+
+    folder = publish(args.checkpoint, args.name, cards_dir=args.cards_dir, command=args.command)
+    print(f"published {args.name}: {folder}/model.safetensors and {folder}/README.md")
+    return 0
+
+
+def _zoo_list(args: argparse.Namespace) -> int:
+    from dcbf_zoo.zoo.load import list_barriers
+
+    records = list_barriers(args.cards_dir)
+    if not records:
+        print("no published barriers")
+        return 0
+    print("| name | dataset | parameters | sigma | val acc safe | val acc unsafe |")
+    print("|---|---|---|---|---|---|")
+    for record in records:
+        e = record.registry_entry()
+        print(
+            f"| {e['name']} | {e['dataset']} | {e['parameters']} | {e['sigma']} | "
+            f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} |"
+        )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dcbf_zoo.control.baselines import CONTROLLERS
 
@@ -121,6 +147,19 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--free-space-keep", type=float, default=0.1, help="fraction of free-space samples kept")
     export.add_argument("--parquet", action="store_true", help="write transitions.parquet instead")
     export.set_defaults(run=_dataset_export)
+
+    publish = commands.add_parser("publish", help="publish a trained checkpoint as cards/NAME (safetensors + model card)")
+    publish.add_argument("checkpoint", help="a Lightning checkpoint written by recipes/train.py")
+    publish.add_argument("--name", required=True, help="barrier name, e.g. bottles4-initial")
+    publish.add_argument("--cards-dir", default="cards", help="where published barriers live (default cards)")
+    publish.add_argument("--command", default=None, help="the exact training command, recorded in the card")
+    publish.set_defaults(run=_publish)
+
+    zoo = commands.add_parser("zoo", help="the published barriers")
+    zoo_commands = zoo.add_subparsers(dest="zoo_command", required=True)
+    listing = zoo_commands.add_parser("list", help="published barriers with their dataset and headline metrics")
+    listing.add_argument("--cards-dir", default=None, help="default: the repository's cards/ (or $DCBF_ZOO_CARDS)")
+    listing.set_defaults(run=_zoo_list)
     return parser
 
 

@@ -2,18 +2,39 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from factories import tiny_request
+
+from dcbf_zoo.data.collect import collect
 from dcbf_zoo.sim import SceneConfig
 
 
 @pytest.fixture
 def small_config() -> SceneConfig:
-    """Four bottles on a 0.6 m square, the paper's properties, fewer substeps to keep tests quick."""
+    """Four bottles on a 0.6 m square with the paper's properties."""
     return SceneConfig(n_objects=4, area=(0.6, 0.6))
 
 
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session")
+def template_dataset(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("template") / "tiny"
+    collect(root, tiny_request(), progress=False)
+    return root
+
+
+@pytest.fixture
+def dataset(template_dataset, tmp_path) -> Path:
+    """A fresh copy of an 8-episode, 4-bottle dataset with only its base part."""
+    root = tmp_path / "tiny"
+    shutil.copytree(template_dataset, root)
+    return root

@@ -16,10 +16,12 @@ import time
 import lightning as L
 import torch
 from torch.nn import functional as F
-from torchmetrics import MeanMetric
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
+
+
+VAL_METRICS = ("loss", "loss_s", "loss_u", "loss_d", "acc_safe", "acc_unsafe", "cbf_violation_rate")
 
 
 class BarrierModule(L.LightningModule):
@@ -64,8 +66,8 @@ class BarrierModule(L.LightningModule):
         self.save_hyperparameters()
         self.barrier = DenseContactBarrier(self.barrier_config)
         self.data_record: dict = {}
-        for name in ("loss", "loss_s", "loss_u", "loss_d", "acc_safe", "acc_unsafe", "cbf_violation_rate"):
-            setattr(self, f"val_{name}", MeanMetric())
+        self.throughput = {"train_seconds": 0.0, "train_samples": 0}
+        self._val_sums: dict[str, list[float]] = {}
 
     @property
     def barrier_config(self) -> BarrierConfig:
@@ -121,37 +123,50 @@ class BarrierModule(L.LightningModule):
 
     def on_train_epoch_end(self) -> None:
         elapsed = time.perf_counter() - self._epoch_started
+        self.throughput["train_seconds"] += elapsed
+        self.throughput["train_samples"] += self._epoch_samples
         self.log("train/samples_per_s", self._epoch_samples / max(elapsed, 1e-9), sync_dist=True)
+
+    def on_validation_epoch_start(self) -> None:
+        self._val_sums = {name: [0.0, 0.0] for name in VAL_METRICS}
+
+    def _accumulate(self, name: str, total: torch.Tensor, count: int) -> None:
+        if count:
+            self._val_sums[name][0] += float(total)
+            self._val_sums[name][1] += count
 
     def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
         t = self.terms(batch)
         n = len(batch["label"])
         for name in ("loss", "loss_s", "loss_u", "loss_d"):
-            getattr(self, f"val_{name}").update(t[name], weight=n)
-        safe = ~t["unsafe"]
-        if safe.any():
-            self.val_acc_safe.update((t["b"][safe] >= 0).float())
-        if t["unsafe"].any():
-            self.val_acc_unsafe.update((t["b"][t["unsafe"]] < 0).float())
-        if len(t["decrease"]):
-            self.val_cbf_violation_rate.update((t["decrease"] > 0).float())
+            self._accumulate(name, t[name] * n, n)
+        safe, unsafe = ~t["unsafe"], t["unsafe"]
+        self._accumulate("acc_safe", (t["b"][safe] >= 0).sum(), int(safe.sum()))
+        self._accumulate("acc_unsafe", (t["b"][unsafe] < 0).sum(), int(unsafe.sum()))
+        self._accumulate("cbf_violation_rate", (t["decrease"] > 0).sum(), len(t["decrease"]))
 
     def on_validation_epoch_end(self) -> None:
-        values = {}
-        for name in ("loss", "loss_s", "loss_u", "loss_d", "acc_safe", "acc_unsafe", "cbf_violation_rate"):
-            metric = getattr(self, f"val_{name}")
-            values[name] = metric.compute()
-            self.log(f"val/{name}", values[name])
-            metric.reset()
+        # Sums and counts are reduced over processes before dividing, so DDP gives the same numbers.
+        sums = torch.tensor([self._val_sums[n] for n in VAL_METRICS], dtype=torch.float64, device=self.device)
+        sums = self.trainer.strategy.reduce(sums, reduce_op="sum") if self.trainer.world_size > 1 else sums
+        values = {n: (sums[i, 0] / sums[i, 1]).item() if sums[i, 1] > 0 else float("nan") for i, n in enumerate(VAL_METRICS)}
+        for name, value in values.items():
+            self.log(f"val/{name}", value)
         self.log("val/balanced_acc", 0.5 * (values["acc_safe"] + values["acc_unsafe"]))
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         # What publishing needs besides the weights; plain types only, so the checkpoint
         # loads with torch.load(weights_only=True).
-        checkpoint["dcbf"] = {"barrier_config": self.barrier_config.to_dict(), "data": self.data_record}
+        checkpoint["dcbf"] = {
+            "barrier_config": self.barrier_config.to_dict(),
+            "data": self.data_record,
+            "throughput": dict(self.throughput),
+        }
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:
-        self.data_record = checkpoint.get("dcbf", {}).get("data", {})
+        record = checkpoint.get("dcbf", {})
+        self.data_record = record.get("data", {})
+        self.throughput = dict(record.get("throughput", self.throughput))
 
     def configure_optimizers(self):
         return torch.optim.AdamW(self.parameters(), lr=self.hparams.lr, weight_decay=self.hparams.weight_decay)

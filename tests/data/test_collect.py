@@ -13,7 +13,7 @@ from dcbf_zoo.data.collect import collect, episode_seed
 from dcbf_zoo.data.format import STAGING_DIR
 from dcbf_zoo.data.validate import validate_dataset
 
-from .conftest import tiny_request
+from factories import tiny_request
 
 CLI = [sys.executable, "-m", "dcbf_zoo.cli"]
 ARGS = ["--objects", "3", "--area", "0.4", "0.4", "--policy", "backstep", "--seed", "5", "--quiet"]

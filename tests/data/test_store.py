@@ -10,7 +10,7 @@ from dcbf_zoo.data.collect import collect
 from dcbf_zoo.data.store import commit_part, label_overrides, labels_only, writer_lock
 from dcbf_zoo.sim import ClutterWorld, SceneConfig
 
-from .conftest import TINY_SCENE, tiny_request
+from factories import TINY_SCENE, tiny_request
 
 
 def test_plain_zarr_reads_every_part_without_dcbf_zoo(dataset):
@@ -34,10 +34,10 @@ def test_episode_layout_and_scene_rebuild(dataset):
     version = dcbf_zoo.open_dataset(dataset)
     part = version.part("base")
     ends = part.ends
-    assert len(ends) == 4 and np.all(np.diff(ends) > 0)
-    assert part.read("steps/objects").shape == (ends[-1], 3, 4)
+    assert len(ends) == 8 and np.all(np.diff(ends) > 0)
+    assert part.read("steps/objects").shape == (ends[-1], 4, 4)
     spec = part.scene_spec(2)
-    assert spec.n_objects == 3 and np.all((spec.mass >= 1.3) & (spec.mass <= 2.0))
+    assert spec.n_objects == 4 and np.all((spec.mass >= 1.3) & (spec.mass <= 2.0))
     # the stored state of a step rebuilds the scene and replays the stored action exactly
     config = part.scene_config
     world = ClutterWorld(spec, config)

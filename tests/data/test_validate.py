@@ -9,7 +9,7 @@ from dcbf_zoo.cli import main
 from dcbf_zoo.data.collect import collect
 from dcbf_zoo.data.validate import validate_dataset
 
-from .conftest import tiny_request
+from factories import tiny_request
 
 
 def problems_of(path) -> str:
@@ -58,7 +58,7 @@ def test_a_truncated_array(dataset):
     objects = group["steps/objects"][...]
     rewrite(dataset, "steps/objects", objects[:-7])
     n = len(objects)
-    assert f"part base, array steps/objects: shape ({n - 7}, 3, 4) ({n - 7} rows), expected ({n}, 3, 4)" in problems_of(dataset)
+    assert f"part base, array steps/objects: shape ({n - 7}, 4, 4) ({n - 7} rows), expected ({n}, 4, 4)" in problems_of(dataset)
 
 
 def test_non_finite_values_and_bad_tilt(dataset):
@@ -91,7 +91,7 @@ def test_a_card_missing_a_field(dataset):
 
 def test_a_card_whose_counts_disagree(dataset):
     card = (dataset / "README.md").read_text()
-    (dataset / "README.md").write_text(card.replace("episodes: 4", "episodes: 5", 1))
+    (dataset / "README.md").write_text(card.replace("episodes: 8", "episodes: 9", 1))
     assert "README.md: field counts is" in problems_of(dataset)
 
 

@@ -1,0 +1,7 @@
+"""The model zoo: publishing barriers as safetensors + model cards, and loading them back."""
+
+from dcbf_zoo.zoo.load import BarrierLoadError, list_barriers, load_barrier
+from dcbf_zoo.zoo.publish import publish
+from dcbf_zoo.zoo.record import BarrierRecord, FilterDefaults
+
+__all__ = ["BarrierLoadError", "BarrierRecord", "FilterDefaults", "list_barriers", "load_barrier", "publish"]

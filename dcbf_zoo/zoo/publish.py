@@ -1,0 +1,131 @@
+"""`dcbf publish CHECKPOINT --name NAME`: a Lightning checkpoint becomes a published barrier.
+
+The checkpoint is read with `torch.load(weights_only=True)` (no arbitrary objects), the barrier
+is re-measured on its validation split, and `cards/NAME/model.safetensors` and
+`cards/NAME/README.md` are written from one `BarrierRecord`, each to a temporary file first.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from pathlib import Path
+from typing import Any
+
+from dcbf_zoo.zoo.record import BarrierRecord
+
+WEIGHTS = "model.safetensors"
+CARD = "README.md"
+NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return "sha256:" + digest.hexdigest()
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    import torch
+
+    checkpoint = torch.load(str(path), map_location="cpu", weights_only=True)
+    if "dcbf" not in checkpoint or "state_dict" not in checkpoint:
+        raise ValueError(f"{path}: not a checkpoint of dcbf_zoo's BarrierModule (no 'dcbf' record)")
+    return checkpoint
+
+
+def validate_checkpoint(checkpoint: dict[str, Any]) -> dict[str, float]:
+    """Re-measure the checkpoint's barrier on the validation split of the data it was trained on."""
+    import lightning as L
+
+    from dcbf_zoo.training import BarrierDataModule, BarrierModule
+
+    clean = lambda hp: {k: v for k, v in hp.items() if not k.startswith("_")}
+    module = BarrierModule(**clean(checkpoint["hyper_parameters"]))
+    module.load_state_dict(checkpoint["state_dict"])
+    data_hp = clean(checkpoint["datamodule_hyper_parameters"])
+    recorded = checkpoint["dcbf"]["data"]["dataset"]
+    data_hp["version"] = recorded["version"]
+    datamodule = BarrierDataModule(**data_hp)
+    trainer = L.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_model_summary=False)
+    datamodule.setup("validate")
+    if datamodule.dataset_ref["checksum"] != recorded["checksum"]:
+        raise ValueError(
+            f"dataset {recorded['path']} version {recorded['version']} now has checksum {datamodule.dataset_ref['checksum']}, "
+            f"but the barrier was trained on {recorded['checksum']}"
+        )
+    (metrics,) = trainer.validate(module, datamodule=datamodule, verbose=False)
+    return {k.removeprefix("val/"): float(v) for k, v in metrics.items()}
+
+
+def publish(
+    checkpoint_path: str | Path,
+    name: str,
+    cards_dir: str | Path = "cards",
+    command: str | None = None,
+    summary: str = "",
+    limitations: list[str] | None = None,
+    extra_training: dict[str, Any] | None = None,
+) -> Path:
+    """Write `cards_dir/name/` from a checkpoint and return the folder."""
+    import dcbf_zoo
+    from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
+
+    if not NAME.match(name):
+        raise ValueError(f"barrier name {name!r}: use lower-case letters, digits, '.', '-' or '_'")
+    checkpoint = read_checkpoint(checkpoint_path)
+    config = BarrierConfig.from_dict(checkpoint["dcbf"]["barrier_config"])
+    barrier = DenseContactBarrier(config)
+    prefix = "barrier."
+    barrier.load_state_dict({k[len(prefix) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)})
+    metrics = validate_checkpoint(checkpoint)
+    data = checkpoint["dcbf"]["data"]
+    hyper = {k: v for k, v in checkpoint["hyper_parameters"].items() if not k.startswith("_")}
+    training = {
+        "command": command or f"python recipes/train.py fit --config <config>  # then: dcbf publish <ckpt> --name {name}",
+        "hyperparameters": hyper,
+        "transitions": data["transitions"],
+        "epochs": int(checkpoint["epoch"]) + 1,
+        "train_samples": data["train_samples"],
+        "val_samples": data["val_samples"],
+        **_throughput(checkpoint["dcbf"].get("throughput", {})),
+        **(extra_training or {}),
+    }
+    record = BarrierRecord(
+        name=name,
+        config=config.to_dict(),
+        dataset={k: data["dataset"][k] for k in ("name", "path", "version", "checksum")},
+        training=training,
+        metrics=metrics,
+        parameters=barrier.num_parameters(),
+        code_version=dcbf_zoo.__version__,
+        summary=summary,
+        limitations=list(limitations or []),
+    )
+    return write_published(barrier, record, Path(cards_dir) / name)
+
+
+def _throughput(values: dict[str, Any]) -> dict[str, Any]:
+    """Training wall time and samples per second (one process, training epochs only)."""
+    seconds, samples = values.get("train_seconds", 0.0), values.get("train_samples", 0)
+    if not seconds:
+        return {}
+    return {"wall_time_s": round(seconds, 1), "samples_per_s": round(samples / seconds)}
+
+
+def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
+    """Weights then card, each written to a temporary name and renamed into place."""
+    from safetensors.torch import save_file
+
+    from dcbf_zoo.data.atomic import atomic_write_text
+
+    folder.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().contiguous().clone() for k, v in barrier.state_dict().items()}
+    tmp = folder / f".{WEIGHTS}.tmp"
+    save_file(tensors, str(tmp), metadata=record.metadata())
+    tmp.replace(folder / WEIGHTS)
+    atomic_write_text(folder / CARD, record.card(file_sha256(folder / WEIGHTS)))
+    return folder

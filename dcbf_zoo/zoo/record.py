@@ -1,0 +1,183 @@
+"""One record per published barrier: the card, the safetensors metadata and the registry entry
+are all generated from it, so they cannot disagree."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import yaml
+
+from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+
+RECORD_FORMAT = 1
+METADATA_KEY = "dcbf.record"
+
+METRIC_NAMES = {
+    "acc_safe": ("accuracy", "validation accuracy on safe samples (B >= 0)"),
+    "acc_unsafe": ("accuracy", "validation accuracy on unsafe samples (B < 0)"),
+    "balanced_acc": ("accuracy", "validation balanced accuracy"),
+    "cbf_violation_rate": ("cbf_violation_rate", "validation pairs violating B(x') >= (1 - gamma) B(x)"),
+    "loss": ("loss", "validation loss L"),
+}
+
+
+@dataclass(frozen=True)
+class FilterDefaults:
+    """Runtime settings a safety filter takes from the barrier unless told otherwise."""
+
+    radius: float = 0.3
+    """Objects whose centre is within this of the robot are evaluated, m."""
+    motion_tolerance: float = 0.002
+    """Objects whose history moved more than this (or tilted more than 1 deg) are evaluated too, m."""
+    candidates: int = 64
+    """Candidate actions scored when the nominal one is rejected."""
+
+
+@dataclass(frozen=True)
+class BarrierRecord:
+    name: str
+    config: dict[str, Any]
+    """BarrierConfig as a dict."""
+    dataset: dict[str, Any]
+    """name, path, version and checksum of the training data."""
+    training: dict[str, Any]
+    """The recipe command, the module's hyperparameters and how samples were cut."""
+    metrics: dict[str, float]
+    """Measured on the validation split."""
+    parameters: int
+    code_version: str
+    license: str = "apache-2.0"
+    summary: str = ""
+    limitations: list[str] = field(default_factory=list)
+    filter_defaults: dict[str, Any] = field(default_factory=lambda: asdict(FilterDefaults()))
+    results: list[dict[str, Any]] = field(default_factory=list)
+    """Rows of benchmark results (added by later evaluation)."""
+
+    @property
+    def barrier_config(self) -> BarrierConfig:
+        return BarrierConfig.from_dict(self.config)
+
+    def to_json(self) -> str:
+        return json.dumps({"record_format": RECORD_FORMAT, **asdict(self)}, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> BarrierRecord:
+        values = json.loads(text)
+        found = values.pop("record_format", None)
+        if found != RECORD_FORMAT:
+            raise ValueError(f"barrier record format {found!r}; this dcbf_zoo reads {RECORD_FORMAT}")
+        return cls(**values)
+
+    def metadata(self) -> dict[str, str]:
+        """safetensors metadata (string to string)."""
+        import dcbf_zoo
+
+        return {
+            METADATA_KEY: self.to_json(),
+            "dcbf.config": json.dumps(self.config, sort_keys=True),
+            "dcbf.dataset": json.dumps(self.dataset, sort_keys=True),
+            "dcbf.code_version": dcbf_zoo.__version__,
+        }
+
+    def front_matter(self, weights_sha256: str) -> dict[str, Any]:
+        """YAML front matter that `huggingface_hub.ModelCard` reads, plus our own `dcbf` block."""
+        metrics = [
+            {"type": METRIC_NAMES[k][0], "name": METRIC_NAMES[k][1], "value": round(float(v), 4)}
+            for k, v in self.metrics.items()
+            if k in METRIC_NAMES
+        ]
+        return {
+            "license": self.license,
+            "library_name": "dcbf_zoo",
+            "tags": ["robotics", "safety", "control-barrier-function", "mujoco", "dense-clutter"],
+            "datasets": [self.dataset["name"]],
+            "model-index": [
+                {
+                    "name": self.name,
+                    "results": [
+                        {
+                            "task": {"type": "safety-filtering", "name": "Barrier sign on held-out transitions"},
+                            "dataset": {
+                                "type": self.dataset["name"],
+                                "name": f"{self.dataset['name']} (version {self.dataset['version']}, validation episodes)",
+                                "revision": self.dataset["checksum"],
+                            },
+                            "metrics": metrics,
+                        }
+                    ],
+                }
+            ],
+            "dcbf": {
+                "config": self.config,
+                "weights_sha256": weights_sha256,
+                "dataset": self.dataset,
+                "parameters": self.parameters,
+                "code_version": self.code_version,
+                "filter_defaults": self.filter_defaults,
+            },
+        }
+
+    def card(self, weights_sha256: str) -> str:
+        fm = yaml.safe_dump(self.front_matter(weights_sha256), sort_keys=False).rstrip()
+        t = self.training
+        hp = t.get("hyperparameters", {})
+        lines = [
+            "---",
+            fm,
+            "---",
+            "",
+            f"# {self.name}",
+            "",
+            self.summary or "A Dense Contact Barrier Function for pushing through bottles on a table.",
+            "",
+            "## Intended use",
+            "",
+            "Load it into a safety filter between a planar end-effector controller and the robot: "
+            "`dcbf_zoo.load_barrier(\"" + self.name + "\")`. B >= 0 means safe. The barrier is object-centric "
+            "and composes over any number of bottles by a min; it was trained on the scenes and physics of "
+            "`dcbf_zoo.sim` (upright cylinders, a spherical end effector at a fixed height).",
+            "",
+            "## Training",
+            "",
+            f"Data: `{self.dataset['name']}` version `{self.dataset['version']}` ({self.dataset['checksum']}).",
+            "",
+            "```bash",
+            t.get("command", "python recipes/train.py fit --config <config>"),
+            "```",
+            "",
+            "| setting | value |",
+            "|---|---|",
+        ]
+        for key in ("sigma", "gamma", "eta_s", "eta_u", "eta_d", "lr"):
+            if key in hp:
+                lines.append(f"| {key} | {hp[key]} |")
+        for key in ("history", "free_space_keep"):
+            if key in t.get("transitions", {}):
+                lines.append(f"| {key} | {t['transitions'][key]} |")
+        for key in ("epochs", "train_samples", "val_samples", "wall_time_s", "samples_per_s"):
+            if key in t:
+                lines.append(f"| {key} | {t[key]} |")
+        lines.append(f"| parameters | {self.parameters} |")
+        lines += ["", "## Results", "", "| metric | value |", "|---|---|"]
+        for key, value in self.metrics.items():
+            label = METRIC_NAMES.get(key, (key, key))[1]
+            lines.append(f"| {label} | {float(value):.4f} |")
+        if self.results:
+            keys = list(self.results[0].keys())
+            lines += ["", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+            lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in self.results]
+        lines += ["", "## Limitations", ""]
+        lines += [f"- {item}" for item in self.limitations] or ["- Not yet evaluated in closed loop."]
+        return "\n".join(lines) + "\n"
+
+    def registry_entry(self) -> dict[str, Any]:
+        """What `dcbf zoo list` shows."""
+        return {
+            "name": self.name,
+            "dataset": f"{self.dataset['name']}@{self.dataset['version']}",
+            "parameters": self.parameters,
+            "sigma": self.training.get("hyperparameters", {}).get("sigma"),
+            **{k: self.metrics[k] for k in ("acc_safe", "acc_unsafe") if k in self.metrics},
+        }

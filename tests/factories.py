@@ -1,0 +1,12 @@
+"""Small builders shared by tests (importable: `tests/` is on pytest's pythonpath)."""
+
+from __future__ import annotations
+
+from dcbf_zoo.data.collect import CollectRequest
+from dcbf_zoo.sim import SceneConfig
+
+TINY_SCENE = SceneConfig(n_objects=4, area=(0.4, 0.4)).to_dict()
+
+
+def tiny_request(episodes: int = 8, seed: int = 0, policy: str = "backstep") -> CollectRequest:
+    return CollectRequest(scene=TINY_SCENE, policy=policy, episodes=episodes, seed=seed)

@@ -1,0 +1,53 @@
+"""Regenerate the golden outputs of the shipped barrier on stored inputs.
+
+    python tests/golden/make_golden.py [--barrier bottles4-initial]
+
+Inputs are 256 windows cut from datasets/bottles-4 (a fixed seed) and a 16-candidate grid of
+robot positions around each; outputs are B for each (window, candidate). Rerun it only when a
+barrier is republished on purpose: the test compares against these files.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import save_file
+
+import dcbf_zoo
+from dcbf_zoo.data import TransitionConfig, build_transitions
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+
+
+def golden_inputs(history: int) -> dict[str, torch.Tensor]:
+    transitions = build_transitions(dcbf_zoo.open_dataset(REPO / "datasets" / "bottles-4"), TransitionConfig(history=history))
+    rows = np.random.default_rng(0).choice(len(transitions), size=256, replace=False)
+    w = transitions.windows(np.sort(rows))
+    offsets = np.stack(np.meshgrid(np.linspace(-0.01, 0.01, 4), np.linspace(-0.01, 0.01, 4)), -1).reshape(-1, 2)
+    candidates = w["robot"][:, None, :] + offsets[None].astype(np.float32)
+    return {"history": torch.from_numpy(w["history"]), "robot": torch.from_numpy(w["robot"]), "candidates": torch.from_numpy(candidates)}
+
+
+def golden_outputs(barrier, inputs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    with torch.no_grad():
+        encoding = barrier.encode(inputs["history"])
+        return {"b": barrier.score(encoding, inputs["robot"]), "b_candidates": barrier.score(encoding, inputs["candidates"])}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--barrier", default="bottles4-initial")
+    args = parser.parse_args()
+    barrier = dcbf_zoo.load_barrier(args.barrier)
+    inputs = golden_inputs(barrier.config.history)
+    out = HERE / f"{args.barrier}.safetensors"
+    save_file({**inputs, **golden_outputs(barrier, inputs)}, str(out), metadata={"barrier": args.barrier})
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

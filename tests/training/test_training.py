@@ -1,0 +1,97 @@
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import pytest
+import torch
+
+from dcbf_zoo.data import open_dataset
+from dcbf_zoo.training import BarrierDataModule, BarrierModule
+from dcbf_zoo.training.datamodule import balanced_order, episode_keys, split_by_episode
+
+REPO = Path(__file__).resolve().parents[2]
+TINY_MODEL = {"lstm_hidden": 16, "robot_hidden": (16,), "head_hidden": (32,)}
+
+
+def test_balanced_order_keeps_every_sample_of_the_larger_class_and_matches_the_smaller():
+    labels = np.array([0] * 50 + [1] * 7)
+    order = balanced_order(labels, np.random.default_rng(0))
+    assert len(order) == 100
+    assert sorted(order[labels[order] == 0]) == list(range(50))
+    counts = np.bincount(order[labels[order] == 1], minlength=57)[50:]
+    assert counts.min() >= 7 and counts.max() <= 8  # cycled, not drawn at random
+
+
+def test_split_is_by_episode(dataset):
+    dm = BarrierDataModule(dataset=str(dataset), val_fraction=0.25, batch_size=64)
+    dm.setup("fit")
+    keys = episode_keys(dm.transitions, open_dataset(dataset))
+    assert not set(keys[dm.train_idx]) & set(keys[dm.val_idx])
+    assert len(set(keys[dm.val_idx])) == 2 and len(set(keys[dm.train_idx])) == 6
+    with pytest.raises(ValueError, match="leaves no training episode"):
+        split_by_episode(keys, 1.0, 0)
+
+
+def test_balanced_epochs_hold_as_many_unsafe_as_safe_samples(dataset):
+    dm = BarrierDataModule(dataset=str(dataset), batch_size=128)
+    dm.setup("fit")
+    labels = torch.cat([b["label"] for b in dm.train_dataloader()])
+    assert abs(int(labels.sum()) - int((labels == 0).sum())) <= 1
+    assert int((labels == 0).sum()) == int((dm.transitions.index.label[dm.train_idx] == 0).sum())
+
+
+def test_a_tiny_training_run_lowers_the_loss_and_beats_chance(dataset):
+    L.seed_everything(0)
+    dm = BarrierDataModule(dataset=str(dataset), history=6, batch_size=256, val_fraction=0.25)
+    module = BarrierModule(history=6, lr=3e-3, **TINY_MODEL)
+    trainer = L.Trainer(max_epochs=8, accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False)
+    dm.setup("fit")
+    first = trainer.validate(module, datamodule=dm, verbose=False)[0]
+    trainer.fit(module, datamodule=dm)
+    last = trainer.validate(module, datamodule=dm, verbose=False)[0]
+    assert last["val/loss"] < 0.5 * first["val/loss"]
+    assert last["val/balanced_acc"] > 0.75
+    assert module.throughput["train_samples"] > 0 and module.throughput["train_seconds"] > 0
+
+
+def run_recipe(tmp_path, dataset, *extra):
+    config = REPO / "recipes" / "configs" / "bottles4_initial.yaml"
+    args = [
+        sys.executable, str(REPO / "recipes" / "train.py"), "fit", "--config", str(config),
+        f"--data.dataset={dataset}", "--data.batch_size=256", "--model.lstm_hidden=8",
+        f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path / 'runs'}",
+        "--trainer.enable_progress_bar=false", *extra,
+    ]
+    return subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+
+
+def test_recipe_runs_end_to_end_with_fast_dev_run(tmp_path, dataset):
+    result = run_recipe(tmp_path, dataset, "--trainer.fast_dev_run=true")
+    assert result.returncode == 0, result.stderr[-2000:]
+
+
+def test_recipe_saves_its_resolved_config_and_takes_overrides(tmp_path, dataset):
+    result = run_recipe(tmp_path, dataset, "--trainer.max_epochs=1", "--data.history=4", "--model.sigma=0.02")
+    assert result.returncode == 0, result.stderr[-2000:]
+    run = next((tmp_path / "runs" / "bottles4-initial").glob("version_*"))
+    saved = (run / "config.yaml").read_text()
+    assert "sigma: 0.02" in saved and "history: 4" in saved
+    assert (run / "checkpoints" / "last.ckpt").is_file()
+    rows = list(csv.DictReader(open(run / "metrics.csv")))
+    logged = {k for r in rows for k, v in r.items() if v}
+    assert {"val/loss_s", "val/loss_u", "val/loss_d", "val/acc_safe", "val/acc_unsafe", "val/cbf_violation_rate"} <= logged
+    ckpt = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
+    assert ckpt["hyper_parameters"]["history"] == 4  # linked from data.history
+    assert ckpt["dcbf"]["data"]["transitions"]["free_space_keep"] == 0.1
+
+
+def test_two_process_data_parallel_training_on_the_cpu(tmp_path, dataset):
+    result = run_recipe(
+        tmp_path, dataset, "--trainer.strategy=ddp", "--trainer.devices=2", "--trainer.accelerator=cpu",
+        "--trainer.max_epochs=1", "--trainer.limit_train_batches=4", "--trainer.limit_val_batches=2",
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "GLOBAL_RANK: 1" in result.stderr or "rank: 1" in result.stderr.lower() or "Initializing distributed: GLOBAL_RANK: 0, MEMBER: 1/2" in result.stderr
