@@ -84,7 +84,14 @@ def _dataset_export(args: argparse.Namespace) -> int:
 def _publish(args: argparse.Namespace) -> int:
     from dcbf_zoo.zoo.publish import publish
 
-    folder = publish(args.checkpoint, args.name, cards_dir=args.cards_dir, command=args.command)
+    folder = publish(
+        args.checkpoint,
+        args.name,
+        cards_dir=args.cards_dir,
+        command=args.command,
+        summary=args.summary or "",
+        limitations=args.limitation,
+    )
     print(f"published {args.name}: {folder}/model.safetensors and {folder}/README.md")
     return 0
 
@@ -153,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     publish.add_argument("--name", required=True, help="barrier name, e.g. bottles4-initial")
     publish.add_argument("--cards-dir", default="cards", help="where published barriers live (default cards)")
     publish.add_argument("--command", default=None, help="the exact training command, recorded in the card")
+    publish.add_argument("--summary", default=None, help="one paragraph on what the barrier is")
+    publish.add_argument("--limitation", action="append", default=[], help="a known limitation (repeatable)")
     publish.set_defaults(run=_publish)
 
     zoo = commands.add_parser("zoo", help="the published barriers")

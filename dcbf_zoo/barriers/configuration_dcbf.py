@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
+
+from dcbf_zoo.configs import from_known_fields
 
 OBJECT_FEATURES = ("x", "y", "z", "tilt")
 ROBOT_FEATURES = ("x", "y")
@@ -57,8 +59,4 @@ class BarrierConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> BarrierConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"unknown BarrierConfig field(s) {unknown}; known: {sorted(known)}")
-        return cls(**values)
+        return from_known_fields(cls, values, ValueError)

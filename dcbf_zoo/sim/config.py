@@ -7,8 +7,10 @@ Every field is checked when the config is made; an out-of-range value raises
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
+
+from dcbf_zoo.configs import from_known_fields
 
 # Random sequential placement of equal discs stalls well before the jamming limit (~0.547 of
 # the area covered); 0.40 is reached in a few hundred tries per bottle at any N we allow.
@@ -135,11 +137,7 @@ class SceneConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> SceneConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise SceneConfigError(f"unknown SceneConfig field(s) {unknown}; known fields: {sorted(known)}")
-        return cls(**values)
+        return from_known_fields(cls, values, SceneConfigError)
 
 
 def friction_coefficient(static: float, dynamic: float) -> float:

@@ -151,8 +151,8 @@ class BarrierModule(L.LightningModule):
         sums = self.trainer.strategy.reduce(sums, reduce_op="sum") if self.trainer.world_size > 1 else sums
         values = {n: (sums[i, 0] / sums[i, 1]).item() if sums[i, 1] > 0 else float("nan") for i, n in enumerate(VAL_METRICS)}
         for name, value in values.items():
-            self.log(f"val/{name}", value)
-        self.log("val/balanced_acc", 0.5 * (values["acc_safe"] + values["acc_unsafe"]))
+            self.log(f"val/{name}", value, sync_dist=True)  # already reduced: equal on every rank
+        self.log("val/balanced_acc", 0.5 * (values["acc_safe"] + values["acc_unsafe"]), sync_dist=True)
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:
         # What publishing needs besides the weights; plain types only, so the checkpoint

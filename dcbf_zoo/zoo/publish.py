@@ -126,6 +126,7 @@ def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
     tensors = {k: v.detach().contiguous().clone() for k, v in barrier.state_dict().items()}
     tmp = folder / f".{WEIGHTS}.tmp"
     save_file(tensors, str(tmp), metadata=record.metadata())
+    tmp.chmod(0o644)  # safetensors writes owner-only files; published weights are for everyone
     tmp.replace(folder / WEIGHTS)
     atomic_write_text(folder / CARD, record.card(file_sha256(folder / WEIGHTS)))
     return folder

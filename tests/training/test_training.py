@@ -94,4 +94,5 @@ def test_two_process_data_parallel_training_on_the_cpu(tmp_path, dataset):
         "--trainer.max_epochs=1", "--trainer.limit_train_batches=4", "--trainer.limit_val_batches=2",
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "GLOBAL_RANK: 1" in result.stderr or "rank: 1" in result.stderr.lower() or "Initializing distributed: GLOBAL_RANK: 0, MEMBER: 1/2" in result.stderr
+    assert "Initializing distributed: GLOBAL_RANK: 1, MEMBER: 2/2" in result.stderr
+    assert "Starting with 2 processes" in result.stderr
