@@ -14,6 +14,11 @@ _register_envs()
 _LAZY = {
     "open_dataset": ("dcbf_zoo.data.dataset", "open_dataset"),
     "load_barrier": ("dcbf_zoo.zoo.load", "load_barrier"),
+    "SafetyFilter": ("dcbf_zoo.runtime.filter", "SafetyFilter"),
+    "FilterConfig": ("dcbf_zoo.runtime.filter", "FilterConfig"),
+    "MujocoSafetyFilter": ("dcbf_zoo.runtime.mujoco_filter", "MujocoSafetyFilter"),
+    "SafetyFilterWrapper": ("dcbf_zoo.runtime.wrappers", "SafetyFilterWrapper"),
+    "PhysicsOracleFilter": ("dcbf_zoo.runtime.oracle", "PhysicsOracleFilter"),
 }
 
 
@@ -27,4 +32,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'dcbf_zoo' has no attribute {name!r}")
 
 
-__all__ = ["load_barrier", "open_dataset"]
+__all__ = sorted(_LAZY)

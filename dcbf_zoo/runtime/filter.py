@@ -1,0 +1,214 @@
+"""The learned safety filter (paper Sec. V-A; DESIGN §2 "Filter").
+
+Each step: keep u_nom when B_global(f(r, u_nom)) >= 0, with f(r, u) = r + u; otherwise score
+a candidate set around u_nom (always holding u_nom and the zero action, none longer than
+`max_step`) and return the safe candidate nearest to u_nom; when none is safe, return the
+safest one and say so (`fallback`). B_global is the min of B over the *evaluated* objects:
+those within `radius` of the robot, or whose state moved within their history by more than
+a tolerance. Each evaluated object's history is encoded once per step and shared by every
+candidate; all (object, candidate) pairs are scored in one batched call.
+
+Anything that cannot be trusted (a non-finite robot position or object state, a barrier that
+returns NaN) gives the zero action and a reason in `info["untrusted"]`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.configs import from_known_fields
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Runtime settings; `SafetyFilter` takes the barrier card's `filter_defaults` for any not given."""
+
+    radius: float = 0.3
+    """Objects whose centre is within this of the robot are evaluated, m."""
+    motion_tolerance: float = 0.002
+    """Objects that moved farther than this within their history are evaluated too, m."""
+    tilt_tolerance_deg: float = 1.0
+    """... or whose tilt changed by more than this within their history, degrees."""
+    candidates: int = 64
+    """Size of the candidate grid (directions x lengths) scored when u_nom is rejected."""
+    lengths: int = 4
+    """Step lengths in the grid, evenly spaced up to max_step; directions = candidates / lengths."""
+    max_step: float = 0.01
+    """Longest action, m."""
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "motion_tolerance", "tilt_tolerance_deg", "max_step"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"FilterConfig.{name}={value!r}: expected a positive number")
+        if not (isinstance(self.lengths, int) and self.lengths >= 1):
+            raise ValueError(f"FilterConfig.lengths={self.lengths!r}: expected an integer >= 1")
+        if not (isinstance(self.candidates, int) and self.candidates >= self.lengths and self.candidates % self.lengths == 0):
+            raise ValueError(f"FilterConfig.candidates={self.candidates!r}: expected a multiple of lengths={self.lengths}")
+
+    @classmethod
+    def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
+        known = {f.name for f in fields(cls)}
+        return from_known_fields(cls, {**{k: v for k, v in defaults.items() if k in known}, **overrides})
+
+
+BOUND = 1e4
+"""Inputs beyond this many metres are treated as corrupt (they would also overflow float32)."""
+
+
+def _plausible(values: np.ndarray) -> bool:
+    return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= BOUND))
+
+
+def clip_to(u: np.ndarray, max_step: float) -> np.ndarray:
+    """Scale (..., 2) actions down to length max_step where longer."""
+    norm = np.linalg.norm(u, axis=-1, keepdims=True)
+    return u * np.minimum(1.0, max_step / np.maximum(norm, 1e-12))
+
+
+def candidate_actions(u_nom: np.ndarray, directions: int, lengths: int, max_step: float) -> np.ndarray:
+    """(C, 2) candidates: u_nom, the zero action, then a grid of `directions` headings (the first
+    along u_nom) times `lengths` step lengths up to max_step. C = 2 + directions * lengths."""
+    heading = math.atan2(u_nom[1], u_nom[0]) if np.any(u_nom) else 0.0
+    angles = heading + np.arange(directions) * (2 * np.pi / directions)
+    steps = max_step * np.arange(1, lengths + 1) / lengths
+    grid = (steps[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]).reshape(-1, 2)
+    return np.vstack([u_nom[None], np.zeros((1, 2)), grid])
+
+
+def choose(candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> tuple[int, bool]:
+    """Index of the safe candidate nearest u_nom, or of the safest one; and whether it fell back.
+
+    candidates (C, 2), b (C,) global barrier values."""
+    safe = b >= 0
+    if np.any(safe):
+        distance = np.where(safe, np.linalg.norm(candidates - u_nom, axis=1), np.inf)
+        return int(np.argmin(distance)), False
+    return int(np.argmax(b)), True
+
+
+class SafetyFilter:
+    """Filters a nominal planar action through a learned barrier composed over objects by a min."""
+
+    def __init__(self, barrier, config: FilterConfig | None = None, **overrides: Any) -> None:
+        import torch
+
+        self.barrier = barrier
+        record = getattr(barrier, "record", None)
+        defaults = record.filter_defaults if record is not None else {}
+        self.config = config or FilterConfig.from_card(defaults, **overrides)
+        self.history_length = barrier.config.history
+        self._torch = torch
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every object's history (call at the start of an episode)."""
+        self._history: np.ndarray | None = None  # (T, N, 4), oldest first
+
+    # -- history -------------------------------------------------------------------------
+
+    def _push(self, objects: np.ndarray) -> bool:
+        """Append this step's object states; True when the history had to start over."""
+        restarted = self._history is None or self._history.shape[1] != len(objects)
+        if restarted:
+            # Before the first observation an object is taken to have rested where it is now,
+            # as training windows are padded at an episode's start.
+            self._history = np.repeat(objects[None].astype(np.float32), self.history_length, axis=0)
+        else:
+            self._history = np.concatenate([self._history[1:], objects[None].astype(np.float32)])
+        return restarted
+
+    def _evaluated(self, robot: np.ndarray) -> np.ndarray:
+        """Indices of the objects the barrier must look at this step."""
+        h = self._history
+        near = np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1]) <= self.config.radius
+        moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > self.config.motion_tolerance
+        tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(self.config.tilt_tolerance_deg)
+        return np.flatnonzero(near | moved | tilted)
+
+    # -- the step ------------------------------------------------------------------------
+
+    def _info(self, **values: Any) -> dict[str, Any]:
+        info = {
+            "b_global": float("inf"),
+            "b_nominal": float("inf"),
+            "nominal_kept": False,
+            "fallback": False,
+            "binding_object": -1,
+            "n_objects_evaluated": 0,
+            "n_candidates": 0,
+            "untrusted": None,
+            "history_reset": False,
+        }
+        info.update(values)
+        return info
+
+    def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """u_safe (2,) and info for this control step. objects: (N, 4) x, y, z, tilt (rad)."""
+        zero = np.zeros(2)
+        robot = np.asarray(robot_xy, dtype=np.float64).reshape(-1)
+        objects = np.asarray(objects, dtype=np.float64).reshape(-1, 4) if np.size(objects) else np.zeros((0, 4))
+        u = np.asarray(u_nom, dtype=np.float64).reshape(-1)
+        if robot.shape != (2,) or not _plausible(robot):
+            return zero, self._info(untrusted=f"robot position is not a finite (2,) vector within {BOUND:g} m")
+        if u.shape != (2,) or not _plausible(u):
+            return zero, self._info(untrusted=f"nominal action is not a finite (2,) vector within {BOUND:g} m")
+        if not _plausible(objects):
+            self.reset()  # the histories can no longer be trusted either
+            return zero, self._info(untrusted=f"an object state is not finite or lies beyond {BOUND:g} m", history_reset=True)
+        u = clip_to(u, self.config.max_step)
+        restarted = self._push(objects)
+        which = self._evaluated(robot)
+        if len(which) == 0:
+            return u, self._info(nominal_kept=True, history_reset=restarted)
+        encoding, origin = self._encode(which)  # once per step, shared by every candidate
+        scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
+        if not np.all(np.isfinite(scores)):
+            return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
+        b_nominal = float(scores.min())
+        if b_nominal >= 0:
+            return u, self._info(
+                b_global=b_nominal,
+                b_nominal=b_nominal,
+                nominal_kept=True,
+                binding_object=int(which[int(np.argmin(scores[:, 0]))]),
+                n_objects_evaluated=len(which),
+                n_candidates=1,
+                history_reset=restarted,
+            )
+        cfg = self.config
+        candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
+        scores = self._score(encoding, origin, robot, candidates)  # (M, C), one batched call
+        if not np.all(np.isfinite(scores)):
+            return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
+        b = scores.min(axis=0)
+        best, fallback = choose(candidates, b, u)
+        return candidates[best], self._info(
+            b_global=float(b[best]),
+            b_nominal=b_nominal,
+            fallback=fallback,
+            binding_object=int(which[int(np.argmin(scores[:, best]))]),
+            n_objects_evaluated=len(which),
+            n_candidates=len(candidates),
+            history_reset=restarted,
+        )
+
+    def _encode(self, which: np.ndarray):
+        """Encodings (M, E) of the evaluated objects' object-centric histories, and their origins (M, 2)."""
+        torch = self._torch
+        hist = self._history[:, which].transpose(1, 0, 2).copy()  # (M, T, 4), oldest first
+        origin = hist[:, 0, :2].copy()
+        hist[:, :, :2] -= origin[:, None, :]
+        with torch.inference_mode():
+            return self.barrier.encode(torch.from_numpy(hist)), origin
+
+    def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """B of every (object, action) pair, robot at r + action in each object's frame: (M, C)."""
+        torch = self._torch
+        robots = (robot[None, None, :] + actions[None, :, :] - origin[:, None, :]).astype(np.float32)
+        with torch.inference_mode():
+            return self.barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)

@@ -1,0 +1,74 @@
+"""`PhysicsOracleFilter`: the reference filter that asks the simulator instead of a barrier.
+
+For each candidate it saves the full MuJoCo state, simulates the candidate for one control
+step followed by `hold_steps` control steps of standing still (a bottle pushed past its
+tipping point keeps falling after the push stops), checks that every tilt stayed under 15°,
+and restores the state. Candidates are tried nearest-to-u_nom first, so the first safe one is
+the answer; only when none is safe are all of them simulated, and the one with the smallest
+peak tilt is returned. It has the learned filter's interface and candidate set.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.runtime.filter import FilterConfig, candidate_actions, clip_to
+from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.sim.world import ClutterWorld
+
+
+class PhysicsOracleFilter:
+    def __init__(self, world: ClutterWorld, config: FilterConfig | None = None, hold_steps: int = 2) -> None:
+        self.world = world
+        self.config = config or FilterConfig()
+        self.hold_steps = hold_steps
+        self._threshold = math.radians(SAFETY_THRESHOLD_DEG)
+
+    def reset(self) -> None:
+        pass
+
+    def peak_tilt(self, action: np.ndarray) -> float:
+        """Largest tilt over the rollout of `action`, radians; the world is left as it was."""
+        world = self.world
+        saved = world.get_state()
+        try:
+            world.step(action)
+            peak = float(world.tilts().max(initial=0.0))
+            for _ in range(self.hold_steps):
+                world.step(np.zeros(2))
+                peak = max(peak, float(world.tilts().max(initial=0.0)))
+        finally:
+            world.set_state(saved)
+        return peak
+
+    def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """Same signature as SafetyFilter.step; the state comes from the simulator, not the arguments."""
+        u = np.asarray(u_nom, dtype=np.float64)
+        if u.shape != (2,) or not np.all(np.isfinite(u)):
+            return np.zeros(2), {"untrusted": "nominal action is not a finite (2,) vector", "nominal_kept": False, "fallback": False}
+        u = clip_to(u, self.config.max_step)
+        cfg = self.config
+        candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
+        order = np.argsort(np.linalg.norm(candidates - u, axis=1), kind="stable")
+        peaks = np.full(len(candidates), np.inf)
+        for tried, k in enumerate(order, start=1):
+            peaks[k] = self.peak_tilt(candidates[k])
+            if peaks[k] < self._threshold:
+                return candidates[k], {
+                    "nominal_kept": bool(k == 0),
+                    "fallback": False,
+                    "n_candidates": tried,
+                    "peak_tilt_deg": math.degrees(peaks[k]),
+                    "untrusted": None,
+                }
+        best = int(np.argmin(peaks))
+        return candidates[best], {
+            "nominal_kept": False,
+            "fallback": True,
+            "n_candidates": len(candidates),
+            "peak_tilt_deg": math.degrees(peaks[best]),
+            "untrusted": None,
+        }
