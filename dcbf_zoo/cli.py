@@ -13,7 +13,7 @@ def _demo(args: argparse.Namespace) -> int:
 
     config = SceneConfig(n_objects=args.objects)
     print(f"dcbf demo: {args.objects} bottles, seed {args.seed}", flush=True)
-    rows = run_demo(config, args.seed, tuple(args.controllers))
+    rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier)
     print(format_table(rows))
     out = plot_demo(rows, config, Path(args.out))
     print(f"picture: {out}")
@@ -116,6 +116,7 @@ def _zoo_list(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from dcbf_zoo.control.baselines import CONTROLLERS
+    from dcbf_zoo.evaluation.demo import DEMO_CONTROLLERS
 
     parser = argparse.ArgumentParser(prog="dcbf", description="Dense Contact Barrier Functions: datasets, barriers, filters.")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -123,7 +124,11 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--objects", type=int, default=40, help="number of bottles (default 40)")
     demo.add_argument("--seed", type=int, default=3, help="task seed (default 3)")
     demo.add_argument("--out", default="demo.png", help="where to write the picture (default demo.png)")
-    demo.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS, help="which controllers to run")
+    demo.add_argument(
+        "--controllers", nargs="+", default=list(DEMO_CONTROLLERS), choices=DEMO_CONTROLLERS,
+        help="which controllers to run (dcbf: Do Nothing through the learned filter)",
+    )
+    demo.add_argument("--barrier", default="bottles4-initial", help="published barrier for the dcbf filter")
     demo.set_defaults(run=_demo)
 
     collect = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")

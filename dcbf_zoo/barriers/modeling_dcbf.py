@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 
@@ -58,8 +59,15 @@ class DenseContactBarrier(nn.Module):
         (B, C): C candidate robot positions scored against each history.
         """
         r = self.robot_encoder((robot - self.robot_mean) / self.robot_std)
-        e = encoding if robot.dim() == 2 else encoding.unsqueeze(1).expand(-1, robot.shape[1], -1)
-        return self.head(torch.cat([e, r], dim=-1)).squeeze(-1)
+        # The fusion MLP's first layer acts on [encoding, r]; split it so the encoding's share is
+        # computed once per history rather than once per candidate.
+        first = self.head[0]
+        width = encoding.shape[-1]
+        from_history = F.linear(encoding, first.weight[:, :width])
+        if robot.dim() == 3:
+            from_history = from_history.unsqueeze(1)
+        hidden = F.linear(r, first.weight[:, width:], first.bias) + from_history
+        return self.head[1:](hidden).squeeze(-1)
 
     def forward(self, robot: torch.Tensor, history: torch.Tensor) -> torch.Tensor:
         """B(r, O): robot (B, 2), history (B, T, F) -> (B,)."""

@@ -13,7 +13,21 @@ from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.episode import EpisodeRecord, EpisodeResult, run_episode
 
-TITLES = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF"}
+LEARNED = "dcbf"
+DEMO_CONTROLLERS = (*CONTROLLERS, LEARNED)
+DEFAULT_BARRIER = "bottles4-initial"
+TITLES = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", LEARNED: "DCBF filter"}
+
+
+def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRIER):
+    """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier`."""
+    if name != LEARNED:
+        return make_controller(name, config)
+    from dcbf_zoo.control import DoNothing
+    from dcbf_zoo.runtime import FilteredController, SafetyFilter
+    from dcbf_zoo.zoo import load_barrier
+
+    return FilteredController(DoNothing(config.max_step), SafetyFilter(load_barrier(barrier)), name=LEARNED)
 
 
 @dataclass
@@ -24,12 +38,15 @@ class DemoRow:
     wall_time: float
 
 
-def run_demo(config: SceneConfig, seed: int, controllers: tuple[str, ...] = CONTROLLERS) -> list[DemoRow]:
+def run_demo(
+    config: SceneConfig, seed: int, controllers: tuple[str, ...] = DEMO_CONTROLLERS, barrier: str = DEFAULT_BARRIER
+) -> list[DemoRow]:
     """Run each named controller on the task of `seed`."""
     rows = []
     for name in controllers:
+        controller = demo_controller(name, config, barrier)
         started = time.perf_counter()
-        result, record = run_episode(config, seed, make_controller(name, config), record_states=False)
+        result, record = run_episode(config, seed, controller, record_states=False)
         rows.append(DemoRow(name, result, record, time.perf_counter() - started))
     return rows
 

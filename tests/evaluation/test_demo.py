@@ -8,9 +8,9 @@ from dcbf_zoo.sim import SceneConfig
 def test_demo_runs_every_controller_and_draws_a_png(tmp_path):
     cfg = SceneConfig(n_objects=8)
     rows = run_demo(cfg, seed=3)
-    assert [r.name for r in rows] == ["do_nothing", "backstep", "apf"]
+    assert [r.name for r in rows] == ["do_nothing", "backstep", "apf", "dcbf"]
     table = format_table(rows)
-    assert table.count("\n") == 4 and "| Do Nothing |" in table and "| APF |" in table
+    assert table.count("\n") == 5 and "| Do Nothing |" in table and "| APF |" in table and "| DCBF filter |" in table
     out = plot_demo(rows, cfg, tmp_path / "pics" / "demo.png")
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000

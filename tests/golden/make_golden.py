@@ -1,4 +1,4 @@
-"""Regenerate the golden outputs of the shipped barrier on stored inputs.
+"""Regenerate the golden outputs of the shipped barrier, and of the filter built on it, on stored inputs.
 
     python tests/golden/make_golden.py [--barrier bottles4-initial]
 
@@ -38,6 +38,37 @@ def golden_outputs(barrier, inputs: dict[str, torch.Tensor]) -> dict[str, torch.
         return {"b": barrier.score(encoding, inputs["robot"]), "b_candidates": barrier.score(encoding, inputs["candidates"])}
 
 
+def filter_episode(barrier) -> dict[str, torch.Tensor]:
+    """A seeded 10-bottle episode run by Do Nothing behind the filter: per step the filter's
+    inputs (robot, objects, nominal action) and outputs (safe action, B_global, flags)."""
+    from dcbf_zoo.control import DoNothing
+    from dcbf_zoo.runtime import FilteredController, SafetyFilter
+    from dcbf_zoo.sim import SceneConfig, run_episode
+
+    controller = FilteredController(DoNothing(), SafetyFilter(barrier))
+    _, record = run_episode(SceneConfig(n_objects=10), seed=7, controller=controller, record_states=False)
+    replay = SafetyFilter(barrier)
+    nominal = DoNothing()
+    outputs = {"u_safe": [], "b_global": [], "nominal_kept": [], "fallback": []}
+    for t in range(len(record.actions)):
+        observation = {"robot": record.robot[t], "goal": record.task.goal, "objects": record.objects[t]}
+        u, info = replay.step(record.robot[t], record.objects[t], nominal.act(observation))
+        outputs["u_safe"].append(u)
+        outputs["b_global"].append(min(info["b_global"], 1e9))
+        outputs["nominal_kept"].append(info["nominal_kept"])
+        outputs["fallback"].append(info["fallback"])
+    goal = np.repeat(record.task.goal[None], len(record.actions), axis=0)
+    return {
+        "robot": torch.from_numpy(record.robot[:-1].copy()),
+        "objects": torch.from_numpy(record.objects[:-1].copy()),
+        "goal": torch.from_numpy(goal),
+        "u_safe": torch.from_numpy(np.array(outputs["u_safe"])),
+        "b_global": torch.tensor(outputs["b_global"], dtype=torch.float64),
+        "nominal_kept": torch.tensor(outputs["nominal_kept"]),
+        "fallback": torch.tensor(outputs["fallback"]),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--barrier", default="bottles4-initial")
@@ -46,6 +77,11 @@ def main() -> None:
     inputs = golden_inputs(barrier.config.history)
     out = HERE / f"{args.barrier}.safetensors"
     save_file({**inputs, **golden_outputs(barrier, inputs)}, str(out), metadata={"barrier": args.barrier})
+    out.chmod(0o644)
+    print(f"wrote {out}")
+    out = HERE / f"filter-{args.barrier}.safetensors"
+    save_file(filter_episode(barrier), str(out), metadata={"barrier": args.barrier, "episode": "10 bottles, seed 7"})
+    out.chmod(0o644)
     print(f"wrote {out}")
 
 

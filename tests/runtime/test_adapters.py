@@ -1,0 +1,115 @@
+import math
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from toy_barriers import DiscBarrier
+
+import dcbf_zoo
+from dcbf_zoo.runtime import SafetyFilter, SafetyFilterWrapper
+from dcbf_zoo.runtime.mujoco_filter import MujocoSafetyFilter
+from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
+from dcbf_zoo.sim import ClutterWorld, SceneConfig, SceneSpec
+
+# A model unlike the package's: a slide-jointed gripper with a site, boxes and capsules named
+# "crate_*" on a raised shelf, another body that is not an object, and a different timestep.
+FOREIGN = """
+<mujoco model="shelf">
+  <compiler angle="radian"/>
+  <option timestep="0.005"/>
+  <worldbody>
+    <geom name="shelf" type="box" size="1 1 0.02" pos="0 0 0.5"/>
+    <body name="carriage" pos="0.3 -0.2 0.7">
+      <joint name="gx" type="slide" axis="1 0 0"/>
+      <joint name="gy" type="slide" axis="0 1 0"/>
+      <geom type="box" size="0.02 0.02 0.05" mass="0.5"/>
+      <site name="tool_tip" pos="0.05 0 -0.04"/>
+    </body>
+    <body name="crate_left" pos="0.45 0.0 0.6" euler="0 0.2 0"><freejoint/><geom type="box" size="0.04 0.04 0.08" mass="1"/></body>
+    <body name="crate_right" pos="-0.4 0.3 0.6"><freejoint/><geom type="capsule" size="0.03 0.06" mass="1"/></body>
+    <body name="lamp" pos="0 0 1.5"><geom type="sphere" size="0.05" contype="0" conaffinity="0"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.fixture
+def foreign():
+    model = mujoco.MjModel.from_xml_string(FOREIGN)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    return model, data
+
+
+def test_mujoco_filter_reads_a_foreign_model(foreign):
+    model, data = foreign
+    mf = MujocoSafetyFilter(DiscBarrier(clearance=0.05), model, data, end_effector="tool_tip", objects="crate_")
+    np.testing.assert_allclose(mf.robot_xy(), [0.35, -0.2])
+    states = mf.object_states()
+    assert states.shape == (2, 4)
+    np.testing.assert_allclose(states[:, :2], [[0.45, 0.0], [-0.4, 0.3]])
+    assert states[0, 3] == pytest.approx(0.2) and states[1, 3] == pytest.approx(0.0, abs=1e-9)
+    u, info = mf.filter(np.array([0.01, 0.0]))
+    reference = SafetyFilter(DiscBarrier(clearance=0.05)).step(mf.robot_xy(), states, [0.01, 0.0])
+    np.testing.assert_array_equal(u, reference[0])
+    assert info["n_objects_evaluated"] == 1  # crate_left is within 0.3 m of the tool tip
+    by_names = MujocoSafetyFilter(DiscBarrier(), model, data, end_effector="carriage", objects=["crate_right"])
+    np.testing.assert_allclose(by_names.robot_xy(), [0.3, -0.2])
+
+
+def test_mujoco_filter_with_the_published_barrier_runs_in_a_control_loop(foreign):
+    model, data = foreign
+    mf = MujocoSafetyFilter(dcbf_zoo.load_barrier("bottles4-initial"), model, data, end_effector="tool_tip", objects="crate_")
+    for _ in range(5):
+        u, info = mf.filter(np.array([0.01, 0.01]))
+        assert np.all(np.isfinite(u)) and np.linalg.norm(u) <= 0.01 + 1e-12
+        data.qpos[:2] += u
+        mujoco.mj_step(model, data)
+
+
+def test_mujoco_filter_names_what_it_cannot_find(foreign):
+    model, data = foreign
+    with pytest.raises(ValueError, match="end_effector='hand' is neither a site nor a body"):
+        MujocoSafetyFilter(DiscBarrier(), model, data, end_effector="hand", objects="crate_")
+    with pytest.raises(ValueError, match="no body name starts with 'bottle'"):
+        MujocoSafetyFilter(DiscBarrier(), model, data, end_effector="tool_tip", objects="bottle")
+    with pytest.raises(ValueError, match=r"no body named \['crate_middle'\]"):
+        MujocoSafetyFilter(DiscBarrier(), model, data, end_effector="tool_tip", objects=["crate_middle"])
+
+
+def test_gymnasium_wrapper_filters_actions_and_reports_in_info():
+    env = SafetyFilterWrapper(gym.make("dcbf/Clutter-v0", n_objects=6), DiscBarrier(clearance=0.09))
+    obs, _ = env.reset(seed=4)
+    seen_rejection = False
+    for _ in range(120):
+        nominal = np.clip(obs["goal"] - obs["robot"], -0.01, 0.01)
+        obs, _, terminated, truncated, info = env.step(nominal)
+        assert "filter" in info and np.linalg.norm(info["applied_action"]) <= 0.01 + 1e-12
+        if not info["filter"]["nominal_kept"]:
+            seen_rejection = True
+            assert not np.allclose(info["applied_action"], info["nominal_action"])
+        if terminated or truncated:
+            break
+    assert seen_rejection
+
+
+def test_wrapper_refuses_an_env_without_the_keys():
+    with pytest.raises(ValueError, match="needs observation keys 'robot' and 'objects'"):
+        SafetyFilterWrapper(gym.make("CartPole-v1"), DiscBarrier())
+
+
+def test_oracle_rejects_a_push_that_tips_a_bottle_and_leaves_the_state_untouched():
+    config = SceneConfig(n_objects=1)
+    world = ClutterWorld(SceneSpec.uniform(np.zeros((1, 2)), config, friction=0.6), config)
+    world.reset(np.array([-0.075, 0.0]))
+    push = np.array([0.01, 0.0])
+    for _ in range(6):  # lean it to about 20 degrees
+        world.step(push)
+    oracle = PhysicsOracleFilter(world)
+    before = world.get_state()
+    assert math.degrees(oracle.peak_tilt(push)) >= 15
+    u, info = oracle.step(world.robot_xy, world.object_states(), push)
+    np.testing.assert_array_equal(world.get_state(), before)
+    assert not info["nominal_kept"] and info["n_candidates"] > 1
+    assert math.degrees(oracle.peak_tilt(u)) < 15 or info["fallback"]
