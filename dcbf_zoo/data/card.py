@@ -29,7 +29,7 @@ def card_fields(manifest: dict[str, Any], version: str | None = None) -> dict[st
         "name": manifest["name"],
         "version": prefix[-1]["id"],
         "license": info.get("license", "cc-by-4.0"),
-        "format_version": FORMAT_VERSION,
+        "format_version": manifest.get("format_version", FORMAT_VERSION),
         "scene": base["producer"].get("scene_config", {}),
         "object_counts": sorted({int(p["n_objects"]) for p in prefix if p["counts"]["episodes"]}),
         "counts": version_counts(prefix),

@@ -16,7 +16,7 @@ import numpy as np
 
 from dcbf_zoo.data.format import (
     FORMAT_NAME,
-    FORMAT_VERSION,
+    READABLE_VERSIONS,
     DatasetError,
     FormatVersionError,
     VersionNotFoundError,
@@ -53,6 +53,8 @@ class Part:
 
     def read(self, name: str) -> np.ndarray:
         """The whole array `name` (e.g. "steps/objects") as numpy."""
+        if name == "episodes/context" and self.attrs["format_version"] < 2:
+            return np.zeros(len(self.ends), np.int64)
         try:
             return self.group[name][...]
         except KeyError:
@@ -111,7 +113,7 @@ def _open_part(root: Path, index: int, entry: dict[str, Any]) -> Part:
     attrs = group.attrs
     if attrs.get("format") != FORMAT_NAME:
         raise DatasetError(f"part {entry['id']}: {path} has format {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
-    if attrs.get("format_version") != FORMAT_VERSION:
+    if attrs.get("format_version") not in READABLE_VERSIONS:
         raise FormatVersionError(f"part {entry['id']} ({path})", attrs.get("format_version"))
     return Part(index=index, entry=entry, group=group)
 

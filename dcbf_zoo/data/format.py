@@ -21,6 +21,9 @@ Each part's group carries its metadata in its attributes and holds these arrays
     episodes/{mass,friction,static_friction,dynamic_friction,radius,height}  (E, N) float64
     episodes/origin_part, episodes/origin_step  (E,) int64  where a re-simulated episode's first
                                                 state came from (-1 for episodes started at reset)
+    episodes/context   (E,)       int64    leading rows that only give history: no transition
+                                           starts there (a re-simulated episode carries the
+                                           states before its restored step; format 2)
     overrides/{part,step,object}  (M,) int64  sample keyed by part index in the manifest,
                                               step row in that part, object index
     overrides/label               (M,) int8   1 unsafe, 0 safe
@@ -29,7 +32,9 @@ Each part's group carries its metadata in its attributes and holds these arrays
 from __future__ import annotations
 
 FORMAT_NAME = "dcbf_zoo.dataset"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+"""Version 2 added `episodes/context`; a version-1 part reads as if every context were 0."""
 STATE_SPEC = "mjSTATE_INTEGRATION"
 MANIFEST = "manifest.json"
 CARD = "README.md"
@@ -56,11 +61,21 @@ SCHEMA: dict[str, tuple[str, tuple[str | int, ...]]] = {
     **{f"episodes/{name}": ("float64", ("E", "N")) for name in EPISODE_PARAMS},
     "episodes/origin_part": ("int64", ("E",)),
     "episodes/origin_step": ("int64", ("E",)),
+    "episodes/context": ("int64", ("E",)),
     "overrides/part": ("int64", ("M",)),
     "overrides/step": ("int64", ("M",)),
     "overrides/object": ("int64", ("M",)),
     "overrides/label": ("int8", ("M",)),
 }
+
+ADDED_IN = {"episodes/context": 2}
+"""Arrays a part of an older format version does not have."""
+
+
+def schema_for(version: int) -> dict[str, tuple[str, tuple[str | int, ...]]]:
+    """The arrays a part of format `version` holds."""
+    return {name: spec for name, spec in SCHEMA.items() if ADDED_IN.get(name, 1) <= version}
+
 
 REQUIRED_PART_ATTRS = ("format", "format_version", "part_id", "kind", "parent", "producer", "scene_config", "n_objects")
 REQUIRED_CARD_FIELDS = (
@@ -83,8 +98,9 @@ class DatasetError(Exception):
 class FormatVersionError(DatasetError):
     """The store was written in a format version this code does not read."""
 
-    def __init__(self, where: str, found: object, supported: int = FORMAT_VERSION) -> None:
-        super().__init__(f"{where} has format_version {found!r}; this dcbf_zoo reads format_version {supported}")
+    def __init__(self, where: str, found: object, supported: tuple[int, ...] = READABLE_VERSIONS) -> None:
+        readable = ", ".join(str(v) for v in supported)
+        super().__init__(f"{where} has format_version {found!r}; this dcbf_zoo reads format_version {readable}")
         self.found = found
         self.supported = supported
 

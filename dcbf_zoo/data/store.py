@@ -30,6 +30,7 @@ from dcbf_zoo.data.format import (
     EPISODE_PARAMS,
     FORMAT_NAME,
     FORMAT_VERSION,
+    READABLE_VERSIONS,
     LOCK_FILE,
     MANIFEST,
     PARTS_DIR,
@@ -88,7 +89,7 @@ def read_manifest(root: Path) -> dict[str, Any]:
         raise DatasetError(f"{path}: not valid JSON ({error})") from None
     if manifest.get("format") != FORMAT_NAME:
         raise DatasetError(f"{path}: format is {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
-    if manifest.get("format_version") != FORMAT_VERSION:
+    if manifest.get("format_version") not in READABLE_VERSIONS:
         raise FormatVersionError(str(path), manifest.get("format_version"))
     return manifest
 
@@ -173,6 +174,7 @@ def episodes_to_arrays(
     records: Sequence[EpisodeRecord],
     origins: Sequence[tuple[int, int]] | None = None,
     overrides: dict[str, np.ndarray] | None = None,
+    contexts: Sequence[int] | None = None,
 ) -> PartArrays:
     """Stack episode records (all with the same number of objects) into part arrays."""
     if not records:
@@ -202,6 +204,7 @@ def episodes_to_arrays(
         "episodes/positions": np.stack([r.spec.positions for r in records]).astype(np.float64),
         "episodes/origin_part": np.array([o[0] for o in origins], np.int64),
         "episodes/origin_step": np.array([o[1] for o in origins], np.int64),
+        "episodes/context": np.array(contexts if contexts is not None else [0] * len(records), np.int64),
     }
     for name in EPISODE_PARAMS:
         arrays[f"episodes/{name}"] = np.stack([getattr(r.spec, name) for r in records]).astype(np.float64)
@@ -233,16 +236,22 @@ def labels_only(overrides: dict[str, np.ndarray]) -> PartArrays:
     return PartArrays(arrays)
 
 
+def transition_rows(ends: np.ndarray, context: np.ndarray) -> np.ndarray:
+    """Rows where a transition starts: every row of an episode but its context rows and its last."""
+    ends = np.asarray(ends, np.int64)
+    starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
+    rows = [np.arange(s + c, e - 1) for s, c, e in zip(starts, np.asarray(context, np.int64), ends)]
+    return np.concatenate(rows) if rows else np.zeros(0, np.int64)
+
+
 def count_part(part: PartArrays) -> dict[str, int]:
     """Counts recorded in the manifest: episodes, steps, transitions (step, object pairs) and ground-truth unsafe."""
     ends = part.arrays["episodes/ends"]
     n = part.n_objects
     tilt = part.arrays["steps/objects"][:, :, 3]
-    # transition (t, i) of an episode is labelled by the tilt at t + 1: every row but each episode's first
-    is_first = np.zeros(part.n_steps, bool)
-    is_first[np.concatenate([[0], ends[:-1]]).astype(np.int64)[: len(ends)]] = True
-    unsafe = int(np.sum(tilt[~is_first] >= np.radians(SAFETY_THRESHOLD_DEG)))
-    transitions = int((part.n_steps - part.n_episodes) * n)
+    labelled = transition_rows(ends, part.arrays.get("episodes/context", np.zeros(len(ends), np.int64))) + 1
+    unsafe = int(np.sum(tilt[labelled] >= np.radians(SAFETY_THRESHOLD_DEG)))
+    transitions = int(len(labelled) * n)
     return {
         "episodes": part.n_episodes,
         "steps": part.n_steps,
@@ -365,6 +374,7 @@ def commit_part(
         "created": attrs["created"],
     }
     manifest["parts"].append(entry)
+    manifest["format_version"] = FORMAT_VERSION  # older parts stay readable as they are
     manifest.setdefault("info", {}).update(info or {})
     write_manifest(root, manifest)
     write_card(root, manifest)

@@ -22,6 +22,7 @@ from typing import Iterator
 import numpy as np
 
 from dcbf_zoo.data.dataset import DatasetVersion
+from dcbf_zoo.data.store import transition_rows
 from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
 
 
@@ -182,6 +183,7 @@ def _part_samples(
     objects: np.ndarray,
     robot: np.ndarray,
     ends: np.ndarray,
+    context: np.ndarray,
     track_base: int,
     robot_base: int,
     overrides: dict[str, np.ndarray],
@@ -192,9 +194,8 @@ def _part_samples(
     starts = np.concatenate([[0], ends[:-1]]).astype(np.int64)
     episode = np.searchsorted(ends, np.arange(n_steps), side="right")
     last = ends[episode] - 1
-    rows = np.arange(n_steps)
-    valid = rows != last  # the last step of an episode has no next robot position or label
-    steps = rows[valid]
+    # The last step of an episode has no next robot position or label; context rows only give history.
+    steps = transition_rows(ends, context)
 
     threshold = math.radians(SAFETY_THRESHOLD_DEG)
     label_grid = np.zeros((n_steps, n_obj), np.int8)
@@ -234,7 +235,8 @@ def build_transitions(version: DatasetVersion, config: TransitionConfig | None =
         objects = part.read("steps/objects")
         robot = part.read("steps/robot")
         ends = part.ends
-        index, far = _part_samples(part.index, objects, robot, ends, track_base, robot_base, overrides, config)
+        context = part.read("episodes/context")
+        index, far = _part_samples(part.index, objects, robot, ends, context, track_base, robot_base, overrides, config)
         tracks = objects.transpose(1, 0, 2).reshape(-1, 4)  # object-major: one track per object
         moving = _moving_cumsum(tracks, config.still_motion, math.radians(config.still_tilt_deg))
         window_start = np.maximum(index.track_row - (config.history - 1), index.start_row) - track_base

@@ -22,12 +22,12 @@ from dcbf_zoo.data.card import card_fields, read_card_fields
 from dcbf_zoo.data.format import (
     BASE_ID,
     FORMAT_NAME,
-    FORMAT_VERSION,
     MANIFEST,
     PARTS_DIR,
     REQUIRED_CARD_FIELDS,
     REQUIRED_PART_ATTRS,
-    SCHEMA,
+    READABLE_VERSIONS,
+    schema_for,
     DatasetError,
 )
 from dcbf_zoo.data.store import PartArrays, count_part, read_manifest, tree_checksum
@@ -105,12 +105,16 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int])
             problems.append(f"{where}: attribute {key!r} is missing")
     if attrs.get("format") != FORMAT_NAME:
         problems.append(f"{where}: attribute format is {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
-    if attrs.get("format_version") != FORMAT_VERSION:
-        problems.append(f"{where}: attribute format_version is {attrs.get('format_version')!r}, expected {FORMAT_VERSION}")
+    version = attrs.get("format_version")
+    if version not in READABLE_VERSIONS:
+        problems.append(f"{where}: attribute format_version is {version!r}, expected one of {list(READABLE_VERSIONS)}")
+        sizes.append(0)
+        return problems
+    schema = schema_for(version)
     if attrs.get("part_id", pid) != pid:
         problems.append(f"{where}: attribute part_id is {attrs.get('part_id')!r}, expected {pid!r}")
 
-    arrays, shape_problems = _read_arrays(group, where)
+    arrays, shape_problems = _read_arrays(group, where, schema)
     problems += shape_problems
     if shape_problems:
         sizes.append(0)
@@ -124,7 +128,7 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int])
         "M": len(arrays["overrides/label"]),
     }
     shape_problems = []
-    for name, (_, shape) in SCHEMA.items():
+    for name, (_, shape) in schema.items():
         expected = tuple(symbols[s] if isinstance(s, str) else s for s in shape)
         if arrays[name].shape != expected:
             rows = f"{arrays[name].shape[0]} rows" if arrays[name].ndim else "a scalar"
@@ -140,9 +144,9 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int])
     return problems
 
 
-def _read_arrays(group, where: str) -> tuple[dict[str, np.ndarray], list[str]]:
+def _read_arrays(group, where: str, schema: dict) -> tuple[dict[str, np.ndarray], list[str]]:
     arrays, problems = {}, []
-    for name, (dtype, shape) in SCHEMA.items():
+    for name, (dtype, shape) in schema.items():
         try:
             array = group[name]
         except KeyError:
@@ -176,6 +180,11 @@ def _check_values(where: str, arrays: dict[str, np.ndarray], symbols: dict, inde
             problems.append(f"{where}, array episodes/ends: not strictly increasing from > 0")
         if ends[-1] != symbols["S"]:
             problems.append(f"{where}, array episodes/ends: last end {int(ends[-1])}, expected {symbols['S']} (rows of steps/*)")
+    if "episodes/context" in arrays and len(ends):
+        lengths = np.diff(np.concatenate([[0], ends]))
+        context = arrays["episodes/context"]
+        if np.any((context < 0) | (context >= lengths)):
+            problems.append(f"{where}, array episodes/context: expected 0 <= context < the episode's length in every episode")
     tilt = arrays["steps/objects"][:, :, 3]
     if tilt.size and (np.nanmin(tilt) < 0 or np.nanmax(tilt) > math.pi):
         problems.append(
