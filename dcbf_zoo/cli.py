@@ -114,6 +114,27 @@ def _zoo_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _refine(args: argparse.Namespace) -> int:
+    from dcbf_zoo.refinement import RefineConfig, refine
+
+    config = RefineConfig(band=args.band, steps=args.steps, samples=args.samples, mode=args.mode, seed=args.seed)
+    entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet)
+    c = entry["counts"]
+    print(
+        f"{args.dataset}: wrote delta {entry['id']}: {entry['producer']['selected']} states re-simulated, {c['steps']} steps, "
+        f"{c['transitions']} transitions, {c['unsafe']} unsafe"
+    )
+    return 0
+
+
+def _value_map(args: argparse.Namespace) -> int:
+    from dcbf_zoo.evaluation.value_map import plot_value_maps
+
+    out = plot_value_maps(args.barrier, n_objects=args.objects, seed=args.seed, out=Path(args.out), push_steps=args.push_steps)
+    print(f"picture: {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dcbf_zoo.control.baselines import CONTROLLERS
     from dcbf_zoo.evaluation.demo import DEMO_CONTROLLERS
@@ -168,6 +189,29 @@ def build_parser() -> argparse.ArgumentParser:
     publish.add_argument("--summary", default=None, help="one paragraph on what the barrier is")
     publish.add_argument("--limitation", action="append", default=[], help="a known limitation (repeatable)")
     publish.set_defaults(run=_publish)
+
+    refine = commands.add_parser("refine", help="one refinement round: re-simulate near-boundary states, write a delta")
+    refine.add_argument("--dataset", required=True, help="dataset folder")
+    refine.add_argument("--version", default=None, help="version to refine (default: newest)")
+    refine.add_argument("--barrier", required=True, help="published barrier name or folder, or a training .ckpt")
+    refine.add_argument("--band", type=float, default=0.05, help="|B| <= band selects near-boundary samples (default 0.05)")
+    refine.add_argument("--steps", type=int, default=4, help="safest-control steps per state (default 4)")
+    refine.add_argument("--samples", type=int, default=200, help="states to re-simulate (default 200)")
+    refine.add_argument("--mode", default="both", choices=("both", "unsafe-only", "safe-only"))
+    refine.add_argument("--workers", type=int, default=1)
+    refine.add_argument("--seed", type=int, default=0)
+    refine.add_argument("--quiet", action="store_true", help="no progress bar")
+    refine.set_defaults(run=_refine)
+
+    plot = commands.add_parser("plot", help="pictures")
+    plot_commands = plot.add_subparsers(dest="plot_command", required=True)
+    value_map = plot_commands.add_parser("value-map", help="B_global over end-effector positions for one scene")
+    value_map.add_argument("--barrier", action="append", required=True, help="barrier name or folder (repeat to compare)")
+    value_map.add_argument("--objects", type=int, default=40)
+    value_map.add_argument("--seed", type=int, default=0)
+    value_map.add_argument("--push-steps", type=int, default=0, help="Do Nothing steps first, so bottles are in contact")
+    value_map.add_argument("--out", default="value-map.png")
+    value_map.set_defaults(run=_value_map)
 
     zoo = commands.add_parser("zoo", help="the published barriers")
     zoo_commands = zoo.add_subparsers(dest="zoo_command", required=True)

@@ -147,7 +147,7 @@ def collect(
         jobs = [(request.scene, request.policy, episode_seed(request.seed, k), k, str(staging)) for k in todo]
         bar = _progress(progress, request.episodes, len(done), f"collect {part_id}")
         try:
-            for k in _map(jobs, workers):
+            for k in map_jobs(_run_one, jobs, workers):
                 bar.update(1)
                 if on_episode is not None:
                     on_episode(k)
@@ -175,13 +175,14 @@ def collect(
         return entry
 
 
-def _map(jobs: list, workers: int):
+def map_jobs(fn: Callable, jobs: list, workers: int):
+    """fn over jobs, in this process or in `workers` worker processes (results in completion order)."""
     if workers <= 1 or len(jobs) <= 1:
-        yield from map(_run_one, jobs)
+        yield from map(fn, jobs)
         return
     context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
     with context.Pool(processes=workers) as pool:
-        yield from pool.imap_unordered(_run_one, jobs, chunksize=1)
+        yield from pool.imap_unordered(fn, jobs, chunksize=1)
 
 
 class _NoBar:

@@ -95,14 +95,11 @@ class SafetyFilter:
     """Filters a nominal planar action through a learned barrier composed over objects by a min."""
 
     def __init__(self, barrier, config: FilterConfig | None = None, **overrides: Any) -> None:
-        import torch
-
         self.barrier = barrier
         record = getattr(barrier, "record", None)
         defaults = record.filter_defaults if record is not None else {}
         self.config = config or FilterConfig.from_card(defaults, **overrides)
         self.history_length = barrier.config.history
-        self._torch = torch
         self.reset()
 
     def reset(self) -> None:
@@ -198,17 +195,36 @@ class SafetyFilter:
         )
 
     def _encode(self, which: np.ndarray):
-        """Encodings (M, E) of the evaluated objects' object-centric histories, and their origins (M, 2)."""
-        torch = self._torch
-        hist = self._history[:, which].transpose(1, 0, 2).copy()  # (M, T, 4), oldest first
-        origin = hist[:, 0, :2].copy()
-        hist[:, :, :2] -= origin[:, None, :]
-        with torch.inference_mode():
-            return self.barrier.encode(torch.from_numpy(hist)), origin
+        return encode_window(self.barrier, self._history[:, which])
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """B of every (object, action) pair, robot at r + action in each object's frame: (M, C)."""
-        torch = self._torch
-        robots = (robot[None, None, :] + actions[None, :, :] - origin[:, None, :]).astype(np.float32)
-        with torch.inference_mode():
-            return self.barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
+        return score_actions(self.barrier, encoding, origin, robot, actions)
+
+
+def encode_window(barrier, window: np.ndarray):
+    """Encodings (M, E) of M objects' histories `window` (T, M, 4), oldest first, each in the frame
+    of its oldest planar position; and those origins (M, 2)."""
+    import torch
+
+    hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
+    origin = hist[:, 0, :2].copy()
+    hist[:, :, :2] -= origin[:, None, :]
+    with torch.inference_mode():
+        return barrier.encode(torch.from_numpy(hist)), origin
+
+
+def score_actions(barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """B of every (object, action) pair, the robot at r + action in each object's frame: (M, C)."""
+    import torch
+
+    robots = (robot[None, None, :] + actions[None, :, :] - origin[:, None, :]).astype(np.float32)
+    with torch.inference_mode():
+        return barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
+
+
+def global_barrier(barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """B_global(r + u) = min over the window's objects, for each of (C, 2) actions: (C,)."""
+    if window.shape[1] == 0:
+        return np.full(len(actions), np.inf)
+    encoding, origin = encode_window(barrier, window)
+    return score_actions(barrier, encoding, origin, robot, actions).min(axis=0)

@@ -1,0 +1,86 @@
+"""`dcbf plot value-map`: B_global over end-effector positions for one scene (the paper's Fig. 2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from dcbf_zoo.sim.config import SceneConfig
+
+GRID = 121
+
+
+def value_map(barrier, window: np.ndarray, extent: tuple[float, float], grid: int = GRID) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """B_global at every point of a grid×grid lattice over the table, for objects' history `window`
+    (T, N, 4): xs (grid,), ys (grid,), values (grid, grid) indexed [y, x]."""
+    from dcbf_zoo.runtime.filter import encode_window, score_actions
+
+    xs = np.linspace(-extent[0] / 2, extent[0] / 2, grid)
+    ys = np.linspace(-extent[1] / 2, extent[1] / 2, grid)
+    points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    encoding, origin = encode_window(barrier, window)
+    values = np.full(len(points), np.inf)
+    for start in range(0, len(points), 2048):  # bounded memory: N x 2048 scores at a time
+        chunk = points[start : start + 2048]
+        values[start : start + len(chunk)] = score_actions(barrier, encoding, origin, np.zeros(2), chunk).min(axis=0)
+    return xs, ys, values.reshape(grid, grid)
+
+
+def scene_window(config: SceneConfig, seed: int, history: int, push_steps: int) -> tuple[np.ndarray, object, np.ndarray]:
+    """The objects' last `history` states after `push_steps` Do Nothing steps of episode `seed`."""
+    from dcbf_zoo.control import DoNothing
+    from dcbf_zoo.sim.tasks import make_episode
+    from dcbf_zoo.sim.world import ClutterWorld
+
+    spec, task = make_episode(config, seed)
+    world = ClutterWorld(spec, config)
+    world.reset(task.start)
+    states = [world.object_states()]
+    nominal = DoNothing(config.max_step)
+    for _ in range(push_steps):
+        world.step(nominal.act({"robot": world.robot_xy, "goal": task.goal, "objects": states[-1]}))
+        states.append(world.object_states())
+    window = np.array(states[-history:])
+    if len(window) < history:
+        window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
+    return window, task, world.robot_xy
+
+
+def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, push_steps: int = 0) -> Path:
+    """One panel per barrier, the same scene: B_global, its zero contour, the bottles, start and goal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    from dcbf_zoo.zoo.load import load_barrier
+
+    config = SceneConfig(n_objects=n_objects, area=(1.0, 1.0) if n_objects <= 46 else (1.9, 1.9))
+    loaded = [load_barrier(b) for b in barriers]
+    window, task, robot = scene_window(config, seed, loaded[0].config.history, push_steps)
+    fig, axes = plt.subplots(1, len(loaded), figsize=(5.2 * len(loaded), 4.6), squeeze=False)
+    for ax, name, barrier in zip(axes[0], barriers, loaded):
+        xs, ys, values = value_map(barrier, window[-barrier.config.history :], config.table_size)
+        limit = float(np.nanmax(np.abs(values[np.isfinite(values)]))) or 1.0
+        image = ax.pcolormesh(xs, ys, values, cmap="RdBu", vmin=-limit, vmax=limit, shading="auto")
+        ax.contour(xs, ys, values, levels=[0.0], colors="k", linewidths=1.2)
+        for x, y, _, tilt in window[-1]:
+            ax.add_patch(Circle((x, y), config.bottle_radius, fill=False, edgecolor="k", linewidth=0.5))
+        ax.plot(*task.start, "o", color="#2ca02c", label="start")
+        ax.plot(*task.goal, "*", color="#ff7f0e", markersize=11, label="goal")
+        ax.plot(*robot, "x", color="k", label="end effector")
+        ax.set_aspect("equal")
+        ax.set_xlabel("end-effector x (m)")
+        ax.set_ylabel("end-effector y (m)")
+        unsafe = float(np.mean(values < 0))
+        ax.set_title(f"{name}: B_global (black: B = 0)\n{unsafe:.0%} of the table ruled out", fontsize=9)
+        fig.colorbar(image, ax=ax, shrink=0.8, label="B_global")
+    axes[0, 0].legend(loc="lower left", fontsize=7)
+    fig.suptitle(f"{n_objects} bottles, seed {seed}, after {push_steps} Do Nothing steps")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

@@ -1,0 +1,265 @@
+"""One refinement round (paper Sec. V-C; DESIGN §2 "Refinement"), written as one dataset delta.
+
+1. Cut every sample of the version and score it with the barrier; keep those with |B| <= band
+   (`both`), only B in [-band, 0] (`unsafe-only`, more conservative) or only [0, band]
+   (`safe-only`, less conservative), leaving out objects already past 15° at the sample's step;
+   draw `samples` of them with the seed.
+2. For each: rebuild its episode's scene from the stored parameters, restore the full MuJoCo
+   state saved at that step, and apply the safest control u = argmax_u B_global(r + u) over the
+   candidate set, the barrier scoring every object of the full scene, for `steps` steps.
+3. Every new step is recorded with its full state and labelled by the simulator (ground truth).
+   Each re-simulated episode carries the stored states before the restored step as context
+   rows (`episodes/context`), so its windows see the real history.
+
+Finished re-simulations are staged like collection; rerunning the same round resumes it and
+produces the same delta (selection and control are deterministic, torch runs on one thread).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.data.atomic import atomic_write_bytes, atomic_write_text
+from dcbf_zoo.data.collect import _progress, map_jobs
+from dcbf_zoo.data.format import STAGING_DIR, DatasetError
+from dcbf_zoo.data.store import commit_part, episodes_to_arrays, next_part_id, read_manifest, writer_lock
+from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, EpisodeRecord
+
+MODES = ("both", "unsafe-only", "safe-only")
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    band: float = 0.05
+    """delta: samples with |B| <= band are near the boundary."""
+    steps: int = 4
+    """s: control steps of the safest control from each restored state."""
+    samples: int = 200
+    """How many near-boundary samples to re-simulate."""
+    mode: str = "both"
+    """both, unsafe-only or safe-only."""
+    seed: int = 0
+    candidates: int = 64
+    """Candidate grid for the safest control (with the zero action), as the filter's."""
+
+    def __post_init__(self) -> None:
+        if not self.band > 0:
+            raise ValueError(f"band={self.band}: expected a positive number")
+        if not (isinstance(self.steps, int) and 1 <= self.steps <= 100):
+            raise ValueError(f"steps={self.steps}: expected an integer in [1, 100]")
+        if not (isinstance(self.samples, int) and self.samples >= 1):
+            raise ValueError(f"samples={self.samples}: expected a positive integer")
+        if self.mode not in MODES:
+            raise ValueError(f"mode={self.mode!r}: expected one of {MODES}")
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return "sha256:" + digest
+
+
+def load_refining_barrier(name_or_checkpoint: str | Path):
+    """A barrier from a published name/folder or a training checkpoint, and its producer id."""
+    import torch
+
+    torch.set_num_threads(1)  # the same numbers in every worker, every rerun
+    path = Path(name_or_checkpoint)
+    if path.suffix == ".ckpt":
+        from dcbf_zoo.barriers import BarrierConfig, DenseContactBarrier
+        from dcbf_zoo.zoo.publish import read_checkpoint
+
+        checkpoint = read_checkpoint(path)
+        barrier = DenseContactBarrier(BarrierConfig.from_dict(checkpoint["dcbf"]["barrier_config"]))
+        barrier.load_state_dict({k[8:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("barrier.")})
+        barrier.eval()
+        return barrier, {"name": path.name, "checkpoint": str(path), "checksum": file_sha256(path)}
+    from dcbf_zoo.zoo.load import load_barrier, resolve
+
+    barrier = load_barrier(name_or_checkpoint)
+    return barrier, {"name": barrier.record.name, "checksum": file_sha256(resolve(name_or_checkpoint) / "model.safetensors")}
+
+
+def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
+    """B of every sample of a TransitionSet: (B,)."""
+    import torch
+
+    out = np.empty(len(transitions), np.float64)
+    with torch.inference_mode():
+        for start in range(0, len(transitions), batch):
+            which = np.arange(start, min(start + batch, len(transitions)))
+            w = transitions.windows(which)
+            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"])).numpy()
+    return out
+
+
+def select_samples(version, barrier, config: RefineConfig) -> list[tuple[int, int, int]]:
+    """(part index, step row, object) of the near-boundary samples to re-simulate, in a fixed order."""
+    import math
+
+    from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
+
+    transitions = build_transitions(version, TransitionConfig(history=barrier.config.history, free_space_keep=1.0))
+    b = barrier_values(barrier, transitions)
+    ix = transitions.index
+    tilt_now = transitions.tracks[ix.track_row, 3]
+    if config.mode == "both":
+        near = np.abs(b) <= config.band
+    elif config.mode == "unsafe-only":
+        near = (b <= 0) & (b >= -config.band)
+    else:
+        near = (b >= 0) & (b <= config.band)
+    near &= tilt_now < math.radians(SAFETY_THRESHOLD_DEG)
+    chosen = np.flatnonzero(near)
+    if len(chosen) > config.samples:
+        chosen = np.sort(np.random.default_rng(config.seed).choice(chosen, size=config.samples, replace=False))
+    return [(int(ix.part[k]), int(ix.step[k]), int(ix.object[k])) for k in chosen]
+
+
+def resimulate(part, row: int, barrier, config: RefineConfig) -> tuple[EpisodeRecord, int]:
+    """Restore step `row` of `part`, run the safest control for `config.steps` steps; the record
+    (context rows first) and its number of context rows."""
+    from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
+    from dcbf_zoo.sim.world import ClutterWorld
+
+    episode = part.episode_of_row(row)
+    rows = part.episode_rows(episode)
+    history = barrier.config.history
+    first = max(rows.start, row - (history - 1))
+    robot = list(part.group["steps/robot"][first : row + 1])
+    objects = list(part.group["steps/objects"][first : row + 1])
+    states = list(part.group["steps/sim_state"][first : row + 1])
+    actions = list(part.group["steps/action"][first:row])
+    world = ClutterWorld(part.scene_spec(episode), part.scene_config)
+    world.set_state(states[-1])
+    max_step = part.scene_config.max_step
+    for _ in range(config.steps):
+        window = np.array(objects[-history:])
+        if len(window) < history:  # padded as at an episode's start
+            window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
+        candidates = candidate_actions(np.zeros(2), config.candidates // 4, 4, max_step)
+        u = candidates[int(np.argmax(global_barrier(barrier, window, world.robot_xy, candidates)))]
+        actions.append(world.step(u))
+        robot.append(world.robot_xy)
+        objects.append(world.object_states())
+        states.append(world.get_state())
+    record = EpisodeRecord(
+        seed=int(part.group["episodes/seed"][episode]),
+        spec=part.scene_spec(episode),
+        task=part.task(episode),
+        robot=np.array(robot),
+        actions=np.array(actions).reshape(-1, 2),
+        objects=np.array(objects),
+        states=np.array(states),
+    )
+    return record, row - first
+
+
+# -- the round as jobs, staged and committed -------------------------------------------
+
+
+def _job(args: tuple[str, str | None, str, dict, int, int, int, str]) -> int:
+    root, version, barrier_ref, settings, k, part_index, row, staging = args
+    from dcbf_zoo.data.dataset import open_dataset
+
+    barrier, _ = load_refining_barrier(barrier_ref)
+    part = open_dataset(root, version).parts[part_index]
+    record, context = resimulate(part, row, barrier, RefineConfig(**settings))
+    buffer = io.BytesIO()
+    np.savez(
+        buffer,
+        seed=np.int64(record.seed),
+        robot=record.robot,
+        actions=record.actions,
+        objects=record.objects,
+        states=record.states,
+        context=np.int64(context),
+        origin=np.array([part_index, row], np.int64),
+    )
+    atomic_write_bytes(Path(staging) / f"resim_{k:06d}.npz", buffer.getvalue(), durable=False)
+    return k
+
+
+def refine(
+    root: str | Path,
+    barrier_ref: str,
+    config: RefineConfig,
+    version: str | None = None,
+    workers: int = 1,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run one round on dataset `root` (at `version`, default newest) and commit it as a delta."""
+    from dcbf_zoo.data.dataset import open_dataset
+
+    root = Path(root)
+    barrier, producer_id = load_refining_barrier(barrier_ref)
+    ds_version = open_dataset(root, version)
+    with writer_lock(root):
+        manifest = read_manifest(root)
+        part_id = next_part_id(manifest)
+        staging = root / STAGING_DIR / part_id
+        run = {"barrier": producer_id, "settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum}
+        run_file = staging / "run.json"
+        if run_file.exists() and json.loads(run_file.read_text()) != json.loads(json.dumps(run)):
+            raise DatasetError(f"{staging}: an interrupted round with other settings is staged here; delete it to start over")
+        staging.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(run_file, json.dumps(run))
+        selected = select_samples(ds_version, barrier, config)
+        if not selected:
+            raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
+        done = {int(p.stem.split("_")[1]) for p in staging.glob("resim_*.npz")}
+        jobs = [
+            (str(root), ds_version.version, str(barrier_ref), asdict(config), k, p, r, str(staging))
+            for k, (p, r, _) in enumerate(selected)
+            if k not in done
+        ]
+        bar = _progress(progress, len(selected), len(done), f"refine {part_id}")
+        try:
+            for _ in map_jobs(_job, jobs, workers):
+                bar.update(1)
+        finally:
+            bar.close()
+        records, contexts, origins = [], [], []
+        base = ds_version.parts[0]
+        for k in range(len(selected)):
+            with np.load(staging / f"resim_{k:06d}.npz", allow_pickle=False) as data:
+                p, r = (int(v) for v in data["origin"])
+                part = ds_version.parts[p]
+                episode = part.episode_of_row(r)
+                records.append(
+                    EpisodeRecord(
+                        seed=int(data["seed"]),
+                        spec=part.scene_spec(episode),
+                        task=part.task(episode),
+                        robot=data["robot"],
+                        actions=data["actions"],
+                        objects=data["objects"],
+                        states=data["states"],
+                    )
+                )
+                contexts.append(int(data["context"]))
+                origins.append((p, r))
+        producer = {
+            "type": "barrier",
+            "name": producer_id["name"],
+            "checksum": producer_id["checksum"],
+            "settings": asdict(config),
+            "source_version": ds_version.version,
+            "selected": len(selected),
+        }
+        entry = commit_part(
+            root,
+            episodes_to_arrays(records, origins=origins, contexts=contexts),
+            kind="refinement",
+            producer=producer,
+            config=base.scene_config,
+        )
+        shutil.rmtree(staging)
+        return entry

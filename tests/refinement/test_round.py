@@ -1,0 +1,103 @@
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+from toy_barriers import DiscBarrier
+
+from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
+from dcbf_zoo.data.validate import validate_dataset
+from dcbf_zoo.refinement import RefineConfig, refine, resimulate
+from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
+from dcbf_zoo.sim import ClutterWorld
+
+
+def test_restoring_a_recorded_step_and_replaying_its_action_gives_the_recorded_next_step(dataset):
+    part = open_dataset(dataset).part("base")
+    actions, objects = part.read("steps/action"), part.read("steps/objects")
+    for episode in (0, 5):
+        rows = part.episode_rows(episode)
+        world = ClutterWorld(part.scene_spec(episode), part.scene_config)
+        for t in (rows.start, rows.start + 7, rows.stop - 2):
+            world.set_state(part.sim_state(t))
+            world.step(actions[t])
+            np.testing.assert_array_equal(world.get_state(), part.sim_state(t + 1))
+            np.testing.assert_array_equal(world.object_states(), objects[t + 1])
+
+
+def test_the_safest_control_is_the_argmax_of_the_global_barrier_over_the_candidates(dataset):
+    barrier = DiscBarrier(clearance=0.1, history=4)
+    part = open_dataset(dataset).part("base")
+    row = part.episode_rows(1).start + 12
+    record, context = resimulate(part, row, barrier, RefineConfig(steps=1))
+    assert context == 3
+    window = part.read("steps/objects")[row - 3 : row + 1]
+    robot = part.read("steps/robot")[row]
+    candidates = candidate_actions(np.zeros(2), 16, 4, 0.01)
+    b = global_barrier(barrier, window, robot, candidates)
+    np.testing.assert_allclose(record.actions[-1], candidates[int(np.argmax(b))])
+    # by hand: the toy barrier's value is the distance to the nearest object minus the clearance
+    ends = robot + candidates
+    by_hand = np.min(np.linalg.norm(ends[:, None, :] - window[-1, None, :, :2], axis=2), axis=1) - 0.1
+    assert int(np.argmax(by_hand)) == int(np.argmax(b))
+
+
+def test_a_round_writes_one_delta_that_validates_and_an_interrupted_rerun_gives_the_same_delta(dataset, tmp_path, monkeypatch):
+    import dcbf_zoo.refinement.round as round_module
+
+    barrier_ref = "bottles4-initial"
+    config = RefineConfig(band=0.5, steps=2, samples=6, seed=1)
+    twin = tmp_path / "twin"
+    shutil.copytree(dataset, twin)
+
+    entry = refine(dataset, barrier_ref, config, progress=False)
+    assert entry["kind"] == "refinement" and entry["producer"]["name"] == "bottles4-initial"
+    assert entry["producer"]["checksum"].startswith("sha256:") and entry["producer"]["settings"]["band"] == 0.5
+    assert validate_dataset(dataset) == []
+    part = open_dataset(dataset).part("r001")
+    assert part.n_episodes == 6 and np.all(part.read("episodes/origin_part") == 0)
+    assert np.all(part.read("episodes/context") >= 0)
+
+    calls = {"n": 0}
+    real_job = round_module._job
+
+    def dies_after_three(args):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return real_job(args)
+
+    monkeypatch.setattr(round_module, "_job", dies_after_three)
+    with pytest.raises(KeyboardInterrupt):
+        refine(twin, barrier_ref, config, progress=False)
+    monkeypatch.setattr(round_module, "_job", real_job)
+    assert open_dataset(twin).versions == ["base"]
+    again = refine(twin, barrier_ref, config, progress=False)
+    assert again["counts"] == entry["counts"]
+    a, b = open_dataset(dataset).part("r001"), open_dataset(twin).part("r001")
+    for name in ("steps/objects", "steps/sim_state", "steps/action", "episodes/origin_step", "episodes/context"):
+        np.testing.assert_array_equal(a.read(name), b.read(name))
+
+
+def test_context_rows_give_history_but_start_no_transition(dataset):
+    refine(dataset, "bottles4-initial", RefineConfig(band=0.5, steps=3, samples=4, seed=2), progress=False)
+    version = open_dataset(dataset)
+    ts = build_transitions(version, TransitionConfig(history=10, free_space_keep=1.0))
+    delta = version.part("r001")
+    mine = ts.index.part == delta.index
+    assert mine.sum() == 4 * 3 * 4  # samples x steps x objects: nothing from the context rows
+    context, ends = delta.read("episodes/context"), delta.ends
+    starts = np.concatenate([[0], ends[:-1]])
+    first_rows = starts + context
+    assert set(np.unique(ts.index.step[mine])) == {int(s + c + k) for s, c in zip(starts, context) for k in range(3)}
+    # the window of a delta's first transition reaches back into its context rows
+    k = np.flatnonzero(mine & np.isin(ts.index.step, first_rows[context >= 3]))[0]
+    assert ts.windows(np.array([k]))["mask"][0].sum() >= 4
+
+
+def test_refine_names_bad_settings():
+    with pytest.raises(ValueError, match="mode='sideways'"):
+        RefineConfig(mode="sideways")
+    with pytest.raises(ValueError, match="band=0"):
+        RefineConfig(band=0)
