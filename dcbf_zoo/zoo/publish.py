@@ -68,6 +68,8 @@ def publish(
     summary: str = "",
     limitations: list[str] | None = None,
     extra_training: dict[str, Any] | None = None,
+    results: list[dict[str, Any]] | None = None,
+    figures: list[dict[str, str]] | None = None,
 ) -> Path:
     """Write `cards_dir/name/` from a checkpoint and return the folder."""
     import dcbf_zoo
@@ -87,6 +89,7 @@ def publish(
     training = {
         "command": command or f"python recipes/train.py fit --config <config>  # then: dcbf publish <ckpt> --name {name}",
         "hyperparameters": hyper,
+        "data_hyperparameters": {k: v for k, v in checkpoint["datamodule_hyper_parameters"].items() if not k.startswith("_")},
         "transitions": data["transitions"],
         "epochs": int(checkpoint["epoch"]) + 1,
         "train_samples": data["train_samples"],
@@ -104,6 +107,8 @@ def publish(
         code_version=dcbf_zoo.__version__,
         summary=summary,
         limitations=list(limitations or []),
+        results=list(results or []),
+        figures=list(figures or []),
     )
     return write_published(barrier, record, Path(cards_dir) / name)
 

@@ -53,7 +53,9 @@ class BarrierRecord:
     limitations: list[str] = field(default_factory=list)
     filter_defaults: dict[str, Any] = field(default_factory=lambda: asdict(FilterDefaults()))
     results: list[dict[str, Any]] = field(default_factory=list)
-    """Rows of benchmark results (added by later evaluation)."""
+    """Rows of measured results (per refinement round, or benchmark rows)."""
+    figures: list[dict[str, str]] = field(default_factory=list)
+    """Pictures beside the card: {"file": ..., "caption": ...}."""
 
     @property
     def barrier_config(self) -> BarrierConfig:
@@ -168,6 +170,8 @@ class BarrierRecord:
             keys = list(self.results[0].keys())
             lines += ["", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
             lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in self.results]
+        for figure in self.figures:
+            lines += ["", f"![{figure['caption']}]({figure['file']})", "", f"*{figure['caption']}*"]
         lines += ["", "## Limitations", ""]
         lines += [f"- {item}" for item in self.limitations] or ["- Not yet evaluated in closed loop."]
         return "\n".join(lines) + "\n"

@@ -1,0 +1,291 @@
+"""The refinement loop: R rounds of refine -> fine-tune -> measure, resumable, best kept.
+
+Each round writes one delta (see `round.py`), fine-tunes the previous round's checkpoint on
+the new version (input statistics frozen, so the barrier's frame never shifts), and measures:
+
+- on held-out boundary samples (validation episodes of the starting version whose |B| under
+  the starting barrier is within the band): the false-safe rate (B >= 0 on unsafe samples)
+  and the false-unsafe rate (B < 0 on safe samples);
+- on a fixed set of seeded 40-bottle scenes: conservativeness, the fraction of free
+  end-effector positions in the clutter (not touching any bottle, so safe by ground truth)
+  that B_global rules out, and the safe-and-reach rate of Do Nothing behind the filter.
+
+The best round is the one with the highest balanced accuracy on the held-out boundary samples
+(1 - (false-safe + false-unsafe) / 2): a validation criterion, not the closed-loop numbers.
+State lives in `out_dir/state.json`, rewritten after each round; a rerun skips finished rounds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.data.atomic import atomic_write_text
+from dcbf_zoo.refinement.round import RefineConfig, barrier_values, refine
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    epochs: int = 3
+    lr: float = 5e-4
+    sigma: float = 0.01
+    batch_size: int = 1024
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    objects: int = 40
+    episodes: int = 10
+    seed: int = 1000
+    grid: int = 41
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    name: str
+    dataset: str
+    start: str
+    """The barrier the first round starts from: a published name or folder, or a training .ckpt."""
+    rounds: int = 3
+    out_dir: str = "runs/refine"
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+    evaluation: EvalConfig = field(default_factory=EvalConfig)
+    workers: int = 2
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> LoopConfig:
+        values = dict(values)
+        values["refine"] = RefineConfig(**values.get("refine", {}))
+        values["finetune"] = FinetuneConfig(**values.get("finetune", {}))
+        values["evaluation"] = EvalConfig(**values.get("evaluation", {}))
+        return cls(**values)
+
+
+# -- measurements ----------------------------------------------------------------------
+
+
+def boundary_set(dataset: str, version: str, checkpoint: str, band: float):
+    """Held-out samples near the starting barrier's boundary: the TransitionSet and their indices."""
+    from dcbf_zoo.refinement.round import load_refining_barrier
+    from dcbf_zoo.training.datamodule import BarrierDataModule
+
+    barrier, _ = load_refining_barrier(checkpoint)
+    dm = BarrierDataModule(dataset=dataset, version=version, history=barrier.config.history, free_space_keep=1.0)
+    dm.setup("validate")
+    b = barrier_values(barrier, dm.transitions)
+    near = dm.val_idx[np.abs(b[dm.val_idx]) <= band]
+    return dm.transitions, near
+
+
+def sign_errors(barrier, transitions, which: np.ndarray) -> dict[str, float]:
+    from dcbf_zoo.data.transitions import TransitionSet
+
+    sub = TransitionSet(transitions.tracks, transitions.robot, transitions.index.take(which), transitions.config, {})
+    b = barrier_values(barrier, sub)
+    unsafe = sub.index.label == 1
+    return {
+        "boundary_samples": int(len(which)),
+        "false_safe": float(np.mean(b[unsafe] >= 0)) if unsafe.any() else float("nan"),
+        "false_unsafe": float(np.mean(b[~unsafe] < 0)) if (~unsafe).any() else float("nan"),
+    }
+
+
+def conservativeness(barrier, evaluation: EvalConfig) -> float:
+    """Fraction of free end-effector positions in the bottle area that B_global rules out (bottles at rest)."""
+    from dcbf_zoo.evaluation.value_map import scene_window, value_map
+    from dcbf_zoo.sim.config import SceneConfig
+
+    config = SceneConfig(n_objects=evaluation.objects)
+    ruled_out = []
+    for k in range(evaluation.episodes):
+        window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=0)
+        xs, ys, values = value_map(barrier, window, config.area, grid=evaluation.grid)
+        points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+        clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
+        free = clearance > config.bottle_radius + config.ee_radius
+        ruled_out.append(float(np.mean(values.reshape(-1)[free] < 0)))
+    return float(np.mean(ruled_out))
+
+
+def closed_loop(barrier, evaluation: EvalConfig) -> dict[str, float]:
+    """Do Nothing behind the filter on the fixed 40-bottle scenes."""
+    from dcbf_zoo.control import DoNothing
+    from dcbf_zoo.runtime import FilteredController, SafetyFilter
+    from dcbf_zoo.sim.config import SceneConfig
+    from dcbf_zoo.sim.episode import run_episode
+
+    config = SceneConfig(n_objects=evaluation.objects)
+    results = []
+    for k in range(evaluation.episodes):
+        controller = FilteredController(DoNothing(config.max_step), SafetyFilter(barrier))
+        results.append(run_episode(config, evaluation.seed + k, controller, record_states=False)[0])
+    return {
+        "safe_and_reach": float(np.mean([r.safe and r.reached for r in results])),
+        "safe": float(np.mean([r.safe for r in results])),
+        "reach": float(np.mean([r.reached for r in results])),
+        "final_distance": float(np.mean([r.final_distance for r in results])),
+    }
+
+
+def measure(checkpoint: str, transitions, boundary: np.ndarray, evaluation: EvalConfig) -> dict[str, float]:
+    from dcbf_zoo.refinement.round import load_refining_barrier
+
+    barrier, _ = load_refining_barrier(checkpoint)
+    metrics = sign_errors(barrier, transitions, boundary)
+    metrics["conservativeness"] = conservativeness(barrier, evaluation)
+    metrics.update(closed_loop(barrier, evaluation))
+    rates = [metrics[k] for k in ("false_safe", "false_unsafe") if not math.isnan(metrics[k])]
+    metrics["boundary_balanced_acc"] = 1.0 - float(np.mean(rates)) if rates else 0.0
+    return metrics
+
+
+# -- fine-tuning -----------------------------------------------------------------------
+
+
+def trainable(previous: str):
+    """A BarrierModule and its data settings, from a training checkpoint or a published barrier."""
+    from dcbf_zoo.training import BarrierModule
+
+    clean = lambda hp: {k: v for k, v in hp.items() if not k.startswith("_")}
+    if str(previous).endswith(".ckpt"):
+        from dcbf_zoo.zoo.publish import read_checkpoint
+
+        checkpoint = read_checkpoint(previous)
+        module = BarrierModule(**clean(checkpoint["hyper_parameters"]))
+        module.load_state_dict(checkpoint["state_dict"])
+        return module, clean(checkpoint["datamodule_hyper_parameters"])
+    from dcbf_zoo.zoo.load import load_barrier
+
+    barrier = load_barrier(previous)
+    training = barrier.record.training
+    module = BarrierModule(**training["hyperparameters"])
+    module.barrier.load_state_dict(barrier.state_dict())
+    data = dict(training.get("data_hyperparameters", {}))
+    data.setdefault("history", barrier.config.history)
+    data.setdefault("free_space_keep", training["transitions"]["free_space_keep"])
+    data.setdefault("seed", training["transitions"]["seed"])
+    return module, data
+
+
+def start_version(previous: str) -> str:
+    if str(previous).endswith(".ckpt"):
+        from dcbf_zoo.zoo.publish import read_checkpoint
+
+        return read_checkpoint(previous)["dcbf"]["data"]["dataset"]["version"]
+    from dcbf_zoo.zoo.load import load_barrier
+
+    return load_barrier(previous).record.dataset["version"]
+
+
+def finetune(previous: str, dataset: str, version: str, settings: FinetuneConfig, out: Path) -> str:
+    """Fit the previous round's barrier further on `version`; returns the new checkpoint."""
+    import lightning as L
+
+    from dcbf_zoo.training import BarrierDataModule, BarrierModule
+
+    module, data_hp = trainable(previous)
+    hp = {k: v for k, v in module.hparams.items() if not k.startswith("_")}
+    hp.update(lr=settings.lr, sigma=settings.sigma, fit_normalisation=False)
+    tuned = BarrierModule(**hp)
+    tuned.load_state_dict(module.state_dict())
+    data_hp.update(dataset=dataset, version=version, batch_size=settings.batch_size)
+    datamodule = BarrierDataModule(**data_hp)
+    L.seed_everything(0)
+    trainer = L.Trainer(
+        max_epochs=settings.epochs,
+        accelerator="cpu",
+        devices=1,
+        default_root_dir=str(out),
+        logger=L.pytorch.loggers.CSVLogger(str(out), name="finetune"),
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        enable_checkpointing=False,
+    )
+    trainer.fit(tuned, datamodule=datamodule)
+    path = out / "finetuned.ckpt"
+    trainer.save_checkpoint(str(path))
+    return str(path)
+
+
+# -- the loop --------------------------------------------------------------------------
+
+
+def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
+    out = Path(config.out_dir) / config.name
+    out.mkdir(parents=True, exist_ok=True)
+    state_path = out / "state.json"
+    state = json.loads(state_path.read_text()) if state_path.exists() else {}
+    if state and state.get("config") != json.loads(json.dumps(asdict(config))):
+        raise ValueError(f"{state_path}: a loop with other settings ran here; use another name or out_dir")
+    if not state:
+        state = {"config": asdict(config), "start_version": start_version(config.start), "rounds": []}
+    transitions, boundary = boundary_set(config.dataset, state["start_version"], config.start, config.refine.band)
+    if "round0" not in state:
+        state["round0"] = measure(config.start, transitions, boundary, config.evaluation)
+        atomic_write_text(state_path, json.dumps(state, indent=2))
+        log(f"round 0 (start): {state['round0']}")
+    previous = state["rounds"][-1]["checkpoint"] if state["rounds"] else config.start
+    for r in range(len(state["rounds"]) + 1, config.rounds + 1):
+        round_dir = out / f"round{r:02d}"
+        settings = RefineConfig(**{**asdict(config.refine), "seed": config.refine.seed + r})
+        entry = refine(config.dataset, previous, settings, workers=config.workers, progress=True)
+        checkpoint = finetune(previous, config.dataset, entry["id"], config.finetune, round_dir)
+        metrics = measure(checkpoint, transitions, boundary, config.evaluation)
+        record = {
+            "round": r,
+            "version": entry["id"],
+            "resimulated": entry["producer"]["selected"],
+            "delta_steps": entry["counts"]["steps"],
+            "delta_transitions": entry["counts"]["transitions"],
+            "delta_unsafe": entry["counts"]["unsafe"],
+            "checkpoint": checkpoint,
+            **metrics,
+        }
+        state["rounds"].append(record)
+        atomic_write_text(state_path, json.dumps(state, indent=2))
+        log(f"round {r}: {record}")
+        previous = checkpoint
+    best = max(state["rounds"], key=lambda rec: rec["boundary_balanced_acc"]) if state["rounds"] else None
+    state["best_round"] = best["round"] if best else 0
+    atomic_write_text(state_path, json.dumps(state, indent=2))
+    plot_rounds(state, out / "rounds.png")
+    return state
+
+
+def plot_rounds(state: dict[str, Any], out: Path) -> Path:
+    """Per-round curves: sign errors on boundary samples, conservativeness, safe-and-reach at 40 bottles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [{"round": 0, **state["round0"]}] + state["rounds"]
+    rounds = [r["round"] for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+    axes[0].plot(rounds, [r["false_safe"] for r in rows], "o-", label="false-safe")
+    axes[0].plot(rounds, [r["false_unsafe"] for r in rows], "s-", label="false-unsafe")
+    axes[0].set_title("held-out boundary samples")
+    axes[0].set_ylabel("rate")
+    axes[0].legend()
+    axes[1].plot(rounds, [r["conservativeness"] for r in rows], "o-", color="#9467bd")
+    axes[1].set_title("free positions ruled out (40 bottles)")
+    axes[2].plot(rounds, [r["safe_and_reach"] for r in rows], "o-", color="#2ca02c", label="safe & reach")
+    axes[2].plot(rounds, [r["safe"] for r in rows], "s--", color="#1f77b4", label="safe")
+    axes[2].set_title("Do Nothing + filter, 40 bottles")
+    axes[2].legend()
+    for ax in axes:
+        ax.set_xlabel("refinement round")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xticks(rounds)
+        ax.grid(alpha=0.3)
+    fig.suptitle(state["config"]["name"])
+    fig.tight_layout()
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return out

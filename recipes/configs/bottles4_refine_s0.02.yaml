@@ -1,0 +1,23 @@
+# Refine the initial barrier (paper Sec. V-C) with robustness margin sigma = 0.02.
+name: bottles4-refined-s0.02
+dataset: datasets/bottles-4
+start: bottles4-initial
+rounds: 3
+out_dir: runs/refine
+workers: 2
+refine:
+  band: 0.01
+  steps: 4
+  samples: 80
+  mode: both
+  seed: 100
+finetune:
+  epochs: 3
+  lr: 0.0005
+  sigma: 0.02
+  batch_size: 1024
+evaluation:
+  objects: 40
+  episodes: 10
+  seed: 1000
+  grid: 41

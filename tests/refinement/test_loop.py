@@ -1,0 +1,50 @@
+import json
+
+import pytest
+from huggingface_hub import ModelCard
+
+from dcbf_zoo.data import open_dataset
+from dcbf_zoo.refinement.loop import LoopConfig, run_loop
+from dcbf_zoo.refinement.publishing import publish_best
+from dcbf_zoo.zoo import load_barrier
+
+
+def tiny_loop(dataset, tmp_path, rounds=1):
+    return LoopConfig.from_dict(
+        {
+            "name": "tiny-refined",
+            "dataset": str(dataset),
+            "start": "bottles4-initial",
+            "rounds": rounds,
+            "out_dir": str(tmp_path / "runs"),
+            "workers": 1,
+            "refine": {"band": 0.5, "steps": 2, "samples": 3, "seed": 0},
+            "finetune": {"epochs": 1, "batch_size": 256},
+            "evaluation": {"objects": 4, "episodes": 1, "seed": 5, "grid": 9},
+        }
+    )
+
+
+def test_the_loop_refines_finetunes_measures_resumes_and_publishes(dataset, tmp_path):
+    state = run_loop(tiny_loop(dataset, tmp_path), log=lambda *_: None)
+    assert [r["round"] for r in state["rounds"]] == [1] and state["best_round"] == 1
+    first = state["rounds"][0]
+    for key in ("false_safe", "false_unsafe", "conservativeness", "safe_and_reach", "boundary_balanced_acc"):
+        assert key in first and key in state["round0"]
+    assert first["resimulated"] == 3 and first["delta_steps"] > 0
+    assert open_dataset(dataset).versions == ["base", "r001"] and first["version"] == "r001"
+    assert (tmp_path / "runs" / "tiny-refined" / "rounds.png").stat().st_size > 10_000
+
+    # a second run with one more round keeps round 1 and adds round 2
+    with pytest.raises(ValueError, match="a loop with other settings ran here"):
+        run_loop(tiny_loop(dataset, tmp_path, rounds=2), log=lambda *_: None)
+    again = run_loop(tiny_loop(dataset, tmp_path), log=lambda *_: None)
+    assert json.dumps(again["rounds"]) == json.dumps(state["rounds"]) and open_dataset(dataset).versions == ["base", "r001"]
+
+    folder = publish_best(tiny_loop(dataset, tmp_path), again, cards_dir=tmp_path / "cards", command="python recipes/refine.py --config x.yaml")
+    barrier = load_barrier(folder)
+    assert barrier.record.dataset["version"] == "r001"
+    assert barrier.record.training["refinement_rounds"] == 1
+    card = ModelCard.load(folder / "README.md")
+    assert "false-safe" in card.text and "value-map.png" in card.text
+    assert (folder / "value-map.png").is_file() and (folder / "rounds.png").is_file()
