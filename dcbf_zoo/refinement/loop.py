@@ -8,7 +8,8 @@ the new version (input statistics frozen, so the barrier's frame never shifts), 
   and the false-unsafe rate (B < 0 on safe samples);
 - on a fixed set of seeded 40-bottle scenes: conservativeness, the fraction of free
   end-effector positions in the clutter (not touching any bottle, so safe by ground truth)
-  that B_global rules out, and the safe-and-reach rate of Do Nothing behind the filter.
+  that B_global rules out after 30 steps of Do Nothing pushing in, and the safe-and-reach rate
+  of Do Nothing behind the filter.
 
 The best round is the one with the highest balanced accuracy on the held-out boundary samples
 (1 - (false-safe + false-unsafe) / 2): a validation criterion, not the closed-loop numbers.
@@ -43,6 +44,8 @@ class EvalConfig:
     episodes: int = 10
     seed: int = 1000
     grid: int = 41
+    push_steps: int = 30
+    """Conservativeness is measured after this many Do Nothing steps, so bottles are in contact."""
 
 
 @dataclass(frozen=True)
@@ -97,14 +100,16 @@ def sign_errors(barrier, transitions, which: np.ndarray) -> dict[str, float]:
 
 
 def conservativeness(barrier, evaluation: EvalConfig) -> float:
-    """Fraction of free end-effector positions in the bottle area that B_global rules out (bottles at rest)."""
+    """Fraction of free end-effector positions in the bottle area (not touching any bottle, so the
+    robot standing there tips nothing: safe by ground truth) that B_global rules out, in scenes
+    where Do Nothing has pushed for `push_steps` steps (the paper's Fig. 2 is drawn under contact)."""
     from dcbf_zoo.evaluation.value_map import scene_window, value_map
     from dcbf_zoo.sim.config import SceneConfig
 
     config = SceneConfig(n_objects=evaluation.objects)
     ruled_out = []
     for k in range(evaluation.episodes):
-        window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=0)
+        window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=evaluation.push_steps)
         xs, ys, values = value_map(barrier, window, config.area, grid=evaluation.grid)
         points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
         clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
