@@ -56,16 +56,15 @@ def _staged_path(staging: Path, k: int) -> Path:
     return staging / f"episode_{k:06d}.npz"
 
 
-def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> int:
-    """Worker: run episode `k` and stage it (numbers only, no pickles); returns k when it is on disk."""
+SPEC_FIELDS = ("positions", "radius", "height", "mass", "static_friction", "dynamic_friction")
+
+
+def stage_record(path: Path, record: EpisodeRecord, **extra: np.ndarray) -> None:
+    """Write an episode (and any extra arrays) as npz: numbers only, loadable without pickles.
+
+    Not fsync'd: staging guards against a killed process; a rerun redoes what a power cut lost."""
     import io
 
-    from dcbf_zoo.control import make_controller
-    from dcbf_zoo.sim.episode import run_episode
-
-    scene, policy, seed, k, staging = job
-    config = SceneConfig.from_dict(scene)
-    _, record = run_episode(config, seed, make_controller(policy, config))
     buffer = io.BytesIO()
     np.savez(
         buffer,
@@ -76,17 +75,17 @@ def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> int:
         states=record.states,
         start=record.task.start,
         goal=record.task.goal,
-        **{f"spec_{name}": getattr(record.spec, name) for name in ("positions", "radius", "height", "mass", "static_friction", "dynamic_friction")},
+        **{f"spec_{name}": getattr(record.spec, name) for name in SPEC_FIELDS},
+        **extra,
     )
-    # Not fsync'd: staging guards against a killed process, and a rerun redoes anything lost to a power cut.
-    atomic_write_bytes(_staged_path(Path(staging), k), buffer.getvalue(), durable=False)
-    return k
+    atomic_write_bytes(path, buffer.getvalue(), durable=False)
 
 
-def load_staged(path: Path) -> EpisodeRecord:
+def load_staged(path: Path) -> tuple[EpisodeRecord, dict[str, np.ndarray]]:
+    """A staged episode and its extra arrays."""
     with np.load(path, allow_pickle=False) as data:
-        spec = SceneSpec(**{name: data[f"spec_{name}"] for name in ("positions", "radius", "height", "mass", "static_friction", "dynamic_friction")})
-        return EpisodeRecord(
+        spec = SceneSpec(**{name: data[f"spec_{name}"] for name in SPEC_FIELDS})
+        record = EpisodeRecord(
             seed=int(data["seed"]),
             spec=spec,
             task=Task(start=data["start"], goal=data["goal"]),
@@ -95,6 +94,20 @@ def load_staged(path: Path) -> EpisodeRecord:
             objects=data["objects"],
             states=data["states"],
         )
+        known = {"seed", "robot", "actions", "objects", "states", "start", "goal", *(f"spec_{n}" for n in SPEC_FIELDS)}
+        return record, {k: data[k] for k in data.files if k not in known}
+
+
+def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> int:
+    """Worker: run episode `k` and stage it; returns k when it is on disk."""
+    from dcbf_zoo.control import make_controller
+    from dcbf_zoo.sim.episode import run_episode
+
+    scene, policy, seed, k, staging = job
+    config = SceneConfig.from_dict(scene)
+    _, record = run_episode(config, seed, make_controller(policy, config))
+    stage_record(_staged_path(Path(staging), k), record)
+    return k
 
 
 def _staged_episodes(staging: Path) -> set[int]:
@@ -153,7 +166,7 @@ def collect(
                     on_episode(k)
         finally:
             bar.close()
-        records = [load_staged(_staged_path(staging, k)) for k in range(request.episodes)]
+        records = [load_staged(_staged_path(staging, k))[0] for k in range(request.episodes)]
         producer = {
             "type": "policy",
             "name": request.policy,

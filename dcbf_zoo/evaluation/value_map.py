@@ -75,7 +75,7 @@ def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, p
         ax.set_xlabel("end-effector x (m)")
         ax.set_ylabel("end-effector y (m)")
         unsafe = float(np.mean(values < 0))
-        ax.set_title(f"{name}: B_global (black: B = 0)\n{unsafe:.0%} of the table ruled out", fontsize=9)
+        ax.set_title(f"{Path(name).name}: B_global (black: B = 0)\n{unsafe:.0%} of the table ruled out", fontsize=9)
         fig.colorbar(image, ax=ax, shrink=0.8, label="B_global")
     axes[0, 0].legend(loc="lower left", fontsize=7)
     fig.suptitle(f"{n_objects} bottles, seed {seed}, after {push_steps} Do Nothing steps")

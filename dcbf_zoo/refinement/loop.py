@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ from dcbf_zoo.refinement.round import RefineConfig, barrier_values, refine
 @dataclass(frozen=True)
 class FinetuneConfig:
     epochs: int = 3
+    """Fine-tuning epochs per round; the epoch with the best validation balanced accuracy is kept."""
     lr: float = 5e-4
     sigma: float = 0.01
     batch_size: int = 1024
@@ -202,23 +204,30 @@ def finetune(previous: str, dataset: str, version: str, settings: FinetuneConfig
     data_hp.update(dataset=dataset, version=version, batch_size=settings.batch_size)
     datamodule = BarrierDataModule(**data_hp)
     L.seed_everything(0)
+    best = L.pytorch.callbacks.ModelCheckpoint(dirpath=str(out), filename="finetuned", monitor="val/balanced_acc", mode="max")
     trainer = L.Trainer(
         max_epochs=settings.epochs,
         accelerator="cpu",
         devices=1,
         default_root_dir=str(out),
         logger=L.pytorch.loggers.CSVLogger(str(out), name="finetune"),
+        callbacks=[best],
         enable_progress_bar=False,
         enable_model_summary=False,
-        enable_checkpointing=False,
     )
     trainer.fit(tuned, datamodule=datamodule)
-    path = out / "finetuned.ckpt"
-    trainer.save_checkpoint(str(path))
-    return str(path)
+    return best.best_model_path  # the epoch with the best validation balanced accuracy
 
 
 # -- the loop --------------------------------------------------------------------------
+
+
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its finished worker processes."""
+    import resource
+
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
@@ -237,6 +246,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         log(f"round 0 (start): {state['round0']}")
     previous = state["rounds"][-1]["checkpoint"] if state["rounds"] else config.start
     for r in range(len(state["rounds"]) + 1, config.rounds + 1):
+        started_wall, started_cpu = time.perf_counter(), _cpu_seconds()
         round_dir = out / f"round{r:02d}"
         settings = RefineConfig(**{**asdict(config.refine), "seed": config.refine.seed + r})
         entry = refine(config.dataset, previous, settings, workers=config.workers, progress=True)
@@ -251,6 +261,8 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
             "delta_unsafe": entry["counts"]["unsafe"],
             "checkpoint": checkpoint,
             **metrics,
+            "wall_s": round(time.perf_counter() - started_wall, 1),
+            "cpu_s": round(_cpu_seconds() - started_cpu, 1),
         }
         state["rounds"].append(record)
         atomic_write_text(state_path, json.dumps(state, indent=2))

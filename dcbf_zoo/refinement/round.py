@@ -18,7 +18,6 @@ produces the same delta (selection and control are deterministic, torch runs on 
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import shutil
 from dataclasses import asdict, dataclass
@@ -27,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from dcbf_zoo.data.atomic import atomic_write_bytes, atomic_write_text
-from dcbf_zoo.data.collect import _progress, map_jobs
+from dcbf_zoo.data.atomic import atomic_write_text
+from dcbf_zoo.data.collect import _progress, load_staged, map_jobs, stage_record
 from dcbf_zoo.data.format import STAGING_DIR, DatasetError
 from dcbf_zoo.data.store import commit_part, episodes_to_arrays, next_part_id, read_manifest, writer_lock
 from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, EpisodeRecord
@@ -172,18 +171,9 @@ def _job(args: tuple[str, str | None, str, dict, int, int, int, str]) -> int:
     barrier, _ = load_refining_barrier(barrier_ref)
     part = open_dataset(root, version).parts[part_index]
     record, context = resimulate(part, row, barrier, RefineConfig(**settings))
-    buffer = io.BytesIO()
-    np.savez(
-        buffer,
-        seed=np.int64(record.seed),
-        robot=record.robot,
-        actions=record.actions,
-        objects=record.objects,
-        states=record.states,
-        context=np.int64(context),
-        origin=np.array([part_index, row], np.int64),
+    stage_record(
+        Path(staging) / f"resim_{k:06d}.npz", record, context=np.int64(context), origin=np.array([part_index, row], np.int64)
     )
-    atomic_write_bytes(Path(staging) / f"resim_{k:06d}.npz", buffer.getvalue(), durable=False)
     return k
 
 
@@ -229,23 +219,10 @@ def refine(
         records, contexts, origins = [], [], []
         base = ds_version.parts[0]
         for k in range(len(selected)):
-            with np.load(staging / f"resim_{k:06d}.npz", allow_pickle=False) as data:
-                p, r = (int(v) for v in data["origin"])
-                part = ds_version.parts[p]
-                episode = part.episode_of_row(r)
-                records.append(
-                    EpisodeRecord(
-                        seed=int(data["seed"]),
-                        spec=part.scene_spec(episode),
-                        task=part.task(episode),
-                        robot=data["robot"],
-                        actions=data["actions"],
-                        objects=data["objects"],
-                        states=data["states"],
-                    )
-                )
-                contexts.append(int(data["context"]))
-                origins.append((p, r))
+            record, extra = load_staged(staging / f"resim_{k:06d}.npz")
+            records.append(record)
+            contexts.append(int(extra["context"]))
+            origins.append(tuple(int(v) for v in extra["origin"]))
         producer = {
             "type": "barrier",
             "name": producer_id["name"],

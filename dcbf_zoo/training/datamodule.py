@@ -19,23 +19,48 @@ from dcbf_zoo.data.transitions import TransitionConfig, TransitionSet, build_tra
 
 
 def episode_keys(transitions: TransitionSet, version) -> np.ndarray:
-    """(B,) an id per sample unique to its (part, episode)."""
+    """(B,) an id per sample unique to its (part, episode). A re-simulated episode takes the id of
+    the episode it was restored from, so it always lands in the same split as its source."""
+    resolved: dict[int, np.ndarray] = {}  # part index -> (E,) key of each of its episodes
+    for part in version.parts:
+        own = (np.int64(part.index) << 32) + np.arange(part.n_episodes, dtype=np.int64)
+        origin_part, origin_step = part.read("episodes/origin_part"), part.read("episodes/origin_step")
+        for e in np.flatnonzero(origin_part >= 0):
+            source = version.parts[int(origin_part[e])]
+            own[e] = resolved[source.index][source.episode_of_row(int(origin_step[e]))]
+        resolved[part.index] = own
     keys = np.empty(len(transitions), np.int64)
     for part in version.parts:
         mine = transitions.index.part == part.index
         if np.any(mine):
-            episode = np.searchsorted(part.ends, transitions.index.step[mine], side="right")
-            keys[mine] = (np.int64(part.index) << 32) + episode
+            keys[mine] = resolved[part.index][np.searchsorted(part.ends, transitions.index.step[mine], side="right")]
     return keys
 
 
+def _unit_hash(keys: np.ndarray, seed: int) -> np.ndarray:
+    """A fixed pseudo-random number in [0, 1) per key (splitmix64), independent of the other keys."""
+    with np.errstate(over="ignore"):
+        z = keys.astype(np.uint64) + np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        z = z ^ (z >> np.uint64(31))
+    return (z >> np.uint64(11)).astype(np.float64) / float(2**53)
+
+
 def split_by_episode(keys: np.ndarray, val_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sample indices of the training and validation splits; whole episodes go to one side."""
+    """Sample indices of the training and validation splits; whole episodes go to one side.
+
+    Each episode's side depends only on its own id and the seed, so adding episodes (a delta)
+    never moves an existing episode to the other split."""
     episodes = np.unique(keys)
-    n_val = max(1, int(round(val_fraction * len(episodes)))) if val_fraction > 0 else 0
-    if n_val >= len(episodes):
+    if val_fraction <= 0:
+        return np.arange(len(keys)), np.zeros(0, np.int64)
+    u = _unit_hash(episodes, seed)
+    val_episodes = episodes[u < val_fraction]
+    if len(val_episodes) == 0:
+        val_episodes = episodes[[int(np.argmin(u))]]
+    if len(val_episodes) == len(episodes):
         raise ValueError(f"val_fraction={val_fraction} leaves no training episode (the version has {len(episodes)})")
-    val_episodes = np.random.default_rng(seed).permutation(episodes)[:n_val]
     is_val = np.isin(keys, val_episodes)
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
 

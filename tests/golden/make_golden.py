@@ -73,6 +73,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--barrier", default="bottles4-initial")
     args = parser.parse_args()
+    torch.set_num_threads(1)  # the test replays on one thread: near-tied candidates then resolve alike
     barrier = dcbf_zoo.load_barrier(args.barrier)
     inputs = golden_inputs(barrier.config.history)
     out = HERE / f"{args.barrier}.safetensors"

@@ -101,3 +101,30 @@ def test_refine_names_bad_settings():
         RefineConfig(mode="sideways")
     with pytest.raises(ValueError, match="band=0"):
         RefineConfig(band=0)
+
+
+def test_refine_and_value_map_commands(dataset, tmp_path, capsys):
+    from dcbf_zoo.cli import main
+
+    assert main(["refine", "--dataset", str(dataset), "--barrier", "bottles4-initial", "--band", "0.5", "--steps", "2",
+                 "--samples", "3", "--quiet"]) == 0
+    assert "wrote delta r001: 3 states re-simulated" in capsys.readouterr().out
+    out = tmp_path / "vm.png"
+    assert main(["plot", "value-map", "--barrier", "bottles4-initial", "--barrier", "bottles4-initial", "--objects", "10",
+                 "--seed", "2", "--push-steps", "5", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000
+    assert main(["refine", "--dataset", str(dataset), "--barrier", "nope", "--quiet"]) == 2
+    assert "no published barrier 'nope'" in capsys.readouterr().err
+
+
+def test_value_map_is_the_min_over_objects():
+    from dcbf_zoo.evaluation.value_map import value_map
+
+    barrier = DiscBarrier(clearance=0.1, history=2)
+    window = np.zeros((2, 2, 4))
+    window[:, 0, :2] = [0.2, 0.0]
+    window[:, 1, :2] = [-0.2, 0.0]
+    xs, ys, values = value_map(barrier, window, (1.0, 1.0), grid=11)
+    x, y = np.meshgrid(xs, ys)
+    by_hand = np.minimum(np.hypot(x - 0.2, y), np.hypot(x + 0.2, y)) - 0.1
+    np.testing.assert_allclose(values, by_hand, atol=1e-6)

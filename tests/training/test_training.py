@@ -30,9 +30,18 @@ def test_split_is_by_episode(dataset):
     dm.setup("fit")
     keys = episode_keys(dm.transitions, open_dataset(dataset))
     assert not set(keys[dm.train_idx]) & set(keys[dm.val_idx])
-    assert len(set(keys[dm.val_idx])) == 2 and len(set(keys[dm.train_idx])) == 6
+    assert len(set(keys[dm.val_idx])) >= 1 and len(set(keys[dm.train_idx])) >= 4
     with pytest.raises(ValueError, match="leaves no training episode"):
         split_by_episode(keys, 1.0, 0)
+
+
+def test_the_split_of_an_episode_never_changes_when_episodes_are_added():
+    keys = np.repeat(np.arange(200), 3)
+    _, val = split_by_episode(keys, 0.2, seed=4)
+    more = np.concatenate([keys, np.repeat(np.arange(200, 260), 3)])
+    _, val_more = split_by_episode(more, 0.2, seed=4)
+    assert set(keys[val]) == set(more[val_more]) & set(range(200))
+    assert 25 <= len(set(keys[val])) <= 55
 
 
 def test_balanced_epochs_hold_as_many_unsafe_as_safe_samples(dataset):

@@ -15,7 +15,7 @@ GOLDEN = Path(__file__).resolve().parents[1] / "golden"
 
 
 @pytest.mark.parametrize("name", ["bottles4-initial"])
-def test_shipped_barrier_matches_its_golden_outputs(name):
+def test_shipped_barrier_matches_its_golden_outputs(name, one_thread):
     stored = load_file(str(GOLDEN / f"{name}.safetensors"))
     barrier = dcbf_zoo.load_barrier(name)
     with torch.no_grad():
@@ -26,7 +26,15 @@ def test_shipped_barrier_matches_its_golden_outputs(name):
     assert (stored["b"] > 0).any() and (stored["b"] < 0).any()
 
 
-def test_the_filter_on_the_shipped_barrier_matches_its_golden_episode():
+@pytest.fixture
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as make_golden.py: float sums, and so near-tied choices, depend on it
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_the_filter_on_the_shipped_barrier_matches_its_golden_episode(one_thread):
     import numpy as np
 
     from dcbf_zoo.control import DoNothing
