@@ -135,6 +135,53 @@ def _value_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _benchmark(args: argparse.Namespace) -> int:
+    import time
+
+    from dcbf_zoo.evaluation.benchmark import (
+        BenchmarkConfig,
+        default_methods,
+        markdown_table,
+        plot_rates,
+        plot_traces,
+        run_benchmark,
+        summarise,
+        write_csv,
+    )
+
+    methods = tuple(args.methods or default_methods())
+    config = BenchmarkConfig(
+        methods=methods, counts=tuple(args.objects), episodes=args.episodes, oracle_episodes=args.oracle_episodes, seed=args.seed
+    )
+    out = Path(args.out)
+    started = time.perf_counter()
+    rows = run_benchmark(config, out, workers=args.workers, progress=not args.quiet)
+    wall = time.perf_counter() - started
+    cells = summarise(rows, methods, config.counts)
+    table = markdown_table(cells)
+    (out / "results.md").write_text(table + "\n")
+    write_csv(cells, out / "results.csv")
+    plot_rates(cells, methods, out)
+    ours = [m for m in methods if m.startswith("ours:")] or [m for m in methods if m not in ("do_nothing",)][:1]
+    plot_traces(("do_nothing", ours[-1]), max(config.counts), config.seed, config.initial, out)
+    print(table)
+    latency = {m: [c["latency_ms"] for c in cells if c["method"] == m] for m in methods}
+    for m in methods:
+        if latency[m]:
+            print(f"mean step latency {m}: {', '.join(f'{v:.2f}' for v in latency[m])} ms at {list(config.counts)} bottles")
+    print(f"wall time of this run: {wall / 60:.1f} min ({len(rows)} episodes in {out / 'results.jsonl'})")
+    if args.update_cards:
+        from dcbf_zoo.evaluation.targets import card_notes
+        from dcbf_zoo.evaluation.benchmark import INITIAL, attach_to_card
+
+        for m in methods:
+            name = config.initial if m == INITIAL else m.split(":", 1)[1] if m.startswith("ours:") else None
+            if name:
+                mine = [c for c in cells if c["method"] == m]
+                print(f"updated {attach_to_card(name, mine, card_notes(m, cells))}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from dcbf_zoo.control.baselines import CONTROLLERS
     from dcbf_zoo.evaluation.demo import DEMO_CONTROLLERS
@@ -212,6 +259,18 @@ def build_parser() -> argparse.ArgumentParser:
     value_map.add_argument("--push-steps", type=int, default=0, help="Do Nothing steps first, so bottles are in contact")
     value_map.add_argument("--out", default="value-map.png")
     value_map.set_defaults(run=_value_map)
+
+    bench = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
+    bench.add_argument("--methods", nargs="+", default=None, help="default: baselines, initial, ours:<each refined barrier>, oracle")
+    bench.add_argument("--objects", type=int, nargs="+", default=[4, 10, 20, 40])
+    bench.add_argument("--episodes", type=int, default=100)
+    bench.add_argument("--oracle-episodes", type=int, default=20)
+    bench.add_argument("--seed", type=int, default=10_000, help="episode k of every cell is task seed + k")
+    bench.add_argument("--workers", type=int, default=2)
+    bench.add_argument("--out", default="docs/benchmark", help="results.jsonl (resumable), tables and plots go here")
+    bench.add_argument("--update-cards", action="store_true", help="write each barrier's cells into its card")
+    bench.add_argument("--quiet", action="store_true")
+    bench.set_defaults(run=_benchmark)
 
     zoo = commands.add_parser("zoo", help="the published barriers")
     zoo_commands = zoo.add_subparsers(dest="zoo_command", required=True)

@@ -21,7 +21,7 @@ from dcbf_zoo.sim.world import ClutterWorld
 
 
 class PhysicsOracleFilter:
-    def __init__(self, world: ClutterWorld, config: FilterConfig | None = None, hold_steps: int = 2) -> None:
+    def __init__(self, world: ClutterWorld | None = None, config: FilterConfig | None = None, hold_steps: int = 2) -> None:
         self.world = world
         self.config = config or FilterConfig()
         self.hold_steps = hold_steps
@@ -29,6 +29,10 @@ class PhysicsOracleFilter:
 
     def reset(self) -> None:
         pass
+
+    def bind(self, world: ClutterWorld) -> None:
+        """Use `world` (an episode runner hands over each episode's world)."""
+        self.world = world
 
     def peak_tilt(self, action: np.ndarray) -> float:
         """Largest tilt over the rollout of `action`, radians; the world is left as it was."""

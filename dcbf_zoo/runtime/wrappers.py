@@ -23,6 +23,11 @@ class FilteredController:
         self.nominal.reset()
         self.safety.reset()
 
+    def bind(self, world) -> None:
+        """Hand the simulator to a filter that needs it (the physics oracle); others ignore it."""
+        if hasattr(self.safety, "bind"):
+            self.safety.bind(world)
+
     def act(self, observation) -> np.ndarray:
         u_nom = self.nominal.act(observation)
         u, self.last_info = self.safety.step(observation["robot"], observation["objects"], u_nom)

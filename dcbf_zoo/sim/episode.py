@@ -81,6 +81,8 @@ def run_episode(
     world = ClutterWorld(spec, config)
     world.reset(task.start)
     controller.reset()
+    if hasattr(controller, "bind"):  # controllers that look inside the simulator (the physics oracle)
+        controller.bind(world)
     limit = default_max_steps(task, config) if max_steps is None else max_steps
     threshold = math.radians(SAFETY_THRESHOLD_DEG)
 

@@ -56,6 +56,10 @@ class BarrierRecord:
     """Rows of measured results (per refinement round, or benchmark rows)."""
     figures: list[dict[str, str]] = field(default_factory=list)
     """Pictures beside the card: {"file": ..., "caption": ...}."""
+    benchmark: list[dict[str, Any]] = field(default_factory=list)
+    """Closed-loop benchmark cells of this barrier: objects, episodes, safe_and_reach, safe, ..."""
+    benchmark_notes: list[str] = field(default_factory=list)
+    """What the benchmark says about the targets, from the measurements."""
 
     @property
     def barrier_config(self) -> BarrierConfig:
@@ -107,7 +111,19 @@ class BarrierRecord:
                                 "revision": self.dataset["checksum"],
                             },
                             "metrics": metrics,
-                        }
+                        },
+                        *[
+                            {
+                                "task": {"type": "safe-navigation", "name": "Do Nothing through the filter, dcbf benchmark"},
+                                "dataset": {"type": "dcbf-clutter", "name": f"{c['objects']} bottles, {c['episodes']} seeded tasks"},
+                                "metrics": [
+                                    {"type": "safe_and_reach", "name": "safe-and-reach rate", "value": round(float(c["safe_and_reach"]), 4)},
+                                    {"type": "safe", "name": "safe rate", "value": round(float(c["safe"]), 4)},
+                                    {"type": "final_distance", "name": "mean final distance to goal (m)", "value": round(float(c["final_distance"]), 4)},
+                                ],
+                            }
+                            for c in self.benchmark
+                        ],
                     ],
                 }
             ],
@@ -170,6 +186,21 @@ class BarrierRecord:
             keys = list(self.results[0].keys())
             lines += ["", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
             lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in self.results]
+        if self.benchmark:
+            lines += [
+                "",
+                "### Closed loop (`dcbf benchmark`)",
+                "",
+                "| bottles | episodes | safe & reach | safe | mean final distance (m) | mean max tilt, unsafe (°) | stall | step latency (ms) |",
+                "|---|---|---|---|---|---|---|---|",
+            ]
+            for c in self.benchmark:
+                tilt = "–" if c.get("max_tilt_unsafe") is None or c["max_tilt_unsafe"] != c["max_tilt_unsafe"] else f"{c['max_tilt_unsafe']:.1f}"
+                lines.append(
+                    f"| {c['objects']} | {c['episodes']} | {100 * c['safe_and_reach']:.0f}% | {100 * c['safe']:.0f}% | "
+                    f"{c['final_distance']:.3f} | {tilt} | {100 * c['stall']:.0f}% | {c['latency_ms']:.2f} |"
+                )
+            lines += [""] + [f"- {note}" for note in self.benchmark_notes]
         for figure in self.figures:
             lines += ["", f"![{figure['caption']}]({figure['file']})", "", f"*{figure['caption']}*"]
         lines += ["", "## Limitations", ""]

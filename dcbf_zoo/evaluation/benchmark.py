@@ -1,0 +1,326 @@
+"""`dcbf benchmark`: the paper's evaluation (Sec. VI) over methods x object counts x episodes.
+
+Every method sees the same seeded tasks (episode k of a cell is `make_episode(config, seed +
+k)`). Episodes run in worker processes and each result is appended at once to
+`results.jsonl`, so an interrupted benchmark resumes where it stopped. Then come the tables
+(markdown and CSV) and the pictures: safe-and-reach rate against object count (the paper's
+Fig. 3), safe rate and mean final distance (its Fig. 4), and tilt-over-time traces of the
+touched bottles for Do Nothing and Ours on one task (its Fig. 1).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.sim.config import SceneConfig
+
+BASELINES = ("do_nothing", "backstep", "apf")
+ORACLE = "oracle"
+INITIAL = "initial"
+DEFAULT_COUNTS = (4, 10, 20, 40)
+DENSITY = 40.0
+"""Beyond 40 bottles the area grows to keep 40 bottles per square metre."""
+LABELS = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", INITIAL: "Initial", ORACLE: "Oracle"}
+
+
+def scene_for(n_objects: int) -> SceneConfig:
+    side = max(1.0, math.sqrt(n_objects / DENSITY))
+    return SceneConfig(n_objects=n_objects, area=(side, side))
+
+
+def default_methods(cards_dir: Path | None = None) -> list[str]:
+    """Baselines, the initial barrier, every published refined barrier (as `ours:<name>`), the oracle."""
+    from dcbf_zoo.zoo.load import list_barriers
+
+    refined = [r.name for r in list_barriers(cards_dir) if "refined" in r.name]
+    return [*BASELINES, INITIAL, *[f"ours:{name}" for name in refined], ORACLE]
+
+
+def label(method: str) -> str:
+    if method.startswith("ours:"):
+        name = method.split(":", 1)[1]
+        sigma = name.rsplit("-s", 1)[-1] if "-s" in name else name
+        return f"Ours (σ={sigma})"
+    return LABELS.get(method, method)
+
+
+@lru_cache(maxsize=8)
+def _barrier(name: str):
+    # One load per worker process and barrier; the filter itself keeps no state across episodes.
+    import torch
+
+    from dcbf_zoo.zoo.load import load_barrier
+
+    torch.set_num_threads(1)
+    return load_barrier(name)
+
+
+def make_method(method: str, config: SceneConfig, initial: str):
+    from dcbf_zoo.control import DoNothing, make_controller
+    from dcbf_zoo.runtime import FilteredController, SafetyFilter
+    from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
+
+    if method in BASELINES:
+        return make_controller(method, config)
+    if method == ORACLE:
+        return FilteredController(DoNothing(config.max_step), PhysicsOracleFilter(), name=ORACLE)
+    name = initial if method == INITIAL else method.split(":", 1)[1]
+    return FilteredController(DoNothing(config.max_step), SafetyFilter(_barrier(name)), name=method)
+
+
+class Timed:
+    """Wraps a controller and times its `act` (the filter's latency, for filtered methods)."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.name, self.seconds, self.calls = inner, inner.name, 0.0, 0
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def bind(self, world) -> None:
+        if hasattr(self.inner, "bind"):
+            self.inner.bind(world)
+
+    def act(self, observation):
+        started = time.perf_counter()
+        u = self.inner.act(observation)
+        self.seconds += time.perf_counter() - started
+        self.calls += 1
+        return u
+
+
+def run_job(job: tuple[str, int, int, str]) -> dict[str, Any]:
+    """One episode of one method; a JSON-ready row."""
+    from dcbf_zoo.sim.episode import run_episode
+
+    method, n_objects, seed, initial = job
+    config = scene_for(n_objects)
+    controller = Timed(make_method(method, config, initial))
+    started = time.perf_counter()
+    result, _ = run_episode(config, seed, controller, record_states=False)
+    return {
+        "method": method,
+        "objects": n_objects,
+        "seed": seed,
+        "reached": bool(result.reached),
+        "safe": bool(result.safe),
+        "final_distance": float(result.final_distance),
+        "max_tilt_deg": float(np.max(result.max_tilt_deg)),
+        "stalled": bool(result.stalled),
+        "path_length": float(result.path_length),
+        "steps": int(result.steps),
+        "step_latency_ms": 1e3 * controller.seconds / max(controller.calls, 1),
+        "wall_s": time.perf_counter() - started,
+    }
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    methods: tuple[str, ...]
+    counts: tuple[int, ...] = DEFAULT_COUNTS
+    episodes: int = 100
+    oracle_episodes: int = 20
+    seed: int = 10_000
+    initial: str = "bottles4-initial"
+
+    def jobs(self) -> list[tuple[str, int, int, str]]:
+        # Interleave methods so that a partial run already covers every method.
+        out = []
+        for n in self.counts:
+            for k in range(self.episodes):
+                for method in self.methods:
+                    if method == ORACLE and k >= self.oracle_episodes:
+                        continue
+                    out.append((method, n, self.seed + k, self.initial))
+        return out
+
+
+def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
+    """Run every missing episode, appending to out/results.jsonl; return all rows."""
+    from dcbf_zoo.data.collect import _progress, map_jobs
+
+    out.mkdir(parents=True, exist_ok=True)
+    results_path = out / "results.jsonl"
+    rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()] if results_path.exists() else []
+    done = {(r["method"], r["objects"], r["seed"]) for r in rows}
+    todo = [job for job in config.jobs() if job[:3] not in done]
+    bar = _progress(progress, len(config.jobs()), len(config.jobs()) - len(todo), "benchmark")
+    with open(results_path, "a") as handle:
+        try:
+            for row in map_jobs(run_job, todo, workers):
+                handle.write(json.dumps(row) + "\n")
+                handle.flush()
+                rows.append(row)
+                bar.update(1)
+        finally:
+            bar.close()
+    wanted = {job[:3] for job in config.jobs()}
+    return [r for r in rows if (r["method"], r["objects"], r["seed"]) in wanted]
+
+
+# -- summaries ------------------------------------------------------------------------
+
+
+def wilson(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95% Wilson score interval of a rate."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+STALL_DISTANCE = 0.1
+"""A stall: the episode ended stalled farther than this from the goal, m."""
+
+
+def summarise(rows: list[dict[str, Any]], methods: tuple[str, ...], counts: tuple[int, ...]) -> list[dict[str, Any]]:
+    cells = []
+    for method in methods:
+        for n in counts:
+            cell = [r for r in rows if r["method"] == method and r["objects"] == n]
+            if not cell:
+                continue
+            k = len(cell)
+            sr = sum(r["safe"] and r["reached"] for r in cell)
+            safe = sum(r["safe"] for r in cell)
+            stall = sum(r["stalled"] and r["final_distance"] > STALL_DISTANCE for r in cell)
+            unsafe_tilts = [r["max_tilt_deg"] for r in cell if not r["safe"]]
+            cells.append(
+                {
+                    "method": method,
+                    "objects": n,
+                    "episodes": k,
+                    "safe_and_reach": sr / k,
+                    "safe_and_reach_ci": wilson(sr, k),
+                    "safe": safe / k,
+                    "safe_ci": wilson(safe, k),
+                    "final_distance": float(np.mean([r["final_distance"] for r in cell])),
+                    "max_tilt_unsafe": float(np.mean(unsafe_tilts)) if unsafe_tilts else float("nan"),
+                    "stall": stall / k,
+                    "stall_ci": wilson(stall, k),
+                    "path_length": float(np.mean([r["path_length"] for r in cell])),
+                    "latency_ms": float(np.mean([r["step_latency_ms"] for r in cell])),
+                }
+            )
+    return cells
+
+
+def _rate(value: float, ci: tuple[float, float]) -> str:
+    return f"{100 * value:.0f}% [{100 * ci[0]:.0f}–{100 * ci[1]:.0f}]"
+
+
+def markdown_table(cells: list[dict[str, Any]]) -> str:
+    lines = [
+        "| method | bottles | episodes | safe & reach | safe | mean final distance (m) | mean max tilt, unsafe (°) | stall | mean path (m) | step latency (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cells:
+        tilt = "–" if math.isnan(c["max_tilt_unsafe"]) else f"{c['max_tilt_unsafe']:.1f}"
+        lines.append(
+            f"| {label(c['method'])} | {c['objects']} | {c['episodes']} | {_rate(c['safe_and_reach'], c['safe_and_reach_ci'])} | "
+            f"{_rate(c['safe'], c['safe_ci'])} | {c['final_distance']:.3f} | {tilt} | {_rate(c['stall'], c['stall_ci'])} | "
+            f"{c['path_length']:.2f} | {c['latency_ms']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def write_csv(cells: list[dict[str, Any]], path: Path) -> None:
+    keys = ["method", "objects", "episodes", "safe_and_reach", "safe", "final_distance", "max_tilt_unsafe", "stall", "path_length", "latency_ms"]
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(keys + ["safe_and_reach_lo", "safe_and_reach_hi", "safe_lo", "safe_hi"])
+        for c in cells:
+            writer.writerow([c[k] for k in keys] + [*c["safe_and_reach_ci"], *c["safe_ci"]])
+
+
+# -- pictures -------------------------------------------------------------------------
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_rates(cells: list[dict[str, Any]], methods: tuple[str, ...], out: Path) -> tuple[Path, Path]:
+    plt = _pyplot()
+    fig3, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig4, (ax_safe, ax_dist) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for method in methods:
+        mine = sorted((c for c in cells if c["method"] == method), key=lambda c: c["objects"])
+        if not mine:
+            continue
+        x = [c["objects"] for c in mine]
+        for axis, key in ((ax, "safe_and_reach"), (ax_safe, "safe")):
+            y = np.array([c[key] for c in mine])
+            lo = np.maximum(0.0, y - np.array([c[f"{key}_ci"][0] for c in mine]))  # rounding at 0% / 100%
+            hi = np.maximum(0.0, np.array([c[f"{key}_ci"][1] for c in mine]) - y)
+            axis.errorbar(x, 100 * y, yerr=100 * np.vstack([lo, hi]), marker="o", capsize=3, label=label(method))
+        ax_dist.plot(x, [c["final_distance"] for c in mine], marker="o", label=label(method))
+    ax.set(xlabel="bottles on the table", ylabel="safe and reached (% of episodes)", title="Safe-and-reach rate (95% CI)", ylim=(-3, 103))
+    ax_safe.set(xlabel="bottles on the table", ylabel="safe (% of episodes)", title="Safe rate (95% CI)", ylim=(-3, 103))
+    ax_dist.set(xlabel="bottles on the table", ylabel="mean final distance to goal (m)", title="Final distance")
+    for axis in (ax, ax_safe, ax_dist):
+        axis.set_xscale("log")
+        axis.set_xticks(sorted({c["objects"] for c in cells}))
+        axis.get_xaxis().set_major_formatter(plt.matplotlib.ticker.ScalarFormatter())
+        axis.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax_dist.legend(fontsize=8)
+    fig3.tight_layout()
+    fig4.tight_layout()
+    p3, p4 = out / "safe_and_reach.png", out / "safe_rate_and_distance.png"
+    fig3.savefig(p3, dpi=90)
+    fig4.savefig(p4, dpi=90)
+    plt.close(fig3)
+    plt.close(fig4)
+    return p3, p4
+
+
+def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path) -> Path:
+    """Top-down view and tilt traces of the touched bottles for two methods on one task."""
+    from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
+    from dcbf_zoo.sim.episode import run_episode
+
+    plt = _pyplot()
+    config = scene_for(n_objects)
+    fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
+    for col, method in enumerate(methods):
+        result, record = run_episode(config, seed, make_method(method, config, initial), record_states=False)
+        verdict = f"{'reached' if result.reached else 'not reached'}, {'safe' if result.safe else 'UNSAFE'}"
+        draw_top_down(axes[0, col], record, config, f"{label(method)}: {verdict}")
+        draw_tilt_traces(axes[1, col], record, config, f"{label(method)}: tilt of touched bottles")
+    fig.suptitle(f"{n_objects} bottles, task seed {seed}")
+    fig.tight_layout()
+    path = out / "tilt_traces.png"
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def attach_to_card(name: str, cells: list[dict[str, Any]], notes: list[str], cards_dir: Path | None = None) -> Path:
+    """Rewrite a published barrier's card and metadata with its benchmark cells (weights unchanged)."""
+    from dataclasses import replace
+
+    from dcbf_zoo.zoo.load import load_barrier, resolve
+    from dcbf_zoo.zoo.publish import write_published
+
+    barrier = load_barrier(name, cards_dir)
+    keep = ("objects", "episodes", "safe_and_reach", "safe", "final_distance", "max_tilt_unsafe", "stall", "latency_ms")
+    rows = [{k: c[k] for k in keep} for c in cells]
+    record = replace(barrier.record, benchmark=rows, benchmark_notes=list(notes))
+    return write_published(barrier, record, resolve(name, cards_dir))

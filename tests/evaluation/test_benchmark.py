@@ -1,0 +1,68 @@
+import json
+
+import pytest
+
+from dcbf_zoo.evaluation.benchmark import (
+    BenchmarkConfig,
+    attach_to_card,
+    markdown_table,
+    plot_rates,
+    run_benchmark,
+    scene_for,
+    summarise,
+    wilson,
+)
+from dcbf_zoo.evaluation.targets import card_notes
+
+
+def test_wilson_interval():
+    lo, hi = wilson(9, 10)
+    assert lo == pytest.approx(0.596, abs=1e-3) and hi == pytest.approx(0.982, abs=1e-3)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0
+
+
+def test_scenes_keep_the_density_beyond_40_bottles():
+    assert scene_for(40).area == (1.0, 1.0)
+    assert scene_for(160).area == (2.0, 2.0) and scene_for(160).n_objects == 160
+
+
+def test_a_small_benchmark_runs_resumes_and_summarises(tmp_path):
+    config = BenchmarkConfig(methods=("do_nothing", "initial", "oracle"), counts=(4,), episodes=3, oracle_episodes=1)
+    rows = run_benchmark(config, tmp_path, workers=1, progress=False)
+    assert len(rows) == 3 + 3 + 1
+    lines = (tmp_path / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 7
+    # the same tasks for every method
+    seeds = {m: sorted(r["seed"] for r in rows if r["method"] == m) for m in ("do_nothing", "initial")}
+    assert seeds["do_nothing"] == seeds["initial"] == [10_000, 10_001, 10_002]
+    # a rerun finds everything done and runs nothing
+    again = run_benchmark(config, tmp_path, workers=1, progress=False)
+    assert len((tmp_path / "results.jsonl").read_text().splitlines()) == 7 and len(again) == 7
+    cells = summarise(rows, config.methods, config.counts)
+    assert {c["method"] for c in cells} == set(config.methods)
+    table = markdown_table(cells)
+    assert "| Do Nothing | 4 | 3 |" in table and "| Oracle | 4 | 1 |" in table
+    a, b = plot_rates(cells, config.methods, tmp_path)
+    assert a.stat().st_size > 10_000 and b.stat().st_size > 10_000
+    initial = [c for c in cells if c["method"] == "initial"]
+    assert initial[0]["latency_ms"] > 0
+    notes = card_notes("initial", cells)
+    assert any(n.startswith("4 bottles: safe-and-reach") for n in notes)
+
+
+def test_benchmark_cells_go_into_a_card(tmp_path):
+    import shutil
+
+    from huggingface_hub import ModelCard
+
+    from dcbf_zoo.zoo import load_barrier
+    from dcbf_zoo.zoo.load import default_cards_dir
+
+    shutil.copytree(default_cards_dir() / "bottles4-initial", tmp_path / "bottles4-initial")
+    cells = [{"objects": 4, "episodes": 3, "safe_and_reach": 2 / 3, "safe": 2 / 3, "final_distance": 0.01, "max_tilt_unsafe": 30.0, "stall": 0.0, "latency_ms": 1.0}]
+    attach_to_card("bottles4-initial", cells, ["4 bottles: a note."], cards_dir=tmp_path)
+    barrier = load_barrier("bottles4-initial", cards_dir=tmp_path)  # still loads: card and metadata agree
+    assert barrier.record.benchmark[0]["objects"] == 4
+    card = ModelCard.load(tmp_path / "bottles4-initial" / "README.md")
+    assert any(r.metric_type == "safe_and_reach" and r.metric_value == pytest.approx(0.6667) for r in card.data.eval_results)
+    assert "### Closed loop" in card.text and "4 bottles: a note." in card.text
