@@ -38,7 +38,7 @@ from dcbf_zoo.sim import ClutterWorld, SceneConfig
 def bare_replay_seconds(root: Path) -> tuple[float, int]:
     """Seconds to replay every stored episode's physics with nothing but mj_step; and the control steps."""
     part = open_dataset(root).part("base")
-    robot, actions, ends = part.read("steps/robot"), part.read("steps/action"), part.ends
+    robot, actions = part.read("steps/robot"), part.read("steps/action")
     total, steps = 0.0, 0
     for e in range(part.n_episodes):
         rows = part.episode_rows(e)

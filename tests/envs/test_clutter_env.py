@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import dcbf_zoo  # noqa: F401
+import dcbf_zoo  # noqa: F401  (registers dcbf/Clutter-v0)
 from dcbf_zoo.sim import ActionError, SceneConfigError
 
 

@@ -1,9 +1,7 @@
-import json
 import shutil
 
 import numpy as np
 import pytest
-import torch
 from toy_barriers import DiscBarrier
 
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset

@@ -1,5 +1,4 @@
 import json
-import shutil
 
 import lightning as L
 import pytest
