@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -48,6 +49,10 @@ class RefineConfig:
     seed: int = 0
     candidates: int = 64
     """Candidate grid for the safest control (with the zero action), as the filter's."""
+    branches: int = 1
+    """Re-simulations per selected state. 1 is the paper's (safest control only); with B > 1,
+    branches 1..B-1 first take a full step at headings spread evenly from "towards the sampled
+    object", then the safest control: counterfactual robot moves from the same history."""
 
     def __post_init__(self) -> None:
         if not self.band > 0:
@@ -58,6 +63,8 @@ class RefineConfig:
             raise ValueError(f"samples={self.samples}: expected a positive integer")
         if self.mode not in MODES:
             raise ValueError(f"mode={self.mode!r}: expected one of {MODES}")
+        if not (isinstance(self.branches, int) and 1 <= self.branches <= 64):
+            raise ValueError(f"branches={self.branches}: expected an integer in [1, 64]")
 
 
 def file_sha256(path: Path) -> str:
@@ -101,8 +108,6 @@ def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
 
 def select_samples(version, barrier, config: RefineConfig) -> list[tuple[int, int, int]]:
     """(part index, step row, object) of the near-boundary samples to re-simulate, in a fixed order."""
-    import math
-
     from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
 
     transitions = build_transitions(version, TransitionConfig(history=barrier.config.history, free_space_keep=1.0))
@@ -122,9 +127,20 @@ def select_samples(version, barrier, config: RefineConfig) -> list[tuple[int, in
     return [(int(ix.part[k]), int(ix.step[k]), int(ix.object[k])) for k in chosen]
 
 
-def resimulate(part, row: int, barrier, config: RefineConfig) -> tuple[EpisodeRecord, int]:
-    """Restore step `row` of `part`, run the safest control for `config.steps` steps; the record
-    (context rows first) and its number of context rows."""
+def branch_action(robot: np.ndarray, target: np.ndarray, branch: int, branches: int, max_step: float) -> np.ndarray | None:
+    """The first action of branch `branch`: None (safest control) for branch 0, else a full step
+    at heading angle(target - robot) + 2 pi (branch - 1) / (branches - 1)."""
+    if branch == 0:
+        return None
+    heading = math.atan2(target[1] - robot[1], target[0] - robot[0]) + 2 * math.pi * (branch - 1) / (branches - 1)
+    return max_step * np.array([math.cos(heading), math.sin(heading)])
+
+
+def resimulate(
+    part, row: int, barrier, config: RefineConfig, first_action: np.ndarray | None = None
+) -> tuple[EpisodeRecord, int]:
+    """Restore step `row` of `part`, run the safest control (after `first_action`, if given) for
+    `config.steps` steps; the record (context rows first) and its number of context rows."""
     from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
     from dcbf_zoo.sim.world import ClutterWorld
 
@@ -139,12 +155,15 @@ def resimulate(part, row: int, barrier, config: RefineConfig) -> tuple[EpisodeRe
     world = ClutterWorld(part.scene_spec(episode), part.scene_config)
     world.set_state(states[-1])
     max_step = part.scene_config.max_step
-    for _ in range(config.steps):
+    for step in range(config.steps):
         window = np.array(objects[-history:])
         if len(window) < history:  # padded as at an episode's start
             window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
         candidates = candidate_actions(np.zeros(2), config.candidates // 4, 4, max_step)
-        u = candidates[int(np.argmax(global_barrier(barrier, window, world.robot_xy, candidates)))]
+        if step == 0 and first_action is not None:
+            u = first_action
+        else:
+            u = candidates[int(np.argmax(global_barrier(barrier, window, world.robot_xy, candidates)))]
         actions.append(world.step(u))
         robot.append(world.robot_xy)
         objects.append(world.object_states())
@@ -164,13 +183,18 @@ def resimulate(part, row: int, barrier, config: RefineConfig) -> tuple[EpisodeRe
 # -- the round as jobs, staged and committed -------------------------------------------
 
 
-def _job(args: tuple[str, str | None, str, dict, int, int, int, str]) -> int:
-    root, version, barrier_ref, settings, k, part_index, row, staging = args
+def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> int:
+    root, version, barrier_ref, settings, k, part_index, row, obj, staging = args
     from dcbf_zoo.data.dataset import open_dataset
 
     barrier, _ = load_refining_barrier(barrier_ref)
     part = open_dataset(root, version).parts[part_index]
-    record, context = resimulate(part, row, barrier, RefineConfig(**settings))
+    config = RefineConfig(**settings)
+    branch = k % config.branches
+    robot = part.group["steps/robot"][row]
+    target = part.group["steps/objects"][row, obj, :2]
+    first = branch_action(robot, target, branch, config.branches, part.scene_config.max_step)
+    record, context = resimulate(part, row, barrier, config, first_action=first)
     stage_record(
         Path(staging) / f"resim_{k:06d}.npz", record, context=np.int64(context), origin=np.array([part_index, row], np.int64)
     )
@@ -205,12 +229,14 @@ def refine(
         if not selected:
             raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
         done = {int(p.stem.split("_")[1]) for p in staging.glob("resim_*.npz")}
+        # job k re-simulates selected state k // branches, branch k % branches
+        total = len(selected) * config.branches
         jobs = [
-            (str(root), ds_version.version, str(barrier_ref), asdict(config), k, p, r, str(staging))
-            for k, (p, r, _) in enumerate(selected)
+            (str(root), ds_version.version, str(barrier_ref), asdict(config), k, *selected[k // config.branches], str(staging))
+            for k in range(total)
             if k not in done
         ]
-        bar = _progress(progress, len(selected), len(done), f"refine {part_id}")
+        bar = _progress(progress, total, len(done), f"refine {part_id}")
         try:
             for _ in map_jobs(_job, jobs, workers):
                 bar.update(1)
@@ -218,7 +244,7 @@ def refine(
             bar.close()
         records, contexts, origins = [], [], []
         base = ds_version.parts[0]
-        for k in range(len(selected)):
+        for k in range(total):
             record, extra = load_staged(staging / f"resim_{k:06d}.npz")
             records.append(record)
             contexts.append(int(extra["context"]))

@@ -126,3 +126,25 @@ def test_value_map_is_the_min_over_objects():
     x, y = np.meshgrid(xs, ys)
     by_hand = np.minimum(np.hypot(x - 0.2, y), np.hypot(x + 0.2, y)) - 0.1
     np.testing.assert_allclose(values, by_hand, atol=1e-6)
+
+
+def test_branches_restart_each_state_with_counterfactual_first_moves(dataset):
+    config = RefineConfig(band=0.5, steps=2, samples=2, seed=3, branches=3)
+    refine(dataset, "bottles4-initial", config, progress=False)
+    version = open_dataset(dataset)
+    delta, base = version.part("r001"), version.part("base")
+    assert delta.n_episodes == 2 * 3
+    origins = delta.read("episodes/origin_step")
+    grouped = origins.reshape(2, 3)
+    assert (grouped == grouped[:, :1]).all()  # the three branches of a state share its origin
+    robot, actions, objects = delta.read("steps/robot"), delta.read("steps/action"), base.read("steps/objects")
+    context = delta.read("episodes/context")
+    starts = np.concatenate([[0], delta.ends[:-1]])
+    first_moves = [actions[s + c] for s, c in zip(starts, context)]
+    # branch 1 of each state steps a full centimetre straight at a bottle; branches differ
+    for k in range(0, 6, 3):
+        assert np.linalg.norm(first_moves[k + 1]) == pytest.approx(0.01)
+        assert not np.allclose(first_moves[k + 1], first_moves[k + 2])
+        restored = robot[starts[k + 1] + context[k + 1]]
+        np.testing.assert_allclose(restored, robot[starts[k] + context[k]])  # same restored state
+    assert validate_dataset(dataset) == []
