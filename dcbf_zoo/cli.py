@@ -117,7 +117,9 @@ def _zoo_list(args: argparse.Namespace) -> int:
 def _refine(args: argparse.Namespace) -> int:
     from dcbf_zoo.refinement import RefineConfig, refine
 
-    config = RefineConfig(band=args.band, steps=args.steps, samples=args.samples, mode=args.mode, seed=args.seed)
+    config = RefineConfig(
+        band=args.band, steps=args.steps, samples=args.samples, mode=args.mode, seed=args.seed, branches=args.branches
+    )
     entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet)
     c = entry["counts"]
     print(
@@ -245,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--steps", type=int, default=4, help="safest-control steps per state (default 4)")
     refine.add_argument("--samples", type=int, default=200, help="states to re-simulate (default 200)")
     refine.add_argument("--mode", default="both", choices=("both", "unsafe-only", "safe-only"))
+    refine.add_argument("--branches", type=int, default=1, help="re-simulations per state; >1 adds counterfactual first moves")
     refine.add_argument("--workers", type=int, default=1)
     refine.add_argument("--seed", type=int, default=0)
     refine.add_argument("--quiet", action="store_true", help="no progress bar")
