@@ -159,14 +159,10 @@ def trainable(previous: str):
     """A BarrierModule and its data settings, from a training checkpoint or a published barrier."""
     from dcbf_zoo.training import BarrierModule
 
-    clean = lambda hp: {k: v for k, v in hp.items() if not k.startswith("_")}
     if str(previous).endswith(".ckpt"):
-        from dcbf_zoo.zoo.publish import read_checkpoint
+        from dcbf_zoo.training.checkpoints import module_from_checkpoint, read_checkpoint
 
-        checkpoint = read_checkpoint(previous)
-        module = BarrierModule(**clean(checkpoint["hyper_parameters"]))
-        module.load_state_dict(checkpoint["state_dict"])
-        return module, clean(checkpoint["datamodule_hyper_parameters"])
+        return module_from_checkpoint(read_checkpoint(previous))
     from dcbf_zoo.zoo.load import load_barrier
 
     barrier = load_barrier(previous)
@@ -182,7 +178,7 @@ def trainable(previous: str):
 
 def start_version(previous: str) -> str:
     if str(previous).endswith(".ckpt"):
-        from dcbf_zoo.zoo.publish import read_checkpoint
+        from dcbf_zoo.training.checkpoints import read_checkpoint
 
         return read_checkpoint(previous)["dcbf"]["data"]["dataset"]["version"]
     from dcbf_zoo.zoo.load import load_barrier

@@ -17,7 +17,6 @@ produces the same delta (selection and control are deterministic, torch runs on 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import shutil
@@ -67,25 +66,18 @@ class RefineConfig:
             raise ValueError(f"branches={self.branches}: expected an integer in [1, 64]")
 
 
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    return "sha256:" + digest
-
-
 def load_refining_barrier(name_or_checkpoint: str | Path):
     """A barrier from a published name/folder or a training checkpoint, and its producer id."""
     import torch
 
     torch.set_num_threads(1)  # the same numbers in every worker, every rerun
     path = Path(name_or_checkpoint)
-    if path.suffix == ".ckpt":
-        from dcbf_zoo.barriers import BarrierConfig, DenseContactBarrier
-        from dcbf_zoo.zoo.publish import read_checkpoint
+    from dcbf_zoo.zoo.publish import file_sha256
 
-        checkpoint = read_checkpoint(path)
-        barrier = DenseContactBarrier(BarrierConfig.from_dict(checkpoint["dcbf"]["barrier_config"]))
-        barrier.load_state_dict({k[8:]: v for k, v in checkpoint["state_dict"].items() if k.startswith("barrier.")})
-        barrier.eval()
+    if path.suffix == ".ckpt":
+        from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, read_checkpoint
+
+        barrier = barrier_from_checkpoint(read_checkpoint(path))
         return barrier, {"name": path.name, "checkpoint": str(path), "checksum": file_sha256(path)}
     from dcbf_zoo.zoo.load import load_barrier, resolve
 

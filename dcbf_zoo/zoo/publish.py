@@ -12,6 +12,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+from dcbf_zoo.training.checkpoints import read_checkpoint
 from dcbf_zoo.zoo.record import BarrierRecord
 
 WEIGHTS = "model.safetensors"
@@ -27,25 +28,14 @@ def file_sha256(path: Path) -> str:
     return "sha256:" + digest.hexdigest()
 
 
-def read_checkpoint(path: str | Path) -> dict[str, Any]:
-    import torch
-
-    checkpoint = torch.load(str(path), map_location="cpu", weights_only=True)
-    if "dcbf" not in checkpoint or "state_dict" not in checkpoint:
-        raise ValueError(f"{path}: not a checkpoint of dcbf_zoo's BarrierModule (no 'dcbf' record)")
-    return checkpoint
-
-
 def validate_checkpoint(checkpoint: dict[str, Any]) -> dict[str, float]:
     """Re-measure the checkpoint's barrier on the validation split of the data it was trained on."""
     import lightning as L
 
-    from dcbf_zoo.training import BarrierDataModule, BarrierModule
+    from dcbf_zoo.training import BarrierDataModule
+    from dcbf_zoo.training.checkpoints import module_from_checkpoint
 
-    clean = lambda hp: {k: v for k, v in hp.items() if not k.startswith("_")}
-    module = BarrierModule(**clean(checkpoint["hyper_parameters"]))
-    module.load_state_dict(checkpoint["state_dict"])
-    data_hp = clean(checkpoint["datamodule_hyper_parameters"])
+    module, data_hp = module_from_checkpoint(checkpoint)
     recorded = checkpoint["dcbf"]["data"]["dataset"]
     data_hp["version"] = recorded["version"]
     datamodule = BarrierDataModule(**data_hp)
@@ -73,23 +63,20 @@ def publish(
 ) -> Path:
     """Write `cards_dir/name/` from a checkpoint and return the folder."""
     import dcbf_zoo
-    from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
-    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
+    from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, public
 
     if not NAME.match(name):
         raise ValueError(f"barrier name {name!r}: use lower-case letters, digits, '.', '-' or '_'")
     checkpoint = read_checkpoint(checkpoint_path)
-    config = BarrierConfig.from_dict(checkpoint["dcbf"]["barrier_config"])
-    barrier = DenseContactBarrier(config)
-    prefix = "barrier."
-    barrier.load_state_dict({k[len(prefix) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)})
+    barrier = barrier_from_checkpoint(checkpoint)
+    config = barrier.config
     metrics = validate_checkpoint(checkpoint)
     data = checkpoint["dcbf"]["data"]
-    hyper = {k: v for k, v in checkpoint["hyper_parameters"].items() if not k.startswith("_")}
+    hyper = public(checkpoint["hyper_parameters"])
     training = {
         "command": command or f"python recipes/train.py fit --config <config>  # then: dcbf publish <ckpt> --name {name}",
         "hyperparameters": hyper,
-        "data_hyperparameters": {k: v for k, v in checkpoint["datamodule_hyper_parameters"].items() if not k.startswith("_")},
+        "data_hyperparameters": public(checkpoint["datamodule_hyper_parameters"]),
         "transitions": data["transitions"],
         "epochs": int(checkpoint["epoch"]) + 1,
         "train_samples": data["train_samples"],
