@@ -118,13 +118,30 @@ def _refine(args: argparse.Namespace) -> int:
     from dcbf_zoo.refinement import RefineConfig, refine
 
     config = RefineConfig(
-        band=args.band, steps=args.steps, samples=args.samples, mode=args.mode, seed=args.seed, branches=args.branches
+        band=args.band, steps=args.steps, samples=args.samples, mode=args.mode, seed=args.seed, branches=args.branches,
+        hold=args.hold,
     )
     entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet)
     c = entry["counts"]
     print(
         f"{args.dataset}: wrote delta {entry['id']}: {entry['producer']['selected']} states re-simulated, {c['steps']} steps, "
         f"{c['transitions']} transitions, {c['unsafe']} unsafe"
+    )
+    return 0
+
+
+def _relabel(args: argparse.Namespace) -> int:
+    from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
+
+    command = f"dcbf relabel --dataset {args.dataset} --hold {args.hold} --workers {args.workers}"
+    entry = relabel(args.dataset, HoldLabelConfig(hold=args.hold), workers=args.workers, progress=not args.quiet, command=command)
+    if entry is None:
+        print(f"{args.dataset}: every label already agrees with the {args.hold}-step hold rule; nothing written")
+        return 0
+    p = entry["producer"]
+    print(
+        f"{args.dataset}: wrote labels delta {entry['id']}: {p['to_unsafe']} samples now unsafe, {p['to_safe']} now safe; "
+        f"{p['hold_unsafe']} of {p['labelled']} transitions unsafe by the hold rule"
     )
     return 0
 
@@ -248,10 +265,22 @@ def build_parser() -> argparse.ArgumentParser:
     refine.add_argument("--samples", type=int, default=200, help="states to re-simulate (default 200)")
     refine.add_argument("--mode", default="both", choices=("both", "unsafe-only", "safe-only"))
     refine.add_argument("--branches", type=int, default=1, help="re-simulations per state; >1 adds counterfactual first moves")
+    refine.add_argument(
+        "--hold", type=int, default=0, help="label new steps by H steps of standing still (as dcbf relabel); 0: one step ahead"
+    )
     refine.add_argument("--workers", type=int, default=1)
     refine.add_argument("--seed", type=int, default=0)
     refine.add_argument("--quiet", action="store_true", help="no progress bar")
     refine.set_defaults(run=_refine)
+
+    relabel = commands.add_parser(
+        "relabel", help="label every transition by a stand-still look-ahead; write the changes as a labels delta"
+    )
+    relabel.add_argument("--dataset", required=True, help="dataset folder (its newest version is relabelled)")
+    relabel.add_argument("--hold", type=int, default=10, help="control steps of standing still after each move (default 10)")
+    relabel.add_argument("--workers", type=int, default=1)
+    relabel.add_argument("--quiet", action="store_true", help="no progress bar")
+    relabel.set_defaults(run=_relabel)
 
     plot = commands.add_parser("plot", help="pictures")
     plot_commands = plot.add_subparsers(dest="plot_command", required=True)

@@ -35,12 +35,25 @@ def card_fields(manifest: dict[str, Any], version: str | None = None) -> dict[st
         "counts": version_counts(prefix),
         "collection_policy": base["producer"].get("name", "unknown"),
         "lineage": [
-            {"id": p["id"], "kind": p["kind"], "parent": p["parent"], "producer": p["producer"].get("name"), "checksum": p["checksum"]}
+            {"id": p["id"], "kind": p["kind"], "parent": p["parent"], "producer": producer_name(p["producer"]), "checksum": p["checksum"]}
             for p in prefix
         ],
         "regenerate": info.get("regenerate", ""),
         "tags": ["robotics", "mujoco", "safety", "control-barrier-function", "clutter"],
     }
+
+
+def producer_name(producer: dict[str, Any]) -> str | None:
+    """What made a part, in a few words: a policy or barrier name, or the relabelling rule."""
+    if producer.get("type") == "relabel":
+        return f"hold labels ({producer['settings']['hold']} steps)"
+    return producer.get("name")
+
+
+def _unsafe_cell(counts: dict[str, int]) -> str:
+    if counts["transitions"] == 0 and counts.get("overrides", 0):
+        return f"{counts['overrides']} labels overridden"
+    return f"{counts['unsafe']} ({counts['unsafe'] / max(counts['transitions'], 1):.1%})"
 
 
 def render_card(manifest: dict[str, Any]) -> str:
@@ -63,14 +76,15 @@ def render_card(manifest: dict[str, Any]) -> str:
     for part in manifest["parts"]:
         c = part["counts"]
         lines.append(
-            f"| {part['id']} | {part['kind']} | {part['producer'].get('name')} | {c['episodes']} | {c['steps']} | "
-            f"{c['transitions']} | {c['unsafe']} ({c['unsafe'] / max(c['transitions'], 1):.1%}) |"
+            f"| {part['id']} | {part['kind']} | {producer_name(part['producer'])} | {c['episodes']} | {c['steps']} | "
+            f"{c['transitions']} | {_unsafe_cell(c)} |"
         )
     lines += [
         "",
         f"Newest version `{fields['version']}`: {counts['transitions']} transitions, "
-        f"{counts['unsafe']} unsafe ({balance:.1%}), {counts['safe']} safe (ground truth; a transition is "
-        "unsafe when the object's tilt at the next step is at least 15°).",
+        f"{counts['unsafe']} unsafe ({balance:.1%}), {counts['safe']} safe by ground truth (a transition is "
+        "unsafe when the object's tilt at the next step is at least 15°), before the label overrides of its "
+        f"deltas ({counts.get('overrides', 0)}; a `labels` delta relabels by a longer look-ahead, see `dcbf relabel`).",
         "",
         "Read it with `dcbf_zoo.open_dataset(path, version=...)`, or with plain `zarr` (each part under "
         "`parts/` is a Zarr v3 group whose attributes describe it). Check it with `dcbf dataset validate`.",

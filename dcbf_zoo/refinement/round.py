@@ -52,6 +52,10 @@ class RefineConfig:
     """Re-simulations per selected state. 1 is the paper's (safest control only); with B > 1,
     branches 1..B-1 first take a full step at headings spread evenly from "towards the sampled
     object", then the safest control: counterfactual robot moves from the same history."""
+    hold: int = 0
+    """0 labels the new steps by the one-step truth (the paper's); H > 0 by the hold rule of
+    `dcbf relabel` (unsafe when H steps of standing still after the move let the object reach
+    15 deg), written as the delta's own label overrides, for a dataset relabelled that way."""
 
     def __post_init__(self) -> None:
         if not self.band > 0:
@@ -64,6 +68,8 @@ class RefineConfig:
             raise ValueError(f"mode={self.mode!r}: expected one of {MODES}")
         if not (isinstance(self.branches, int) and 1 <= self.branches <= 64):
             raise ValueError(f"branches={self.branches}: expected an integer in [1, 64]")
+        if not (isinstance(self.hold, int) and 0 <= self.hold <= 250):
+            raise ValueError(f"hold={self.hold}: expected an integer number of control steps in [0, 250]")
 
 
 def load_refining_barrier(name_or_checkpoint: str | Path):
@@ -187,10 +193,37 @@ def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> in
     target = part.group["steps/objects"][row, obj, :2]
     first = branch_action(robot, target, branch, config.branches, part.scene_config.max_step)
     record, context = resimulate(part, row, barrier, config, first_action=first)
-    stage_record(
-        Path(staging) / f"resim_{k:06d}.npz", record, context=np.int64(context), origin=np.array([part_index, row], np.int64)
-    )
+    extra = {"context": np.int64(context), "origin": np.array([part_index, row], np.int64)}
+    if config.hold:
+        extra["hold_labels"] = new_step_hold_labels(record, context, part.scene_config, config.hold)
+    stage_record(Path(staging) / f"resim_{k:06d}.npz", record, **extra)
     return k
+
+
+def new_step_hold_labels(record: EpisodeRecord, context: int, scene_config, hold: int) -> np.ndarray:
+    """Hold labels (K, N) int8 of a re-simulated episode's K transitions (rows context .. end - 2)."""
+    from dcbf_zoo.data.relabel import hold_peaks
+    from dcbf_zoo.sim.world import ClutterWorld
+
+    world = ClutterWorld(record.spec, scene_config)
+    peaks = hold_peaks(world, record.states[context + 1 :], hold)
+    return (peaks >= math.radians(SAFETY_THRESHOLD_DEG)).astype(np.int8)
+
+
+def own_overrides(part_index: int, lengths: list[int], contexts: list[int], labels: list[np.ndarray]) -> dict[str, np.ndarray]:
+    """Label overrides of a new part's own transitions: episode k has lengths[k] rows, the first
+    contexts[k] of them context, and labels[k] (lengths[k] - contexts[k] - 1, N)."""
+    from dcbf_zoo.data.store import label_overrides
+
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    steps, objects, values = [], [], []
+    for offset, context, grid in zip(offsets, contexts, labels):
+        rows = offset + context + np.arange(grid.shape[0])
+        steps.append(np.repeat(rows, grid.shape[1]))
+        objects.append(np.tile(np.arange(grid.shape[1]), grid.shape[0]))
+        values.append(grid.reshape(-1))
+    steps_, objects_, values_ = (np.concatenate(v) for v in (steps, objects, values))
+    return label_overrides(np.full(len(steps_), part_index), steps_, objects_, values_)
 
 
 def refine(
@@ -234,13 +267,22 @@ def refine(
                 bar.update(1)
         finally:
             bar.close()
-        records, contexts, origins = [], [], []
+        records, contexts, origins, holds = [], [], [], []
         base = ds_version.parts[0]
         for k in range(total):
             record, extra = load_staged(staging / f"resim_{k:06d}.npz")
+            # Context rows never start a transition and are never restored: their windows need
+            # the object states, not the MuJoCo state, which is most of a row's bytes.
+            record.states[: int(extra["context"])] = 0.0
             records.append(record)
             contexts.append(int(extra["context"]))
             origins.append(tuple(int(v) for v in extra["origin"]))
+            if config.hold:
+                holds.append(extra["hold_labels"])
+        overrides = None
+        if config.hold:
+            lengths = [len(r.robot) for r in records]
+            overrides = own_overrides(len(manifest["parts"]), lengths, contexts, holds)
         producer = {
             "type": "barrier",
             "name": producer_id["name"],
@@ -251,7 +293,7 @@ def refine(
         }
         entry = commit_part(
             root,
-            episodes_to_arrays(records, origins=origins, contexts=contexts),
+            episodes_to_arrays(records, origins=origins, contexts=contexts, overrides=overrides),
             kind="refinement",
             producer=producer,
             config=base.scene_config,

@@ -32,7 +32,7 @@ model:
   lr: 0.001
 data:
   dataset: datasets/bottles-4
-  version: null
+  version: base
   history: 10
   free_space_keep: 0.1
   val_fraction: 0.15

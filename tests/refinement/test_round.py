@@ -148,3 +148,33 @@ def test_branches_restart_each_state_with_counterfactual_first_moves(dataset):
         restored = robot[starts[k + 1] + context[k + 1]]
         np.testing.assert_allclose(restored, robot[starts[k] + context[k]])  # same restored state
     assert validate_dataset(dataset) == []
+
+
+def test_a_hold_round_labels_its_new_steps_by_the_hold_rule_and_keeps_no_state_on_context_rows(dataset):
+    from dcbf_zoo.data.relabel import current_labels
+
+    config = RefineConfig(band=0.5, steps=2, samples=3, seed=4, branches=2, hold=6)
+    refine(dataset, "bottles4-initial", config, progress=False)
+    assert validate_dataset(dataset) == []
+    version = open_dataset(dataset)
+    delta = version.part("r001")
+    overrides = version.overrides()
+    assert np.all(overrides["part"] == delta.index)
+    labels = current_labels(version)[delta.index]
+    context, ends = delta.read("episodes/context"), delta.ends
+    starts = np.concatenate([[0], ends[:-1]])
+    states = delta.read("steps/sim_state")
+    transitions = []
+    for start, c, end in zip(starts, context, ends):
+        assert not states[start : start + c].any()  # context rows: history only
+        assert np.all(states[start + c : end].any(axis=1))  # every other row can be restored
+        transitions += list(range(start + c, end - 1))
+    assert sorted(set(overrides["step"].tolist())) == transitions  # every new transition, and only those
+    for row in transitions:
+        world = ClutterWorld(delta.scene_spec(delta.episode_of_row(row)), delta.scene_config)
+        world.set_state(states[row + 1])
+        peak = world.tilts()
+        for _ in range(6):
+            world.step(np.zeros(2))
+            peak = np.maximum(peak, world.tilts())
+        np.testing.assert_array_equal(labels[row], (peak >= np.radians(15.0)).astype(np.int8))

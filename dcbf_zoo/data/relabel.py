@@ -1,0 +1,171 @@
+"""Hold labels: "safe" means the robot could stop after this move and nothing would tip.
+
+The paper's label of a sample (t, i) looks one control step ahead: unsafe iff object i's tilt
+at t + 1 reaches 15 deg. At a 0.04 s control period that step barely depends on the robot's
+move: a bottle pushed past its tipping point keeps falling for several steps after the push
+stops, so the last one-step-safe sample of a fall is already lost whatever the robot does
+(`benchmarks/label_sensitivity.py` measures it). A barrier fitted to one-step labels learns
+the bottle's own tilt and little of the robot's position, and vetoes too late.
+
+A hold label looks further: it restores the full MuJoCo state saved at step t + 1 (after the
+sample's move), lets the robot stand still for `hold` control steps, and calls the sample
+unsafe iff the object's tilt reaches 15 deg at t + 1 or at any step of the hold. Its safe set
+is the set of states from which stopping is a safe fallback, a control-invariant set by
+construction (standing still is always an available action), and the robot's move now decides
+the label: pushing a leaning bottle one more centimetre makes it fall, stopping does not.
+
+Relabelling writes a labels-only delta: an override for every sample whose hold label differs
+from its label at that version, keyed (part, step, object) as every override is. The episodes
+and their bytes are untouched, and an earlier version still reads its own labels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.data.format import DatasetError
+from dcbf_zoo.data.store import commit_part, label_overrides, labels_only, read_manifest, transition_rows, writer_lock
+from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+
+
+@dataclass(frozen=True)
+class HoldLabelConfig:
+    hold: int = 10
+    """Control steps of standing still after the sample's move (10 = 0.4 s at the default period)."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.hold, int) and 1 <= self.hold <= 250):
+            raise ValueError(f"hold={self.hold!r}: expected an integer number of control steps in [1, 250]")
+
+
+def hold_peaks(world, states: np.ndarray, hold: int) -> np.ndarray:
+    """Peak tilt of every object while the robot stands still for `hold` steps from each state.
+
+    states (K, S) full MuJoCo states of `world`'s scene -> (K, N) radians, the state's own tilt
+    included. The world is left in the last state's hold.
+    """
+    zero = np.zeros(2)
+    peaks = np.empty((len(states), world.n_objects))
+    for k, state in enumerate(states):
+        world.set_state(state)
+        peak = world.tilts()
+        for _ in range(hold):
+            world.step(zero)
+            peak = np.maximum(peak, world.tilts())
+        peaks[k] = peak
+    return peaks
+
+
+def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.ndarray]:
+    """Hold labels of one episode: (steps (K,), labels (K, N) int8) for its transition steps."""
+    from dcbf_zoo.sim.world import ClutterWorld
+
+    rows = part.episode_rows(episode)
+    context = part.read("episodes/context")[episode] if part.attrs["format_version"] >= 2 else 0
+    steps = transition_rows(np.array([rows.stop - rows.start]), np.array([context])) + rows.start
+    states = part.group["steps/sim_state"][rows.start : rows.stop]
+    world = ClutterWorld(part.scene_spec(episode), part.scene_config)
+    peaks = hold_peaks(world, states[steps + 1 - rows.start], hold)
+    return steps, (peaks >= math.radians(SAFETY_THRESHOLD_DEG)).astype(np.int8)
+
+
+def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np.ndarray]:
+    root, version, part_index, episode, hold = args
+    from dcbf_zoo.data.dataset import open_dataset
+
+    part = open_dataset(root, version).parts[part_index]
+    steps, labels = episode_hold_labels(part, episode, hold)
+    return part_index, episode, steps, labels
+
+
+def current_labels(version) -> dict[int, np.ndarray]:
+    """Each episode part's label grid (steps, objects) at `version`: one-step truth, then overrides."""
+    overrides = version.overrides()
+    grids = {}
+    threshold = math.radians(SAFETY_THRESHOLD_DEG)
+    for part in version.parts:
+        if part.n_steps == 0:
+            continue
+        tilt = part.read("steps/objects")[:, :, 3]
+        grid = np.zeros(tilt.shape, np.int8)
+        grid[:-1] = tilt[1:] >= threshold
+        mine = overrides["part"] == part.index
+        grid[overrides["step"][mine], overrides["object"][mine]] = overrides["label"][mine]
+        grids[part.index] = grid
+    return grids
+
+
+def _check_newest(root: Path, version: str) -> None:
+    newest = read_manifest(root)["parts"][-1]["id"]
+    if newest != version:
+        raise DatasetError(
+            f"{root}: cannot relabel version {version!r}: a labels delta is appended after the newest "
+            f"part ({newest!r}), so only the newest version can be relabelled"
+        )
+
+
+def relabel(
+    root: str | Path,
+    config: HoldLabelConfig,
+    version: str | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    command: str | None = None,
+) -> dict[str, Any] | None:
+    """Hold-label every transition of `root` at `version` and commit the changes as a labels-only
+    delta. Returns its manifest entry, or None when no label changes (nothing is written)."""
+    from dcbf_zoo.data.collect import _progress, map_jobs
+    from dcbf_zoo.data.dataset import open_dataset
+
+    root = Path(root)
+    ds_version = open_dataset(root, version)
+    _check_newest(root, ds_version.version)
+    grids = current_labels(ds_version)
+    jobs = [
+        (str(root), ds_version.version, part.index, episode, config.hold)
+        for part in ds_version.parts
+        if part.n_steps > 0
+        for episode in range(part.n_episodes)
+    ]
+    if not jobs:
+        raise DatasetError(f"{root}@{ds_version.version}: no episodes to relabel")
+    changed: list[tuple[np.ndarray, ...]] = []
+    unsafe = total = 0
+    bar = _progress(progress, len(jobs), 0, f"hold labels ({config.hold} steps)")
+    try:
+        for part_index, _, steps, labels in map_jobs(_job, jobs, workers):
+            old = grids[part_index][steps]
+            diff = np.argwhere(labels != old)
+            step_ids, obj_ids = steps[diff[:, 0]], diff[:, 1]
+            changed.append((np.full(len(diff), part_index), step_ids, obj_ids, labels[diff[:, 0], diff[:, 1]]))
+            unsafe += int(labels.sum())
+            total += labels.size
+            bar.update(1)
+    finally:
+        bar.close()
+    part, step, obj, label = (np.concatenate(c) for c in zip(*changed))
+    if len(label) == 0:
+        return None
+    producer = {
+        "type": "relabel",
+        "rule": "hold",
+        "settings": asdict(config),
+        "source_version": ds_version.version,
+        "hold_unsafe": unsafe,
+        "labelled": total,
+        "to_unsafe": int(label.sum()),
+        "to_safe": int(len(label) - label.sum()),
+    }
+    if command:
+        producer["command"] = command
+    with writer_lock(root):
+        _check_newest(root, ds_version.version)
+        base = ds_version.parts[0]
+        return commit_part(
+            root, labels_only(label_overrides(part, step, obj, label)), kind="labels", producer=producer, config=base.scene_config
+        )
