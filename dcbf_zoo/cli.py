@@ -91,6 +91,7 @@ def _publish(args: argparse.Namespace) -> int:
         command=args.command,
         summary=args.summary or "",
         limitations=args.limitation,
+        margin=args.margin,
     )
     print(f"published {args.name}: {folder}/model.safetensors and {folder}/README.md")
     return 0
@@ -158,6 +159,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     import time
 
     from dcbf_zoo.evaluation.benchmark import (
+        DEFAULT_INITIAL,
         BenchmarkConfig,
         default_methods,
         markdown_table,
@@ -168,9 +170,15 @@ def _benchmark(args: argparse.Namespace) -> int:
         write_csv,
     )
 
-    methods = tuple(args.methods or default_methods())
+    initial = args.initial or DEFAULT_INITIAL
+    methods = tuple(args.methods or default_methods(initial))
     config = BenchmarkConfig(
-        methods=methods, counts=tuple(args.objects), episodes=args.episodes, oracle_episodes=args.oracle_episodes, seed=args.seed
+        methods=methods,
+        counts=tuple(args.objects),
+        episodes=args.episodes,
+        oracle_episodes=args.oracle_episodes,
+        seed=args.seed,
+        initial=initial,
     )
     out = Path(args.out)
     started = time.perf_counter()
@@ -254,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
     publish.add_argument("--command", default=None, help="the exact training command, recorded in the card")
     publish.add_argument("--summary", default=None, help="one paragraph on what the barrier is")
     publish.add_argument("--limitation", action="append", default=[], help="a known limitation (repeatable)")
+    publish.add_argument(
+        "--margin", type=float, default=0.0, help="the filter's acceptance margin written into the card (default 0: B >= 0)"
+    )
     publish.set_defaults(run=_publish)
 
     refine = commands.add_parser("refine", help="one refinement round: re-simulate near-boundary states, write a delta")
@@ -295,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
     bench.add_argument("--methods", nargs="+", default=None, help="default: baselines, initial, ours:<each refined barrier>, oracle")
     bench.add_argument("--objects", type=int, nargs="+", default=[4, 10, 20, 40])
+    bench.add_argument(
+        "--initial", default=None, help="the barrier called Initial (default bottles4-hold10-initial); Ours are those refined from it"
+    )
     bench.add_argument("--episodes", type=int, default=100)
     bench.add_argument("--oracle-episodes", type=int, default=20)
     bench.add_argument("--seed", type=int, default=10_000, help="episode k of every cell is task seed + k")

@@ -29,6 +29,8 @@ INITIAL = "initial"
 DEFAULT_COUNTS = (4, 10, 20, 40)
 DENSITY = 40.0
 """Beyond 40 bottles the area grows to keep 40 bottles per square metre."""
+DEFAULT_INITIAL = "bottles4-hold10-initial"
+"""The barrier the benchmark calls Initial; Ours are the refined barriers grown from it."""
 LABELS = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", INITIAL: "Initial", ORACLE: "Oracle"}
 
 
@@ -37,11 +39,13 @@ def scene_for(n_objects: int) -> SceneConfig:
     return SceneConfig(n_objects=n_objects, area=(side, side))
 
 
-def default_methods(cards_dir: Path | None = None) -> list[str]:
-    """Baselines, the initial barrier, every published refined barrier (as `ours:<name>`), the oracle."""
+def default_methods(initial: str = DEFAULT_INITIAL, cards_dir: Path | None = None) -> list[str]:
+    """Baselines, the initial barrier, every published barrier refined from it (as `ours:<name>`:
+    `bottles4-hold10-initial` -> `bottles4-hold10-refined-*`), the oracle."""
     from dcbf_zoo.zoo.load import list_barriers
 
-    refined = [r.name for r in list_barriers(cards_dir) if "refined" in r.name]
+    family = initial.removesuffix("initial") + "refined"
+    refined = [r.name for r in list_barriers(cards_dir) if r.name.startswith(family)]
     return [*BASELINES, INITIAL, *[f"ours:{name}" for name in refined], ORACLE]
 
 
@@ -118,6 +122,7 @@ def run_job(job: tuple[str, int, int, str]) -> dict[str, Any]:
         "stalled": bool(result.stalled),
         "path_length": float(result.path_length),
         "steps": int(result.steps),
+        "barrier": initial if method == INITIAL else None,
         "step_latency_ms": 1e3 * controller.seconds / max(controller.calls, 1),
         "wall_s": time.perf_counter() - started,
     }
@@ -130,7 +135,7 @@ class BenchmarkConfig:
     episodes: int = 100
     oracle_episodes: int = 20
     seed: int = 10_000
-    initial: str = "bottles4-initial"
+    initial: str = DEFAULT_INITIAL
 
     def jobs(self) -> list[tuple[str, int, int, str]]:
         # Interleave methods so that a partial run already covers every method.
@@ -151,8 +156,8 @@ def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
     rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()] if results_path.exists() else []
-    done = {(r["method"], r["objects"], r["seed"]) for r in rows}
-    todo = [job for job in config.jobs() if job[:3] not in done]
+    done = {row_key(r) for r in rows}
+    todo = [job for job in config.jobs() if job_key(job) not in done]
     bar = _progress(progress, len(config.jobs()), len(config.jobs()) - len(todo), "benchmark")
     with open(results_path, "a") as handle:
         try:
@@ -163,8 +168,20 @@ def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress
                 bar.update(1)
         finally:
             bar.close()
-    wanted = {job[:3] for job in config.jobs()}
-    return [r for r in rows if (r["method"], r["objects"], r["seed"]) in wanted]
+    wanted = {job_key(job) for job in config.jobs()}
+    return [r for r in rows if row_key(r) in wanted]
+
+
+def job_key(job: tuple[str, int, int, str]) -> tuple:
+    """What makes an episode's result reusable: the method (and, for Initial, which barrier it is), count, seed."""
+    method, n, seed, initial = job
+    return method, n, seed, initial if method == INITIAL else None
+
+
+def row_key(row: dict[str, Any]) -> tuple:
+    # rows written before the barrier was recorded came from the one-step bottles4-initial
+    barrier = (row.get("barrier") or "bottles4-initial") if row["method"] == INITIAL else None
+    return row["method"], row["objects"], row["seed"], barrier
 
 
 # -- summaries ------------------------------------------------------------------------

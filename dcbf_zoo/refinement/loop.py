@@ -11,8 +11,9 @@ the new version (input statistics frozen, so the barrier's frame never shifts), 
   that B_global rules out after 30 steps of Do Nothing pushing in, and the safe-and-reach rate
   of Do Nothing behind the filter.
 
-The best round is the one with the highest balanced accuracy on the held-out boundary samples
-(1 - (false-safe + false-unsafe) / 2): a validation criterion, not the closed-loop numbers.
+The best round is the one with the highest safe-and-reach on those seeded scenes (their seeds
+lie apart from the benchmark's), ties broken by balanced accuracy on the held-out boundary
+samples (1 - (false-safe + false-unsafe) / 2), then by the later round.
 State lives in `out_dir/state.json`, rewritten after each round; a rerun skips finished rounds.
 """
 
@@ -62,6 +63,9 @@ class LoopConfig:
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     evaluation: EvalConfig = field(default_factory=EvalConfig)
     workers: int = 2
+    margin: float = 0.0
+    """The filter's acceptance margin (B_global >= margin) in the closed-loop measurements, and
+    in the published card's filter defaults."""
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> LoopConfig:
@@ -120,7 +124,7 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
     return float(np.mean(ruled_out))
 
 
-def closed_loop(barrier, evaluation: EvalConfig) -> dict[str, float]:
+def closed_loop(barrier, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
     """Do Nothing behind the filter on the fixed 40-bottle scenes."""
     from dcbf_zoo.control import DoNothing
     from dcbf_zoo.runtime import FilteredController, SafetyFilter
@@ -130,7 +134,7 @@ def closed_loop(barrier, evaluation: EvalConfig) -> dict[str, float]:
     config = SceneConfig(n_objects=evaluation.objects)
     results = []
     for k in range(evaluation.episodes):
-        controller = FilteredController(DoNothing(config.max_step), SafetyFilter(barrier))
+        controller = FilteredController(DoNothing(config.max_step), SafetyFilter(barrier, margin=margin))
         results.append(run_episode(config, evaluation.seed + k, controller, record_states=False)[0])
     return {
         "safe_and_reach": float(np.mean([r.safe and r.reached for r in results])),
@@ -140,13 +144,13 @@ def closed_loop(barrier, evaluation: EvalConfig) -> dict[str, float]:
     }
 
 
-def measure(checkpoint: str, transitions, boundary: np.ndarray, evaluation: EvalConfig) -> dict[str, float]:
+def measure(checkpoint: str, transitions, boundary: np.ndarray, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
     from dcbf_zoo.refinement.round import load_refining_barrier
 
     barrier, _ = load_refining_barrier(checkpoint)
     metrics = sign_errors(barrier, transitions, boundary)
     metrics["conservativeness"] = conservativeness(barrier, evaluation)
-    metrics.update(closed_loop(barrier, evaluation))
+    metrics.update(closed_loop(barrier, evaluation, margin))
     rates = [metrics[k] for k in ("false_safe", "false_unsafe") if not math.isnan(metrics[k])]
     metrics["boundary_balanced_acc"] = 1.0 - float(np.mean(rates)) if rates else 0.0
     return metrics
@@ -226,6 +230,14 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
+def selection_key(record: dict[str, Any]) -> tuple[float, float, int]:
+    """The best round: highest closed-loop safe-and-reach on the loop's own seeded 40-bottle scenes
+    (seeds apart from the benchmark's), then highest balanced accuracy on the held-out boundary
+    samples, then the later round. Boundary accuracy alone picked rounds that did worse in closed
+    loop: the samples it scores are the ones refinement keeps moving."""
+    return (record["safe_and_reach"], record["boundary_balanced_acc"], record["round"])
+
+
 def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
     out = Path(config.out_dir) / config.name
     out.mkdir(parents=True, exist_ok=True)
@@ -237,7 +249,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         state = {"config": asdict(config), "start_version": start_version(config.start), "rounds": []}
     transitions, boundary = boundary_set(config.dataset, state["start_version"], config.start, config.refine.band)
     if "round0" not in state:
-        state["round0"] = measure(config.start, transitions, boundary, config.evaluation)
+        state["round0"] = measure(config.start, transitions, boundary, config.evaluation, config.margin)
         atomic_write_text(state_path, json.dumps(state, indent=2))
         log(f"round 0 (start): {state['round0']}")
     previous = state["rounds"][-1]["checkpoint"] if state["rounds"] else config.start
@@ -247,7 +259,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         settings = RefineConfig(**{**asdict(config.refine), "seed": config.refine.seed + r})
         entry = refine(config.dataset, previous, settings, workers=config.workers, progress=True)
         checkpoint = finetune(previous, config.dataset, entry["id"], config.finetune, round_dir)
-        metrics = measure(checkpoint, transitions, boundary, config.evaluation)
+        metrics = measure(checkpoint, transitions, boundary, config.evaluation, config.margin)
         record = {
             "round": r,
             "version": entry["id"],
@@ -264,7 +276,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         atomic_write_text(state_path, json.dumps(state, indent=2))
         log(f"round {r}: {record}")
         previous = checkpoint
-    best = max(state["rounds"], key=lambda rec: rec["boundary_balanced_acc"]) if state["rounds"] else None
+    best = max(state["rounds"], key=selection_key) if state["rounds"] else None
     state["best_round"] = best["round"] if best else 0
     atomic_write_text(state_path, json.dumps(state, indent=2))
     plot_rounds(state, out / "rounds.png")

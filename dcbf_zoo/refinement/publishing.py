@@ -46,8 +46,12 @@ def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Pat
         summary=(
             f"{config.start} refined for {len(state['rounds'])} rounds (paper Sec. V-C) with sigma {config.finetune.sigma}: "
             f"each round re-simulated {config.refine.samples} near-boundary states (|B| <= {config.refine.band}, mode "
-            f"{config.refine.mode}) with the safest control for {config.refine.steps} steps and fine-tuned on the new version. "
-            f"Published: round {best['round']} (best balanced accuracy on held-out boundary samples), trained on "
+            f"{config.refine.mode}) with the safest control for {config.refine.steps} steps"
+            + (f", in {config.refine.branches} branches (the others first move a full step at spread headings)" if config.refine.branches > 1 else "")
+            + (f", new steps labelled by {config.refine.hold} steps of standing still" if config.refine.hold else "")
+            + (f"; filter margin {config.margin}" if config.margin else "")
+            + ", and fine-tuned on the new version. "
+            f"Published: round {best['round']} (best closed-loop safe-and-reach on the loop's {config.evaluation.episodes} seeded {config.evaluation.objects}-bottle scenes, then balanced accuracy on held-out boundary samples), trained on "
             f"{config.dataset}@{best['version']}."
         ),
         limitations=[
@@ -58,6 +62,7 @@ def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Pat
         extra_training={"refinement_rounds": len(state["rounds"]), "best_round": best["round"], "dataset_version": best["version"]},
         results=round_rows(state),
         figures=figures,
+        margin=config.margin,
     )
     plot_value_maps([config.start, str(folder)], n_objects=40, seed=config.evaluation.seed, out=folder / "value-map.png", push_steps=30)
     return folder

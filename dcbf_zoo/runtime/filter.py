@@ -39,8 +39,14 @@ class FilterConfig:
     """Step lengths in the grid, evenly spaced up to max_step; directions = candidates / lengths."""
     max_step: float = 0.01
     """Longest action, m."""
+    margin: float = 0.0
+    """An action is safe when B_global(f(r, u)) >= margin. 0 is the paper's test; a small positive
+    margin (of the order of the robustness margin sigma) refuses the moves the barrier calls safe
+    by a hair, where its errors lie."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"FilterConfig.margin={self.margin!r}: expected a non-negative number")
         for name in ("radius", "motion_tolerance", "tilt_tolerance_deg", "max_step"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -80,11 +86,11 @@ def candidate_actions(u_nom: np.ndarray, directions: int, lengths: int, max_step
     return np.vstack([u_nom[None], np.zeros((1, 2)), grid])
 
 
-def choose(candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray) -> tuple[int, bool]:
-    """Index of the safe candidate nearest u_nom, or of the safest one; and whether it fell back.
+def choose(candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray, margin: float = 0.0) -> tuple[int, bool]:
+    """Index of the safe candidate (b >= margin) nearest u_nom, or of the safest one; and whether it fell back.
 
     candidates (C, 2), b (C,) global barrier values."""
-    safe = b >= 0
+    safe = b >= margin
     if np.any(safe):
         distance = np.where(safe, np.linalg.norm(candidates - u_nom, axis=1), np.inf)
         return int(np.argmin(distance)), False
@@ -167,7 +173,7 @@ class SafetyFilter:
         if not np.all(np.isfinite(scores)):
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b_nominal = float(scores.min())
-        if b_nominal >= 0:
+        if b_nominal >= self.config.margin:
             return u, self._info(
                 b_global=b_nominal,
                 b_nominal=b_nominal,
@@ -183,7 +189,7 @@ class SafetyFilter:
         if not np.all(np.isfinite(scores)):
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b = scores.min(axis=0)
-        best, fallback = choose(candidates, b, u)
+        best, fallback = choose(candidates, b, u, cfg.margin)
         return candidates[best], self._info(
             b_global=float(b[best]),
             b_nominal=b_nominal,

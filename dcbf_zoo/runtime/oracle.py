@@ -6,6 +6,11 @@ tipping point keeps falling after the push stops), checks that every tilt stayed
 and restores the state. Candidates are tried nearest-to-u_nom first, so the first safe one is
 the answer; only when none is safe are all of them simulated, and the one with the smallest
 peak tilt is returned. It has the learned filter's interface and candidate set.
+
+`hold_steps` defaults to 10, the look-ahead of the hold labels (`dcbf relabel --hold 10`): the
+oracle then answers exactly the question a hold-labelled barrier learns ("after this move,
+could the robot stop safely?"). With 2 it let 15% of the 4-bottle benchmark tasks tip a
+bottle (17/20 safe), with 10 none (20/20 at 4, 10, 20 and 40 bottles).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from dcbf_zoo.sim.world import ClutterWorld
 
 
 class PhysicsOracleFilter:
-    def __init__(self, world: ClutterWorld | None = None, config: FilterConfig | None = None, hold_steps: int = 2) -> None:
+    def __init__(self, world: ClutterWorld | None = None, config: FilterConfig | None = None, hold_steps: int = 10) -> None:
         self.world = world
         self.config = config or FilterConfig()
         self.hold_steps = hold_steps

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import hashlib
 import re
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from dcbf_zoo.training.checkpoints import read_checkpoint
-from dcbf_zoo.zoo.record import BarrierRecord
+from dcbf_zoo.zoo.record import BarrierRecord, FilterDefaults
 
 WEIGHTS = "model.safetensors"
 CARD = "README.md"
@@ -60,6 +61,7 @@ def publish(
     extra_training: dict[str, Any] | None = None,
     results: list[dict[str, Any]] | None = None,
     figures: list[dict[str, str]] | None = None,
+    margin: float = 0.0,
 ) -> Path:
     """Write `cards_dir/name/` from a checkpoint and return the folder."""
     import dcbf_zoo
@@ -96,6 +98,7 @@ def publish(
         limitations=list(limitations or []),
         results=list(results or []),
         figures=list(figures or []),
+        filter_defaults=asdict(FilterDefaults(margin=float(margin))),
     )
     return write_published(barrier, record, Path(cards_dir) / name)
 

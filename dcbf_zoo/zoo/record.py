@@ -33,6 +33,8 @@ class FilterDefaults:
     """Objects whose history moved more than this (or tilted more than 1 deg) are evaluated too, m."""
     candidates: int = 64
     """Candidate actions scored when the nominal one is rejected."""
+    margin: float = 0.0
+    """An action is accepted when B_global(f(r, u)) >= margin (0 is the paper's test)."""
 
 
 @dataclass(frozen=True)

@@ -65,3 +65,25 @@ def test_benchmark_cells_go_into_a_card(tmp_path):
     card = ModelCard.load(tmp_path / "bottles4-initial" / "README.md")
     assert any(r.metric_type == "safe_and_reach" and r.metric_value == pytest.approx(0.6667) for r in card.data.eval_results)
     assert "### Closed loop" in card.text and "4 bottles: a note." in card.text
+
+
+def test_results_of_another_initial_barrier_are_not_reused():
+    from dcbf_zoo.evaluation.benchmark import job_key, row_key
+
+    old = {"method": "initial", "objects": 4, "seed": 10_000}  # written before rows named their barrier
+    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial"))
+    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial"))
+    new = {**old, "barrier": "bottles4-hold10-initial"}
+    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial"))
+    baseline = {"method": "apf", "objects": 4, "seed": 10_000, "barrier": None}
+    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial"))
+
+
+def test_default_methods_take_the_refined_barriers_of_the_initial_one():
+    from dcbf_zoo.evaluation.benchmark import default_methods
+
+    hold = default_methods("bottles4-hold10-initial")
+    assert "initial" in hold and "oracle" in hold
+    assert all(m.startswith("ours:bottles4-hold10-refined") for m in hold if m.startswith("ours:"))
+    one_step = default_methods("bottles4-initial")
+    assert {m for m in one_step if m.startswith("ours:")} == {"ours:bottles4-refined-s0.01", "ours:bottles4-refined-s0.02"}

@@ -48,3 +48,16 @@ def test_the_loop_refines_finetunes_measures_resumes_and_publishes(dataset, tmp_
     card = ModelCard.load(folder / "README.md")
     assert "false-safe" in card.text and "value-map.png" in card.text
     assert (folder / "value-map.png").is_file() and (folder / "rounds.png").is_file()
+
+
+def test_the_best_round_is_the_best_in_closed_loop_then_on_the_boundary_then_the_later():
+    from dcbf_zoo.refinement.loop import selection_key
+
+    rounds = [
+        {"round": 1, "safe_and_reach": 0.5, "boundary_balanced_acc": 0.97},
+        {"round": 2, "safe_and_reach": 0.6, "boundary_balanced_acc": 0.92},
+        {"round": 3, "safe_and_reach": 0.6, "boundary_balanced_acc": 0.92},
+    ]
+    assert max(rounds, key=selection_key)["round"] == 3
+    rounds[2]["boundary_balanced_acc"] = 0.90
+    assert max(rounds, key=selection_key)["round"] == 2

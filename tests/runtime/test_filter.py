@@ -144,3 +144,19 @@ def test_settings_come_from_the_card_unless_overridden():
     assert (f.config.radius, f.config.motion_tolerance, f.config.candidates) == (0.7, 0.004, 16)
     with pytest.raises(ValueError, match="FilterConfig.candidates=30"):
         FilterConfig(candidates=30)
+
+
+def test_a_margin_refuses_moves_the_barrier_calls_safe_by_a_hair():
+    # a full step forward ends 10.5 cm from the object: B = +0.005, safe at margin 0, not at 0.01
+    objects, u_nom = [UPRIGHT(0.115, 0)], [0.01, 0]
+    u, info = SafetyFilter(DiscBarrier(clearance=0.1)).step([0, 0], objects, u_nom)
+    assert info["nominal_kept"] and info["b_global"] == pytest.approx(0.005)
+    u, info = SafetyFilter(DiscBarrier(clearance=0.1), margin=0.01).step([0, 0], objects, u_nom)
+    assert not info["nominal_kept"] and not info["fallback"]
+    assert np.linalg.norm(np.array([0.115, 0]) - u) >= 0.11 - 1e-9  # the chosen move clears the margin
+    assert choose(np.array([[0.01, 0], [0, 0]]), np.array([0.004, 0.02]), np.array([0.01, 0]), margin=0.01) == (1, False)
+
+
+def test_a_negative_margin_is_refused_by_name():
+    with pytest.raises(ValueError, match="FilterConfig.margin=-0.1"):
+        FilterConfig(margin=-0.1)

@@ -127,3 +127,14 @@ def test_publish_refuses_a_bad_name_and_a_foreign_checkpoint(trained, tmp_path):
     torch.save({"state_dict": {}}, tmp_path / "other.ckpt")
     with pytest.raises(ValueError, match="not a checkpoint of dcbf_zoo's BarrierModule"):
         publish(tmp_path / "other.ckpt", "other", cards_dir=tmp_path)
+
+
+def test_a_published_margin_travels_in_the_card_and_the_filter_takes_it(trained, tmp_path):
+    from dcbf_zoo.runtime import SafetyFilter
+
+    checkpoint, _ = trained
+    assert main(["publish", str(checkpoint), "--name", "test-margin", "--cards-dir", str(tmp_path), "--margin", "0.02"]) == 0
+    barrier = load_barrier("test-margin", cards_dir=tmp_path)
+    assert barrier.record.filter_defaults["margin"] == 0.02
+    assert SafetyFilter(barrier).config.margin == 0.02
+    assert SafetyFilter(barrier, margin=0.0).config.margin == 0.0  # the caller's word wins
