@@ -155,6 +155,20 @@ def _value_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate
+
+    config = CalibrationConfig(margins=tuple(args.margins), counts=tuple(args.objects), episodes=args.episodes, seed=args.seed)
+    margin, rows = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet)
+    keys = list(rows[0].keys())
+    print("| " + " | ".join(keys) + " |")
+    print("|" + "---|" * len(keys))
+    for row in rows:
+        print("| " + " | ".join(str(row[k]) for k in keys) + " |")
+    print(f"{args.barrier}: filter margin {margin} written into its card")
+    return 0
+
+
 def _benchmark(args: argparse.Namespace) -> int:
     import time
 
@@ -302,6 +316,19 @@ def build_parser() -> argparse.ArgumentParser:
     value_map.add_argument("--push-steps", type=int, default=0, help="Do Nothing steps first, so bottles are in contact")
     value_map.add_argument("--out", default="value-map.png")
     value_map.set_defaults(run=_value_map)
+
+    cal = commands.add_parser(
+        "calibrate", help="choose a published barrier's filter margin on validation tasks; write it into the card"
+    )
+    cal.add_argument("barrier", help="published barrier name or folder")
+    cal.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.02, 0.04, 0.06, 0.08, 0.1])
+    cal.add_argument("--objects", type=int, nargs="+", default=[4, 10, 20, 40])
+    cal.add_argument("--episodes", type=int, default=30, help="validation tasks per bottle count (default 30)")
+    cal.add_argument("--seed", type=int, default=20_000, help="validation tasks are seed + k (the benchmark's start at 10000)")
+    cal.add_argument("--cards-dir", default=None, help="where published barriers live (default: the package's cards)")
+    cal.add_argument("--workers", type=int, default=2)
+    cal.add_argument("--quiet", action="store_true")
+    cal.set_defaults(run=_calibrate)
 
     bench = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
     bench.add_argument("--methods", nargs="+", default=None, help="default: baselines, initial, ours:<each refined barrier>, oracle")

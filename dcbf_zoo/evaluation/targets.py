@@ -28,14 +28,20 @@ def card_notes(method: str, cells: list[dict[str, Any]]) -> list[str]:
                 f"best other {best[1]} {100 * best[0]:.0f}%) — "
                 + ("met." if c["safe_and_reach"] >= target and c["safe_and_reach"] > best[0] else "not met.")
             )
-    oracle = {c["objects"]: c for c in cells if c["method"] == ORACLE}
-    if oracle and mine:
-        n = max(set(oracle) & set(mine)) if set(oracle) & set(mine) else None
-        if n:
-            notes.append(
-                f"Why: at {n} bottles the physics oracle with the same nominal controller and candidates is safe in "
-                f"{100 * oracle[n]['safe']:.0f}% and safe-and-reach in {100 * oracle[n]['safe_and_reach']:.0f}%, so the gap "
-                "to it is the barrier's: its value follows each bottle's tilt more than the end effector's position, "
-                "and it acts once a bottle is already leaning."
+    short = [n for n in (4, 10, 20, 40) if n in mine and (mine[n]["safe_and_reach"] < (0.9 if n <= 10 else 0.75))]
+    if short:
+        n = max(short)
+        c = mine[n]
+        why = (
+            f"Where it falls short, from the measurements: at {n} bottles {100 * (1 - c['safe']):.0f}% of episodes tipped "
+            f"a bottle (mean peak tilt {c['max_tilt_unsafe']:.1f}°) and {100 * c['stall']:.0f}% stalled short of the goal"
+        )
+        oracle = {cc["objects"]: cc for cc in cells if cc["method"] == ORACLE}
+        if n in oracle:
+            why += (
+                f"; the physics oracle with the same nominal controller, candidates and stand-still look-ahead is safe in "
+                f"{100 * oracle[n]['safe']:.0f}% and safe-and-reach in {100 * oracle[n]['safe_and_reach']:.0f}%, so what "
+                "remains is the barrier's error near its boundary, not the filter's search"
             )
+        notes.append(why + ".")
     return notes

@@ -62,6 +62,8 @@ class BarrierRecord:
     """Closed-loop benchmark cells of this barrier: objects, episodes, safe_and_reach, safe, ..."""
     benchmark_notes: list[str] = field(default_factory=list)
     """What the benchmark says about the targets, from the measurements."""
+    calibration: dict[str, Any] = field(default_factory=dict)
+    """The filter-margin sweep on validation tasks (`dcbf calibrate`): settings, rows, chosen margin."""
 
     @property
     def barrier_config(self) -> BarrierConfig:
@@ -203,6 +205,22 @@ class BarrierRecord:
                     f"{c['final_distance']:.3f} | {tilt} | {100 * c['stall']:.0f}% | {c['latency_ms']:.2f} |"
                 )
             lines += [""] + [f"- {note}" for note in self.benchmark_notes]
+        if self.calibration:
+            cal = self.calibration
+            s = cal["settings"]
+            keys = list(cal["rows"][0].keys())
+            lines += [
+                "",
+                "### Filter margin (`dcbf calibrate`)",
+                "",
+                f"The filter accepts a move when B_global >= margin. Chosen: **{cal['margin']}**, the margin with the most "
+                f"safe-and-reach episodes over {s['episodes']} validation tasks per bottle count (seeds {s['seed']}+, apart "
+                "from the benchmark's), the smallest among equals.",
+                "",
+                "| " + " | ".join(keys) + " |",
+                "|" + "---|" * len(keys),
+            ]
+            lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in cal["rows"]]
         for figure in self.figures:
             lines += ["", f"![{figure['caption']}]({figure['file']})", "", f"*{figure['caption']}*"]
         lines += ["", "## Limitations", ""]

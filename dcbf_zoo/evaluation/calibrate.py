@@ -1,0 +1,109 @@
+"""`dcbf calibrate`: choose a published barrier's filter margin on validation tasks.
+
+The filter accepts a move when B_global(f(r, u)) >= margin. The paper's test is margin 0, but
+a learned barrier is least trustworthy just above its zero level (the robustness margin sigma
+of training, Sec. IV-A, exists for that reason), so the margin is a per-barrier setting that
+travels in the card's `filter_defaults`. Calibration runs Do Nothing behind the filter at each
+candidate margin on seeded tasks whose seeds lie apart from the benchmark's (20000+ against
+10000+), counts safe-and-reach episodes over every bottle count, and writes the best margin
+(ties: the smallest, the least conservative) and the whole sweep into the card. The weights
+are unchanged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+CALIBRATION_SEED = 20_000
+"""Validation tasks start here; the benchmark's start at 10 000 and use at most 10 000 per cell."""
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    margins: tuple[float, ...] = (0.0, 0.02, 0.04, 0.06, 0.08, 0.1)
+    counts: tuple[int, ...] = (4, 10, 20, 40)
+    episodes: int = 30
+    seed: int = CALIBRATION_SEED
+
+    def __post_init__(self) -> None:
+        if not self.margins or any(not (m >= 0) for m in self.margins):
+            raise ValueError(f"margins={self.margins}: expected non-negative numbers")
+        if self.episodes < 1:
+            raise ValueError(f"episodes={self.episodes}: expected at least 1")
+        if not self.counts or any(n < 1 for n in self.counts):
+            raise ValueError(f"counts={self.counts}: expected positive bottle counts")
+
+
+@lru_cache(maxsize=4)
+def _barrier(name: str, cards_dir: str | None):
+    import torch
+
+    from dcbf_zoo.zoo.load import load_barrier
+
+    torch.set_num_threads(1)
+    return load_barrier(name, cards_dir)
+
+
+def _job(args: tuple[str, str | None, float, int, int]) -> tuple[float, int, bool, bool]:
+    from dcbf_zoo.control import DoNothing
+    from dcbf_zoo.evaluation.benchmark import scene_for
+    from dcbf_zoo.runtime import FilteredController, SafetyFilter
+    from dcbf_zoo.sim.episode import run_episode
+
+    name, cards_dir, margin, n, seed = args
+    config = scene_for(n)
+    controller = FilteredController(DoNothing(config.max_step), SafetyFilter(_barrier(name, cards_dir), margin=margin))
+    result, _ = run_episode(config, seed, controller, record_states=False)
+    return margin, n, bool(result.safe), bool(result.reached)
+
+
+def sweep(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
+    """One row per margin: safe-and-reach and safe counts per bottle count, and the total."""
+    from dcbf_zoo.data.collect import _progress, map_jobs
+
+    where = str(cards_dir) if cards_dir is not None else None
+    jobs = [(name, where, m, n, config.seed + k) for m in config.margins for n in config.counts for k in range(config.episodes)]
+    tally: dict[tuple[float, int], list[int]] = {}
+    bar = _progress(progress, len(jobs), 0, f"calibrate {name}")
+    try:
+        for margin, n, safe, reached in map_jobs(_job, jobs, workers):
+            cell = tally.setdefault((margin, n), [0, 0])
+            cell[0] += safe and reached
+            cell[1] += safe
+            bar.update(1)
+    finally:
+        bar.close()
+    rows = []
+    for m in config.margins:
+        row: dict[str, Any] = {"margin": m}
+        for n in config.counts:
+            row[f"safe & reach @{n}"] = f"{tally[(m, n)][0]}/{config.episodes}"
+        row["total"] = sum(tally[(m, n)][0] for n in config.counts)
+        rows.append(row)
+    return rows
+
+
+def best_margin(rows: list[dict[str, Any]]) -> float:
+    """The margin with the most safe-and-reach episodes; the smallest among equals."""
+    return min(rows, key=lambda r: (-r["total"], r["margin"]))["margin"]
+
+
+def calibrate(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> tuple[float, list[dict[str, Any]]]:
+    """Sweep, then write the best margin and the sweep into the card; returns both."""
+    from dcbf_zoo.zoo.load import load_barrier, resolve
+    from dcbf_zoo.zoo.publish import write_published
+
+    rows = sweep(name, config, cards_dir, workers, progress)
+    margin = best_margin(rows)
+    barrier = load_barrier(name, cards_dir)
+    settings = {"counts": list(config.counts), "episodes": config.episodes, "seed": config.seed}
+    record = replace(
+        barrier.record,
+        filter_defaults={**barrier.record.filter_defaults, "margin": margin},
+        calibration={"settings": settings, "rows": rows, "margin": margin},
+    )
+    write_published(barrier, record, resolve(name, cards_dir))
+    return margin, rows
