@@ -8,12 +8,12 @@ from pathlib import Path
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from dcbf_zoo.evaluation.demo import format_table, plot_demo, run_demo
+    from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, format_table, plot_demo, run_demo
     from dcbf_zoo.sim.config import SceneConfig
 
     config = SceneConfig(n_objects=args.objects)
     print(f"dcbf demo: {args.objects} bottles, seed {args.seed}", flush=True)
-    rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier)
+    rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier or DEFAULT_BARRIER)
     print(format_table(rows))
     out = plot_demo(rows, config, Path(args.out))
     print(f"picture: {out}")
@@ -237,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--controllers", nargs="+", default=list(DEMO_CONTROLLERS), choices=DEMO_CONTROLLERS,
         help="which controllers to run (dcbf: Do Nothing through the learned filter)",
     )
-    demo.add_argument("--barrier", default="bottles4-initial", help="published barrier for the dcbf filter")
+    demo.add_argument("--barrier", default=None, help="published barrier for the dcbf filter (default bottles4-hold10-refined-s0.01)")
     demo.set_defaults(run=_demo)
 
     collect = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")

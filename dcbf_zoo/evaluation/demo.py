@@ -15,7 +15,7 @@ from dcbf_zoo.sim.episode import EpisodeRecord, EpisodeResult, run_episode
 
 LEARNED = "dcbf"
 DEMO_CONTROLLERS = (*CONTROLLERS, LEARNED)
-DEFAULT_BARRIER = "bottles4-initial"
+DEFAULT_BARRIER = "bottles4-hold10-refined-s0.01"
 TITLES = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", LEARNED: "DCBF filter"}
 
 
