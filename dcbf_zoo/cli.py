@@ -180,6 +180,7 @@ def _benchmark(args: argparse.Namespace) -> int:
         plot_rates,
         plot_traces,
         run_benchmark,
+        telling_seed,
         summarise,
         write_csv,
     )
@@ -204,7 +205,9 @@ def _benchmark(args: argparse.Namespace) -> int:
     write_csv(cells, out / "results.csv")
     plot_rates(cells, methods, out)
     ours = [m for m in methods if m.startswith("ours:")] or [m for m in methods if m not in ("do_nothing",)][:1]
-    plot_traces(("do_nothing", ours[-1]), max(config.counts), config.seed, config.initial, out)
+    pair = ("do_nothing", ours[0])
+    n = max(config.counts)
+    plot_traces(pair, n, telling_seed(rows, pair, n, config.seed), config.initial, out)
     print(table)
     latency = {m: [c["latency_ms"] for c in cells if c["method"] == m] for m in methods}
     for m in methods:

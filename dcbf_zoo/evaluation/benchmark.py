@@ -295,6 +295,7 @@ def plot_rates(cells: list[dict[str, Any]], methods: tuple[str, ...], out: Path)
         axis.set_xscale("log")
         axis.set_xticks(sorted({c["objects"] for c in cells}))
         axis.get_xaxis().set_major_formatter(plt.matplotlib.ticker.ScalarFormatter())
+        axis.get_xaxis().set_minor_locator(plt.matplotlib.ticker.NullLocator())  # no 6x10^0 labels between counts
         axis.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax_dist.legend(fontsize=8)
@@ -306,6 +307,17 @@ def plot_rates(cells: list[dict[str, Any]], methods: tuple[str, ...], out: Path)
     plt.close(fig3)
     plt.close(fig4)
     return p3, p4
+
+
+def telling_seed(rows: list[dict[str, Any]], methods: tuple[str, str], n_objects: int, default: int) -> int:
+    """The first task where the first method tipped a bottle and the second reached the goal safely
+    (the paper's Fig. 1 shows such a task); `default` when there is none."""
+    outcome = {(r["method"], r["seed"]): r for r in rows if r["objects"] == n_objects}
+    for (method, seed), row in sorted(outcome.items(), key=lambda kv: kv[0][1]):
+        other = outcome.get((methods[1], seed))
+        if method == methods[0] and not row["safe"] and other and other["safe"] and other["reached"]:
+            return seed
+    return default
 
 
 def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path) -> Path:

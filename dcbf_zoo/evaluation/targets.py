@@ -28,20 +28,44 @@ def card_notes(method: str, cells: list[dict[str, Any]]) -> list[str]:
                 f"best other {best[1]} {100 * best[0]:.0f}%) — "
                 + ("met." if c["safe_and_reach"] >= target and c["safe_and_reach"] > best[0] else "not met.")
             )
-    short = [n for n in (4, 10, 20, 40) if n in mine and (mine[n]["safe_and_reach"] < (0.9 if n <= 10 else 0.75))]
-    if short:
-        n = max(short)
-        c = mine[n]
-        why = (
-            f"Where it falls short, from the measurements: at {n} bottles {100 * (1 - c['safe']):.0f}% of episodes tipped "
-            f"a bottle (mean peak tilt {c['max_tilt_unsafe']:.1f}°) and {100 * c['stall']:.0f}% stalled short of the goal"
-        )
-        oracle = {cc["objects"]: cc for cc in cells if cc["method"] == ORACLE}
-        if n in oracle:
-            why += (
-                f"; the physics oracle with the same nominal controller, candidates and stand-still look-ahead is safe in "
-                f"{100 * oracle[n]['safe']:.0f}% and safe-and-reach in {100 * oracle[n]['safe_and_reach']:.0f}%, so what "
-                "remains is the barrier's error near its boundary, not the filter's search"
-            )
-        notes.append(why + ".")
+    notes += shortfalls(method, mine, cells, others)
     return notes
+
+
+def shortfalls(method: str, mine: dict[int, dict[str, Any]], cells: list[dict[str, Any]], others: list[str]) -> list[str]:
+    """Where a target is missed, what the measurements say about it."""
+    out = []
+    for n in (4, 10):
+        c = mine.get(n)
+        if c and c["safe"] < 1.0:
+            unsafe = round((1 - c["safe"]) * c["episodes"])
+            out.append(
+                f"Short at {n} bottles: {unsafe} of {c['episodes']} episodes tipped a bottle past 15° "
+                f"(mean peak {c['max_tilt_unsafe']:.1f}°)."
+            )
+    for n, c in sorted(mine.items()):
+        rivals = [cc for cc in cells if cc["objects"] == n and cc["method"] in others and cc["safe_and_reach"] >= c["safe_and_reach"]]
+        for r in rivals:
+            lo, hi = c["safe_and_reach_ci"], r["safe_and_reach_ci"]
+            overlap = "overlap" if lo[1] >= hi[0] and hi[1] >= lo[0] else "do not overlap"
+            out.append(
+                f"Short at {n} bottles: {label(r['method'])} reaches {100 * r['safe_and_reach']:.0f}% safe-and-reach against "
+                f"{100 * c['safe_and_reach']:.0f}% here; the 95% intervals ([{100 * hi[0]:.0f}–{100 * hi[1]:.0f}] and "
+                f"[{100 * lo[0]:.0f}–{100 * lo[1]:.0f}], {c['episodes']} tasks) {overlap}."
+            )
+    for n in (4, 10, 20, 40):
+        c = mine.get(n)
+        if c and c["safe_and_reach"] < (0.9 if n <= 10 else 0.75):
+            why = (
+                f"Short at {n} bottles: {100 * (1 - c['safe']):.0f}% of episodes tipped a bottle (mean peak tilt "
+                f"{c['max_tilt_unsafe']:.1f}°) and {100 * c['stall']:.0f}% stalled short of the goal"
+            )
+            oracle = [cc for cc in cells if cc["objects"] == n and cc["method"] == ORACLE]
+            if oracle:
+                why += (
+                    f"; the physics oracle with the same nominal controller, candidates and stand-still look-ahead is "
+                    f"safe-and-reach in {100 * oracle[0]['safe_and_reach']:.0f}%, so what remains is the barrier's error "
+                    "near its boundary, not the filter's search"
+                )
+            out.append(why + ".")
+    return out

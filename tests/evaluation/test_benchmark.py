@@ -87,3 +87,20 @@ def test_default_methods_take_the_refined_barriers_of_the_initial_one():
     assert all(m.startswith("ours:bottles4-hold10-refined") for m in hold if m.startswith("ours:"))
     one_step = default_methods("bottles4-initial")
     assert {m for m in one_step if m.startswith("ours:")} == {"ours:bottles4-refined-s0.01", "ours:bottles4-refined-s0.02"}
+
+
+def test_the_trace_figure_shows_a_task_where_do_nothing_tips_and_ours_gets_through():
+    from dcbf_zoo.evaluation.benchmark import telling_seed
+
+    rows = [
+        {"method": "do_nothing", "objects": 40, "seed": 1, "safe": True, "reached": True},
+        {"method": "ours:x", "objects": 40, "seed": 1, "safe": True, "reached": True},
+        {"method": "do_nothing", "objects": 40, "seed": 2, "safe": False, "reached": True},
+        {"method": "ours:x", "objects": 40, "seed": 2, "safe": False, "reached": True},
+        {"method": "do_nothing", "objects": 40, "seed": 3, "safe": False, "reached": True},
+        {"method": "ours:x", "objects": 40, "seed": 3, "safe": True, "reached": True},
+        {"method": "do_nothing", "objects": 4, "seed": 0, "safe": False, "reached": True},
+        {"method": "ours:x", "objects": 4, "seed": 0, "safe": True, "reached": True},
+    ]
+    assert telling_seed(rows, ("do_nothing", "ours:x"), 40, default=99) == 3
+    assert telling_seed(rows[:4], ("do_nothing", "ours:x"), 40, default=99) == 99
