@@ -18,4 +18,4 @@ def test_bottles4_is_valid_and_its_card_gives_counts_balance_and_how_to_regenera
     assert "--episodes 1200" in fields["regenerate"]
     assert 0.05 < fields["counts"]["unsafe"] / fields["counts"]["transitions"] < 0.5
     size = sum(p.stat().st_size for p in SHIPPED.rglob("*") if p.is_file())
-    assert size <= 40 * 2**20
+    assert size <= 30 * 2**20
