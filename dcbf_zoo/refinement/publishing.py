@@ -26,6 +26,28 @@ def round_rows(state: dict[str, Any]) -> list[dict[str, Any]]:
     return [{label: fmt(row.get(key, "")) for key, label in ROUND_COLUMNS} for row in rows]
 
 
+def loop_summary(config: LoopConfig, state: dict[str, Any], best: dict[str, Any]) -> str:
+    """The card's opening paragraph for the best round of a loop."""
+    r = config.refine
+    text = (
+        f"{config.start} refined for {len(state['rounds'])} rounds (paper Sec. V-C) with sigma {config.finetune.sigma}: "
+        f"each round re-simulated {r.samples} near-boundary states (|B| <= {r.band}, mode {r.mode}) with the safest "
+        f"control for {r.steps} step{'s' if r.steps != 1 else ''}"
+    )
+    if r.branches > 1:
+        text += f", in {r.branches} branches (the others first move a full step at spread headings)"
+    if r.hold:
+        text += f", new steps labelled by {r.hold} steps of standing still"
+    text += ", and fine-tuned on the new version"
+    if config.margin:
+        text += f"; the loop measured closed loop at filter margin {config.margin}"
+    return text + (
+        f". Published: round {best['round']} (best closed-loop safe-and-reach on the loop's {config.evaluation.episodes} "
+        f"seeded {config.evaluation.objects}-bottle scenes, then balanced accuracy on held-out boundary samples), "
+        f"trained on {config.dataset}@{best['version']}."
+    )
+
+
 def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Path = "cards", command: str = "") -> Path:
     from dcbf_zoo.evaluation.value_map import plot_value_maps
     from dcbf_zoo.zoo.publish import publish
@@ -43,17 +65,7 @@ def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Pat
         config.name,
         cards_dir=cards_dir,
         command=command,
-        summary=(
-            f"{config.start} refined for {len(state['rounds'])} rounds (paper Sec. V-C) with sigma {config.finetune.sigma}: "
-            f"each round re-simulated {config.refine.samples} near-boundary states (|B| <= {config.refine.band}, mode "
-            f"{config.refine.mode}) with the safest control for {config.refine.steps} steps"
-            + (f", in {config.refine.branches} branches (the others first move a full step at spread headings)" if config.refine.branches > 1 else "")
-            + (f", new steps labelled by {config.refine.hold} steps of standing still" if config.refine.hold else "")
-            + (f"; filter margin {config.margin}" if config.margin else "")
-            + ", and fine-tuned on the new version. "
-            f"Published: round {best['round']} (best closed-loop safe-and-reach on the loop's {config.evaluation.episodes} seeded {config.evaluation.objects}-bottle scenes, then balanced accuracy on held-out boundary samples), trained on "
-            f"{config.dataset}@{best['version']}."
-        ),
+        summary=loop_summary(config, state, best),
         limitations=[
             "Trained on 4-bottle scenes only; the 40-bottle figures come from a small fixed set of seeded scenes "
             f"({config.evaluation.episodes}), not the full benchmark.",

@@ -157,7 +157,13 @@ class BarrierRecord:
             "## Intended use",
             "",
             "Load it into a safety filter between a planar end-effector controller and the robot: "
-            "`dcbf_zoo.load_barrier(\"" + self.name + "\")`. B >= 0 means safe. The barrier is object-centric "
+            "`dcbf_zoo.load_barrier(\"" + self.name + "\")`. B >= 0 means safe"
+            + (
+                f"; the filter accepts a move when B_global >= {self.filter_defaults['margin']} (this card's margin)"
+                if self.filter_defaults.get("margin")
+                else ""
+            )
+            + ". The barrier is object-centric "
             "and composes over any number of bottles by a min; it was trained on the scenes and physics of "
             "`dcbf_zoo.sim` (upright cylinders, a spherical end effector at a fixed height).",
             "",
