@@ -127,7 +127,11 @@ class SafetyFilter:
 
     def _evaluated(self, robot: np.ndarray) -> np.ndarray:
         """Indices of the objects the barrier must look at this step."""
-        return np.flatnonzero(evaluated_mask(self._history, robot[None], self.config)[0])
+        h = self._history
+        near = np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1]) <= self.config.radius
+        moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > self.config.motion_tolerance
+        tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(self.config.tilt_tolerance_deg)
+        return np.flatnonzero(near | moved | tilted)
 
     # -- the step ------------------------------------------------------------------------
 
@@ -201,18 +205,6 @@ class SafetyFilter:
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return score_actions(self.barrier, encoding, origin, robot, actions)
-
-
-def evaluated_mask(window: np.ndarray, robots: np.ndarray, config: FilterConfig) -> np.ndarray:
-    """Which objects the filter evaluates (paper Sec. V-A, selective evaluation): those within
-    `config.radius` of the robot, or that moved or tilted within their history.
-
-    window (T, N, 4) oldest first, robots (P, 2) -> (P, N) bool."""
-    h = window
-    near = np.hypot(h[-1, None, :, 0] - robots[:, None, 0], h[-1, None, :, 1] - robots[:, None, 1]) <= config.radius
-    moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > config.motion_tolerance
-    tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(config.tilt_tolerance_deg)
-    return near | (moved | tilted)[None, :]
 
 
 def encode_window(barrier, window: np.ndarray):
