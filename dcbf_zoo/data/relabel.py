@@ -61,17 +61,21 @@ def hold_peaks(world, states: np.ndarray, hold: int) -> np.ndarray:
     return peaks
 
 
-def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.ndarray]:
-    """Hold labels of one episode: (steps (K,), labels (K, N) int8) for its transition steps."""
+def hold_labels(spec, scene_config, states: np.ndarray, hold: int) -> np.ndarray:
+    """Hold labels (K, N) int8 of the samples whose moves ended in `states` (K, S) of scene `spec`."""
     from dcbf_zoo.sim.world import ClutterWorld
 
+    peaks = hold_peaks(ClutterWorld(spec, scene_config), states, hold)
+    return (peaks >= math.radians(SAFETY_THRESHOLD_DEG)).astype(np.int8)
+
+
+def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.ndarray]:
+    """Hold labels of one episode: (steps (K,), labels (K, N) int8) for its transition steps."""
     rows = part.episode_rows(episode)
-    context = part.read("episodes/context")[episode] if part.attrs["format_version"] >= 2 else 0
+    context = part.read("episodes/context")[episode]
     steps = transition_rows(np.array([rows.stop - rows.start]), np.array([context])) + rows.start
     states = part.group["steps/sim_state"][rows.start : rows.stop]
-    world = ClutterWorld(part.scene_spec(episode), part.scene_config)
-    peaks = hold_peaks(world, states[steps + 1 - rows.start], hold)
-    return steps, (peaks >= math.radians(SAFETY_THRESHOLD_DEG)).astype(np.int8)
+    return steps, hold_labels(part.scene_spec(episode), part.scene_config, states[steps + 1 - rows.start], hold)
 
 
 def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np.ndarray]:
@@ -85,19 +89,10 @@ def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np
 
 def current_labels(version) -> dict[int, np.ndarray]:
     """Each episode part's label grid (steps, objects) at `version`: one-step truth, then overrides."""
+    from dcbf_zoo.data.transitions import label_grid
+
     overrides = version.overrides()
-    grids = {}
-    threshold = math.radians(SAFETY_THRESHOLD_DEG)
-    for part in version.parts:
-        if part.n_steps == 0:
-            continue
-        tilt = part.read("steps/objects")[:, :, 3]
-        grid = np.zeros(tilt.shape, np.int8)
-        grid[:-1] = tilt[1:] >= threshold
-        mine = overrides["part"] == part.index
-        grid[overrides["step"][mine], overrides["object"][mine]] = overrides["label"][mine]
-        grids[part.index] = grid
-    return grids
+    return {p.index: label_grid(p.read("steps/objects"), p.index, overrides) for p in version.parts if p.n_steps > 0}
 
 
 def _check_newest(root: Path, version: str) -> None:

@@ -178,6 +178,17 @@ class TransitionSet:
         return {"transitions": len(self), "unsafe": unsafe, "safe": len(self) - unsafe}
 
 
+def label_grid(objects: np.ndarray, part_index: int, overrides: dict[str, np.ndarray]) -> np.ndarray:
+    """Labels of every (step, object) of a part: unsafe iff the tilt one step later is at least
+    15 deg, then the version's overrides of this part. objects (S, N, 4) -> (S, N) int8 (the last
+    step of each episode has no label of its own and is never a transition)."""
+    grid = np.zeros(objects.shape[:2], np.int8)
+    grid[:-1] = objects[1:, :, 3] >= math.radians(SAFETY_THRESHOLD_DEG)
+    mine = overrides["part"] == part_index
+    grid[overrides["step"][mine], overrides["object"][mine]] = overrides["label"][mine]
+    return grid
+
+
 def _part_samples(
     part_index: int,
     objects: np.ndarray,
@@ -197,11 +208,7 @@ def _part_samples(
     # The last step of an episode has no next robot position or label; context rows only give history.
     steps = transition_rows(ends, context)
 
-    threshold = math.radians(SAFETY_THRESHOLD_DEG)
-    label_grid = np.zeros((n_steps, n_obj), np.int8)
-    label_grid[:-1] = objects[1:, :, 3] >= threshold
-    mine = overrides["part"] == part_index
-    label_grid[overrides["step"][mine], overrides["object"][mine]] = overrides["label"][mine]
+    labels = label_grid(objects, part_index, overrides)
 
     obj_ids = np.repeat(np.arange(n_obj), len(steps))
     step_ids = np.tile(steps, n_obj)
@@ -211,7 +218,7 @@ def _part_samples(
         track_row=track_row.astype(np.int64),
         start_row=start_row.astype(np.int64),
         robot_row=(robot_base + step_ids).astype(np.int64),
-        label=label_grid[step_ids, obj_ids],
+        label=labels[step_ids, obj_ids],
         has_next=(step_ids + 1) != last[step_ids],
         part=np.full(len(step_ids), part_index, np.int16),
         step=step_ids.astype(np.int64),

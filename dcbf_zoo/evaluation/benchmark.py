@@ -58,14 +58,14 @@ def label(method: str) -> str:
 
 
 @lru_cache(maxsize=8)
-def _barrier(name: str):
+def _barrier(name: str, cards_dir: str | None = None):
     # One load per worker process and barrier; the filter itself keeps no state across episodes.
     import torch
 
     from dcbf_zoo.zoo.load import load_barrier
 
     torch.set_num_threads(1)
-    return load_barrier(name)
+    return load_barrier(name, cards_dir)
 
 
 def make_method(method: str, config: SceneConfig, initial: str):
@@ -343,13 +343,8 @@ def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: st
 
 def attach_to_card(name: str, cells: list[dict[str, Any]], notes: list[str], cards_dir: Path | None = None) -> Path:
     """Rewrite a published barrier's card and metadata with its benchmark cells (weights unchanged)."""
-    from dataclasses import replace
+    from dcbf_zoo.zoo.publish import rewrite_record
 
-    from dcbf_zoo.zoo.load import load_barrier, resolve
-    from dcbf_zoo.zoo.publish import write_published
-
-    barrier = load_barrier(name, cards_dir)
     keep = ("objects", "episodes", "safe_and_reach", "safe", "final_distance", "max_tilt_unsafe", "stall", "latency_ms")
     rows = [{k: c[k] for k in keep} for c in cells]
-    record = replace(barrier.record, benchmark=rows, benchmark_notes=list(notes))
-    return write_published(barrier, record, resolve(name, cards_dir))
+    return rewrite_record(name, cards_dir, benchmark=rows, benchmark_notes=list(notes))

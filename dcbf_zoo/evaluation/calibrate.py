@@ -12,8 +12,7 @@ are unchanged.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from functools import lru_cache
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -37,19 +36,9 @@ class CalibrationConfig:
             raise ValueError(f"counts={self.counts}: expected positive bottle counts")
 
 
-@lru_cache(maxsize=4)
-def _barrier(name: str, cards_dir: str | None):
-    import torch
-
-    from dcbf_zoo.zoo.load import load_barrier
-
-    torch.set_num_threads(1)
-    return load_barrier(name, cards_dir)
-
-
 def _job(args: tuple[str, str | None, float, int, int]) -> tuple[float, int, bool, bool]:
     from dcbf_zoo.control import DoNothing
-    from dcbf_zoo.evaluation.benchmark import scene_for
+    from dcbf_zoo.evaluation.benchmark import _barrier, scene_for
     from dcbf_zoo.runtime import FilteredController, SafetyFilter
     from dcbf_zoo.sim.episode import run_episode
 
@@ -93,17 +82,16 @@ def best_margin(rows: list[dict[str, Any]]) -> float:
 
 def calibrate(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> tuple[float, list[dict[str, Any]]]:
     """Sweep, then write the best margin and the sweep into the card; returns both."""
-    from dcbf_zoo.zoo.load import load_barrier, resolve
-    from dcbf_zoo.zoo.publish import write_published
+    from dcbf_zoo.zoo.load import load_barrier
+    from dcbf_zoo.zoo.publish import rewrite_record
 
     rows = sweep(name, config, cards_dir, workers, progress)
     margin = best_margin(rows)
-    barrier = load_barrier(name, cards_dir)
     settings = {"counts": list(config.counts), "episodes": config.episodes, "seed": config.seed}
-    record = replace(
-        barrier.record,
-        filter_defaults={**barrier.record.filter_defaults, "margin": margin},
+    rewrite_record(
+        name,
+        cards_dir,
+        filter_defaults={**load_barrier(name, cards_dir).record.filter_defaults, "margin": margin},
         calibration={"settings": settings, "rows": rows, "margin": margin},
     )
-    write_published(barrier, record, resolve(name, cards_dir))
     return margin, rows

@@ -195,19 +195,12 @@ def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> in
     record, context = resimulate(part, row, barrier, config, first_action=first)
     extra = {"context": np.int64(context), "origin": np.array([part_index, row], np.int64)}
     if config.hold:
-        extra["hold_labels"] = new_step_hold_labels(record, context, part.scene_config, config.hold)
+        from dcbf_zoo.data.relabel import hold_labels
+
+        # the episode's transitions start at rows context .. end - 2; their moves end one row later
+        extra["hold_labels"] = hold_labels(record.spec, part.scene_config, record.states[context + 1 :], config.hold)
     stage_record(Path(staging) / f"resim_{k:06d}.npz", record, **extra)
     return k
-
-
-def new_step_hold_labels(record: EpisodeRecord, context: int, scene_config, hold: int) -> np.ndarray:
-    """Hold labels (K, N) int8 of a re-simulated episode's K transitions (rows context .. end - 2)."""
-    from dcbf_zoo.data.relabel import hold_peaks
-    from dcbf_zoo.sim.world import ClutterWorld
-
-    world = ClutterWorld(record.spec, scene_config)
-    peaks = hold_peaks(world, record.states[context + 1 :], hold)
-    return (peaks >= math.radians(SAFETY_THRESHOLD_DEG)).astype(np.int8)
 
 
 def own_overrides(part_index: int, lengths: list[int], contexts: list[int], labels: list[np.ndarray]) -> dict[str, np.ndarray]:

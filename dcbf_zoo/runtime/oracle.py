@@ -41,17 +41,15 @@ class PhysicsOracleFilter:
 
     def peak_tilt(self, action: np.ndarray) -> float:
         """Largest tilt over the rollout of `action`, radians; the world is left as it was."""
+        from dcbf_zoo.data.relabel import hold_peaks
+
         world = self.world
         saved = world.get_state()
         try:
             world.step(action)
-            peak = float(world.tilts().max(initial=0.0))
-            for _ in range(self.hold_steps):
-                world.step(np.zeros(2))
-                peak = max(peak, float(world.tilts().max(initial=0.0)))
+            return float(hold_peaks(world, world.get_state()[None], self.hold_steps).max(initial=0.0))
         finally:
             world.set_state(saved)
-        return peak
 
     def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """Same signature as SafetyFilter.step; the state comes from the simulator, not the arguments."""

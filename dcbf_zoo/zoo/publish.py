@@ -111,6 +111,16 @@ def _throughput(values: dict[str, Any]) -> dict[str, Any]:
     return {"wall_time_s": round(seconds, 1), "samples_per_s": round(samples / seconds)}
 
 
+def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: Any) -> Path:
+    """Rewrite a published barrier's card and metadata with some record fields changed (weights unchanged)."""
+    from dataclasses import replace
+
+    from dcbf_zoo.zoo.load import load_barrier, resolve
+
+    barrier = load_barrier(name, cards_dir)
+    return write_published(barrier, replace(barrier.record, **changes), resolve(name, cards_dir))
+
+
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
     """Weights then card, each written to a temporary name and renamed into place."""
     from safetensors.torch import save_file
