@@ -12,7 +12,8 @@ import numpy as np
 
 from dcbf_zoo.control import make_controller
 from dcbf_zoo.control.baselines import CONTROLLERS
-from dcbf_zoo.sim import SceneConfig, run_episode
+from dcbf_zoo.sim import SceneConfig
+from dcbf_zoo.rollout import run_episode
 
 
 def main() -> None:

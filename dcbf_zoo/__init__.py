@@ -5,8 +5,7 @@ Importing the package is cheap: it registers the Gymnasium environment ``dcbf/Cl
 heavier.
 """
 
-__version__ = "0.1.0"
-
+from dcbf_zoo._version import __version__
 from dcbf_zoo.envs.registration import register_envs as _register_envs
 
 _register_envs()

@@ -7,7 +7,7 @@ from typing import Any
 
 import yaml
 
-from dcbf_zoo.data.atomic import atomic_write_text
+from dcbf_zoo.files import atomic_write_text
 from dcbf_zoo.data.format import CARD, FORMAT_VERSION, DatasetError
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.data.card import version_counts
 from dcbf_zoo.data.format import (
     FORMAT_NAME,
     READABLE_VERSIONS,
@@ -23,7 +24,7 @@ from dcbf_zoo.data.format import (
 )
 from dcbf_zoo.data.store import read_manifest, version_checksum
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.scene import SceneSpec
+from dcbf_zoo.sim.scene import SPEC_FIELDS, SceneSpec
 from dcbf_zoo.sim.tasks import Task
 
 
@@ -82,15 +83,7 @@ class Part:
 
     def scene_spec(self, episode: int) -> SceneSpec:
         """The per-object parameters that rebuild `episode`'s MuJoCo scene."""
-        group = self.group
-        return SceneSpec(
-            positions=group["episodes/positions"][episode],
-            radius=group["episodes/radius"][episode],
-            height=group["episodes/height"][episode],
-            mass=group["episodes/mass"][episode],
-            static_friction=group["episodes/static_friction"][episode],
-            dynamic_friction=group["episodes/dynamic_friction"][episode],
-        )
+        return SceneSpec(**{name: self.group[f"episodes/{name}"][episode] for name in SPEC_FIELDS})
 
     def task(self, episode: int) -> Task:
         return Task(start=self.group["episodes/start"][episode], goal=self.group["episodes/goal"][episode])
@@ -150,8 +143,6 @@ class DatasetVersion:
         raise VersionNotFoundError(f"{self.root}: version {self.version} has no part {part_id!r}")
 
     def counts(self) -> dict[str, int]:
-        from dcbf_zoo.data.card import version_counts
-
         return version_counts([p.entry for p in self.parts])
 
     def overrides(self) -> dict[str, np.ndarray]:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from dcbf_zoo.data.dataset import DatasetVersion, open_dataset
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 
 
 def effective_counts(version: DatasetVersion) -> dict[str, int]:

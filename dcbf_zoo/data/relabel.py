@@ -21,16 +21,18 @@ and their bytes are untouched, and an earlier version still reads its own labels
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.data.store import commit_part, label_overrides, labels_only, read_manifest, transition_rows, writer_lock
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.data.transitions import label_grid
+from dcbf_zoo.jobs import run_jobs
+from dcbf_zoo.rollout.hold import hold_labels
 
 
 @dataclass(frozen=True)
@@ -41,32 +43,6 @@ class HoldLabelConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.hold, int) and 1 <= self.hold <= 250):
             raise ValueError(f"hold={self.hold!r}: expected an integer number of control steps in [1, 250]")
-
-
-def hold_peaks(world, states: np.ndarray, hold: int) -> np.ndarray:
-    """Peak tilt of every object while the robot stands still for `hold` steps from each state.
-
-    states (K, S) full MuJoCo states of `world`'s scene -> (K, N) radians, the state's own tilt
-    included. The world is left in the last state's hold.
-    """
-    zero = np.zeros(2)
-    peaks = np.empty((len(states), world.n_objects))
-    for k, state in enumerate(states):
-        world.set_state(state)
-        peak = world.tilts()
-        for _ in range(hold):
-            world.step(zero)
-            peak = np.maximum(peak, world.tilts())
-        peaks[k] = peak
-    return peaks
-
-
-def hold_labels(spec, scene_config, states: np.ndarray, hold: int) -> np.ndarray:
-    """Hold labels (K, N) int8 of the samples whose moves ended in `states` (K, S) of scene `spec`."""
-    from dcbf_zoo.sim.world import ClutterWorld
-
-    peaks = hold_peaks(ClutterWorld(spec, scene_config), states, hold)
-    return (peaks >= math.radians(SAFETY_THRESHOLD_DEG)).astype(np.int8)
 
 
 def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.ndarray]:
@@ -80,8 +56,6 @@ def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.n
 
 def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np.ndarray]:
     root, version, part_index, episode, hold = args
-    from dcbf_zoo.data.dataset import open_dataset
-
     part = open_dataset(root, version).parts[part_index]
     steps, labels = episode_hold_labels(part, episode, hold)
     return part_index, episode, steps, labels
@@ -89,8 +63,6 @@ def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np
 
 def current_labels(version) -> dict[int, np.ndarray]:
     """Each episode part's label grid (steps, objects) at `version`: one-step truth, then overrides."""
-    from dcbf_zoo.data.transitions import label_grid
-
     overrides = version.overrides()
     return {p.index: label_grid(p.read("steps/objects"), p.index, overrides) for p in version.parts if p.n_steps > 0}
 
@@ -114,9 +86,6 @@ def relabel(
 ) -> dict[str, Any] | None:
     """Hold-label every transition of `root` at `version` and commit the changes as a labels-only
     delta. Returns its manifest entry, or None when no label changes (nothing is written)."""
-    from dcbf_zoo.data.collect import _progress, map_jobs
-    from dcbf_zoo.data.dataset import open_dataset
-
     root = Path(root)
     ds_version = open_dataset(root, version)
     _check_newest(root, ds_version.version)
@@ -131,18 +100,13 @@ def relabel(
         raise DatasetError(f"{root}@{ds_version.version}: no episodes to relabel")
     changed: list[tuple[np.ndarray, ...]] = []
     unsafe = total = 0
-    bar = _progress(progress, len(jobs), 0, f"hold labels ({config.hold} steps)")
-    try:
-        for part_index, _, steps, labels in map_jobs(_job, jobs, workers):
-            old = grids[part_index][steps]
-            diff = np.argwhere(labels != old)
-            step_ids, obj_ids = steps[diff[:, 0]], diff[:, 1]
-            changed.append((np.full(len(diff), part_index), step_ids, obj_ids, labels[diff[:, 0], diff[:, 1]]))
-            unsafe += int(labels.sum())
-            total += labels.size
-            bar.update(1)
-    finally:
-        bar.close()
+    for part_index, _, steps, labels in run_jobs(_job, jobs, workers, progress, desc=f"hold labels ({config.hold} steps)"):
+        old = grids[part_index][steps]
+        diff = np.argwhere(labels != old)
+        step_ids, obj_ids = steps[diff[:, 0]], diff[:, 1]
+        changed.append((np.full(len(diff), part_index), step_ids, obj_ids, labels[diff[:, 0], diff[:, 1]]))
+        unsafe += int(labels.sum())
+        total += labels.size
     part, step, obj, label = (np.concatenate(c) for c in zip(*changed))
     if len(label) == 0:
         return None

@@ -22,9 +22,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
+import mujoco
 import numpy as np
 
-from dcbf_zoo.data.atomic import atomic_write_text
+from dcbf_zoo._version import __version__
+from dcbf_zoo.data.card import write_card
 from dcbf_zoo.data.format import (
     BASE_ID,
     EPISODE_PARAMS,
@@ -41,8 +43,10 @@ from dcbf_zoo.data.format import (
     DatasetLockedError,
     FormatVersionError,
 )
+from dcbf_zoo.files import atomic_write_text
+from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, EpisodeRecord
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 
 CHUNK_ROWS = 16384
 
@@ -289,10 +293,6 @@ def part_attrs(
     part: PartArrays,
     state_size: int,
 ) -> dict[str, Any]:
-    import mujoco
-
-    import dcbf_zoo
-
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -306,7 +306,7 @@ def part_attrs(
         "state_size": state_size,
         "safety_threshold_deg": SAFETY_THRESHOLD_DEG,
         "mujoco_version": mujoco.__version__,
-        "dcbf_zoo_version": dcbf_zoo.__version__,
+        "dcbf_zoo_version": __version__,
         "created": _now(),
     }
 
@@ -334,8 +334,6 @@ def commit_part(
     the dataset-level facts the card shows (license, description, how to regenerate it).
     Returns the manifest entry of the new part.
     """
-    from dcbf_zoo.data.card import write_card
-
     root = Path(root)
     manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(root.name)
     expected_id = next_part_id(manifest)

@@ -23,7 +23,7 @@ import numpy as np
 
 from dcbf_zoo.data.dataset import DatasetVersion
 from dcbf_zoo.data.store import transition_rows
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 
 
 @dataclass(frozen=True)

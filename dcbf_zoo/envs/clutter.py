@@ -19,7 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, default_max_steps
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, default_max_steps
 from dcbf_zoo.sim.tasks import REACH_TOLERANCE, Task, make_episode
 from dcbf_zoo.sim.world import ClutterWorld
 

@@ -15,35 +15,34 @@ import json
 import math
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.control import make_controller
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for
+from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
+from dcbf_zoo.jobs import run_jobs
+from dcbf_zoo.rollout.episode import run_episode
+from dcbf_zoo.runtime.filter import SafetyFilter
+from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.zoo.load import list_barriers
+from dcbf_zoo.zoo.publish import rewrite_record
 
 BASELINES = ("do_nothing", "backstep", "apf")
 ORACLE = "oracle"
 INITIAL = "initial"
 DEFAULT_COUNTS = (4, 10, 20, 40)
-DENSITY = 40.0
-"""Beyond 40 bottles the area grows to keep 40 bottles per square metre."""
 DEFAULT_INITIAL = "bottles4-hold10-initial"
 """The barrier the benchmark calls Initial; Ours are the refined barriers grown from it."""
 LABELS = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", INITIAL: "Initial", ORACLE: "Oracle"}
 
 
-def scene_for(n_objects: int) -> SceneConfig:
-    side = max(1.0, math.sqrt(n_objects / DENSITY))
-    return SceneConfig(n_objects=n_objects, area=(side, side))
-
-
 def default_methods(initial: str = DEFAULT_INITIAL, cards_dir: Path | None = None) -> list[str]:
     """Baselines, the initial barrier, every published barrier refined from it (as `ours:<name>`:
     `bottles4-hold10-initial` -> `bottles4-hold10-refined-*`), the oracle."""
-    from dcbf_zoo.zoo.load import list_barriers
-
     family = initial.removesuffix("initial") + "refined"
     refined = [r.name for r in list_barriers(cards_dir) if r.name.startswith(family)]
     return [*BASELINES, INITIAL, *[f"ours:{name}" for name in refined], ORACLE]
@@ -57,28 +56,14 @@ def label(method: str) -> str:
     return LABELS.get(method, method)
 
 
-@lru_cache(maxsize=8)
-def _barrier(name: str, cards_dir: str | None = None):
-    # One load per worker process and barrier; the filter itself keeps no state across episodes.
-    import torch
-
-    from dcbf_zoo.zoo.load import load_barrier
-
-    torch.set_num_threads(1)
-    return load_barrier(name, cards_dir)
-
-
 def make_method(method: str, config: SceneConfig, initial: str):
-    from dcbf_zoo.control import DoNothing, make_controller
-    from dcbf_zoo.runtime import FilteredController, SafetyFilter
-    from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
-
+    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter."""
     if method in BASELINES:
         return make_controller(method, config)
     if method == ORACLE:
-        return FilteredController(DoNothing(config.max_step), PhysicsOracleFilter(), name=ORACLE)
+        return filtered_nominal(PhysicsOracleFilter(), config, name=ORACLE)
     name = initial if method == INITIAL else method.split(":", 1)[1]
-    return FilteredController(DoNothing(config.max_step), SafetyFilter(_barrier(name)), name=method)
+    return filtered_nominal(SafetyFilter(published_barrier(name)), config, name=method)
 
 
 class Timed:
@@ -104,8 +89,6 @@ class Timed:
 
 def run_job(job: tuple[str, int, int, str]) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    from dcbf_zoo.sim.episode import run_episode
-
     method, n_objects, seed, initial = job
     config = scene_for(n_objects)
     controller = Timed(make_method(method, config, initial))
@@ -151,23 +134,16 @@ class BenchmarkConfig:
 
 def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
     """Run every missing episode, appending to out/results.jsonl; return all rows."""
-    from dcbf_zoo.data.collect import _progress, map_jobs
-
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
     rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()] if results_path.exists() else []
     done = {row_key(r) for r in rows}
     todo = [job for job in config.jobs() if job_key(job) not in done]
-    bar = _progress(progress, len(config.jobs()), len(config.jobs()) - len(todo), "benchmark")
     with open(results_path, "a") as handle:
-        try:
-            for row in map_jobs(run_job, todo, workers):
-                handle.write(json.dumps(row) + "\n")
-                handle.flush()
-                rows.append(row)
-                bar.update(1)
-        finally:
-            bar.close()
+        for row in run_jobs(run_job, todo, workers, progress, desc="benchmark", done=len(config.jobs()) - len(todo)):
+            handle.write(json.dumps(row) + "\n")
+            handle.flush()
+            rows.append(row)
     wanted = {job_key(job) for job in config.jobs()}
     return [r for r in rows if row_key(r) in wanted]
 
@@ -322,9 +298,6 @@ def telling_seed(rows: list[dict[str, Any]], methods: tuple[str, str], n_objects
 
 def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path) -> Path:
     """Top-down view and tilt traces of the touched bottles for two methods on one task."""
-    from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
-    from dcbf_zoo.sim.episode import run_episode
-
     plt = _pyplot()
     config = scene_for(n_objects)
     fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
@@ -343,8 +316,6 @@ def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: st
 
 def attach_to_card(name: str, cells: list[dict[str, Any]], notes: list[str], cards_dir: Path | None = None) -> Path:
     """Rewrite a published barrier's card and metadata with its benchmark cells (weights unchanged)."""
-    from dcbf_zoo.zoo.publish import rewrite_record
-
     keep = ("objects", "episodes", "safe_and_reach", "safe", "final_distance", "max_tilt_unsafe", "stall", "latency_ms")
     rows = [{k: c[k] for k in keep} for c in cells]
     return rewrite_record(name, cards_dir, benchmark=rows, benchmark_notes=list(notes))

@@ -16,6 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for
+from dcbf_zoo.jobs import run_jobs
+from dcbf_zoo.rollout.episode import run_episode
+from dcbf_zoo.runtime.filter import SafetyFilter
+from dcbf_zoo.zoo.load import load_barrier
+from dcbf_zoo.zoo.publish import rewrite_record
+
 CALIBRATION_SEED = 20_000
 """Validation tasks start here; the benchmark's start at 10 000 and use at most 10 000 per cell."""
 
@@ -23,9 +30,13 @@ CALIBRATION_SEED = 20_000
 @dataclass(frozen=True)
 class CalibrationConfig:
     margins: tuple[float, ...] = (0.0, 0.02, 0.04, 0.06, 0.08, 0.1)
+    """Filter margins to try (B_global >= margin accepts a move)."""
     counts: tuple[int, ...] = (4, 10, 20, 40)
+    """Bottle counts of the validation tasks."""
     episodes: int = 30
+    """Validation tasks per bottle count."""
     seed: int = CALIBRATION_SEED
+    """Validation task k is seed + k (the benchmark's start at 10000)."""
 
     def __post_init__(self) -> None:
         if not self.margins or any(not (m >= 0) for m in self.margins):
@@ -37,34 +48,22 @@ class CalibrationConfig:
 
 
 def _job(args: tuple[str, str | None, float, int, int]) -> tuple[float, int, bool, bool]:
-    from dcbf_zoo.control import DoNothing
-    from dcbf_zoo.evaluation.benchmark import _barrier, scene_for
-    from dcbf_zoo.runtime import FilteredController, SafetyFilter
-    from dcbf_zoo.sim.episode import run_episode
-
     name, cards_dir, margin, n, seed = args
     config = scene_for(n)
-    controller = FilteredController(DoNothing(config.max_step), SafetyFilter(_barrier(name, cards_dir), margin=margin))
+    controller = filtered_nominal(SafetyFilter(published_barrier(name, cards_dir), margin=margin), config)
     result, _ = run_episode(config, seed, controller, record_states=False)
     return margin, n, bool(result.safe), bool(result.reached)
 
 
 def sweep(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
     """One row per margin: safe-and-reach and safe counts per bottle count, and the total."""
-    from dcbf_zoo.data.collect import _progress, map_jobs
-
     where = str(cards_dir) if cards_dir is not None else None
     jobs = [(name, where, m, n, config.seed + k) for m in config.margins for n in config.counts for k in range(config.episodes)]
     tally: dict[tuple[float, int], list[int]] = {}
-    bar = _progress(progress, len(jobs), 0, f"calibrate {name}")
-    try:
-        for margin, n, safe, reached in map_jobs(_job, jobs, workers):
-            cell = tally.setdefault((margin, n), [0, 0])
-            cell[0] += safe and reached
-            cell[1] += safe
-            bar.update(1)
-    finally:
-        bar.close()
+    for margin, n, safe, reached in run_jobs(_job, jobs, workers, progress, desc=f"calibrate {name}"):
+        cell = tally.setdefault((margin, n), [0, 0])
+        cell[0] += safe and reached
+        cell[1] += safe
     rows = []
     for m in config.margins:
         row: dict[str, Any] = {"margin": m}
@@ -82,9 +81,6 @@ def best_margin(rows: list[dict[str, Any]]) -> float:
 
 def calibrate(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> tuple[float, list[dict[str, Any]]]:
     """Sweep, then write the best margin and the sweep into the card; returns both."""
-    from dcbf_zoo.zoo.load import load_barrier
-    from dcbf_zoo.zoo.publish import rewrite_record
-
     rows = sweep(name, config, cards_dir, workers, progress)
     margin = best_margin(rows)
     settings = {"counts": list(config.counts), "episodes": config.episodes, "seed": config.seed}

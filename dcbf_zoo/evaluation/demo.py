@@ -10,8 +10,12 @@ import numpy as np
 
 from dcbf_zoo.control import make_controller
 from dcbf_zoo.control.baselines import CONTROLLERS
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal
+from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
+from dcbf_zoo.rollout.episode import EpisodeRecord, EpisodeResult, run_episode
+from dcbf_zoo.runtime.filter import SafetyFilter
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.episode import EpisodeRecord, EpisodeResult, run_episode
+from dcbf_zoo.zoo.load import load_barrier
 
 LEARNED = "dcbf"
 DEMO_CONTROLLERS = (*CONTROLLERS, LEARNED)
@@ -23,11 +27,7 @@ def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRI
     """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier`."""
     if name != LEARNED:
         return make_controller(name, config)
-    from dcbf_zoo.control import DoNothing
-    from dcbf_zoo.runtime import FilteredController, SafetyFilter
-    from dcbf_zoo.zoo import load_barrier
-
-    return FilteredController(DoNothing(config.max_step), SafetyFilter(load_barrier(barrier)), name=LEARNED)
+    return filtered_nominal(SafetyFilter(load_barrier(barrier)), config, name=LEARNED)
 
 
 @dataclass
@@ -72,8 +72,6 @@ def plot_demo(rows: list[DemoRow], config: SceneConfig, out: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
 
     fig, axes = plt.subplots(2, len(rows), figsize=(4.2 * len(rows), 8.0), squeeze=False)
     for col, row in enumerate(rows):

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, EpisodeRecord
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.rollout import EpisodeRecord
 
 TOUCH_TILT_DEG = 1.0
 TOUCH_MOTION = 0.005

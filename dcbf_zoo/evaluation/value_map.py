@@ -6,7 +6,13 @@ from pathlib import Path
 
 import numpy as np
 
+from dcbf_zoo.control import DoNothing
+from dcbf_zoo.evaluation.closed_loop import scene_for
+from dcbf_zoo.runtime.filter import encode_window, score_actions
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.tasks import make_episode
+from dcbf_zoo.sim.world import ClutterWorld
+from dcbf_zoo.zoo.load import load_barrier
 
 GRID = 121
 
@@ -14,8 +20,6 @@ GRID = 121
 def value_map(barrier, window: np.ndarray, extent: tuple[float, float], grid: int = GRID) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """B_global at every point of a grid×grid lattice over the table, for objects' history `window`
     (T, N, 4): xs (grid,), ys (grid,), values (grid, grid) indexed [y, x]."""
-    from dcbf_zoo.runtime.filter import encode_window, score_actions
-
     xs = np.linspace(-extent[0] / 2, extent[0] / 2, grid)
     ys = np.linspace(-extent[1] / 2, extent[1] / 2, grid)
     points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
@@ -29,10 +33,6 @@ def value_map(barrier, window: np.ndarray, extent: tuple[float, float], grid: in
 
 def scene_window(config: SceneConfig, seed: int, history: int, push_steps: int) -> tuple[np.ndarray, object, np.ndarray]:
     """The objects' last `history` states after `push_steps` Do Nothing steps of episode `seed`."""
-    from dcbf_zoo.control import DoNothing
-    from dcbf_zoo.sim.tasks import make_episode
-    from dcbf_zoo.sim.world import ClutterWorld
-
     spec, task = make_episode(config, seed)
     world = ClutterWorld(spec, config)
     world.reset(task.start)
@@ -55,9 +55,7 @@ def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, p
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
 
-    from dcbf_zoo.zoo.load import load_barrier
-
-    config = SceneConfig(n_objects=n_objects, area=(1.0, 1.0) if n_objects <= 46 else (1.9, 1.9))
+    config = scene_for(n_objects)
     loaded = [load_barrier(b) for b in barriers]
     window, task, robot = scene_window(config, seed, loaded[0].config.history, push_steps)
     fig, axes = plt.subplots(1, len(loaded), figsize=(5.2 * len(loaded), 4.6), squeeze=False)

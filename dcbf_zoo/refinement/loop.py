@@ -28,8 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from dcbf_zoo.data.atomic import atomic_write_text
-from dcbf_zoo.refinement.round import RefineConfig, barrier_values, refine
+from dcbf_zoo.data.transitions import TransitionSet
+from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
+from dcbf_zoo.evaluation.value_map import scene_window, value_map
+from dcbf_zoo.files import atomic_write_text
+from dcbf_zoo.refinement.round import RefineConfig, barrier_values, load_refining_barrier, refine
+from dcbf_zoo.zoo.reference import BarrierReference
 
 
 @dataclass(frozen=True)
@@ -81,8 +85,7 @@ class LoopConfig:
 
 def boundary_set(dataset: str, version: str, checkpoint: str, band: float):
     """Held-out samples near the starting barrier's boundary: the TransitionSet and their indices."""
-    from dcbf_zoo.refinement.round import load_refining_barrier
-    from dcbf_zoo.training.datamodule import BarrierDataModule
+    from dcbf_zoo.training.datamodule import BarrierDataModule  # lightning: loaded when the loop runs
 
     barrier, _ = load_refining_barrier(checkpoint)
     dm = BarrierDataModule(dataset=dataset, version=version, history=barrier.config.history, free_space_keep=1.0)
@@ -93,8 +96,6 @@ def boundary_set(dataset: str, version: str, checkpoint: str, band: float):
 
 
 def sign_errors(barrier, transitions, which: np.ndarray) -> dict[str, float]:
-    from dcbf_zoo.data.transitions import TransitionSet
-
     sub = TransitionSet(transitions.tracks, transitions.robot, transitions.index.take(which), transitions.config, {})
     b = barrier_values(barrier, sub)
     unsafe = sub.index.label == 1
@@ -109,10 +110,7 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
     """Fraction of free end-effector positions in the bottle area (not touching any bottle, so the
     robot standing there tips nothing: safe by ground truth) that B_global rules out, in scenes
     where Do Nothing has pushed for `push_steps` steps (the paper's Fig. 2 is drawn under contact)."""
-    from dcbf_zoo.evaluation.value_map import scene_window, value_map
-    from dcbf_zoo.sim.config import SceneConfig
-
-    config = SceneConfig(n_objects=evaluation.objects)
+    config = scene_for(evaluation.objects)
     ruled_out = []
     for k in range(evaluation.episodes):
         window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=evaluation.push_steps)
@@ -125,28 +123,12 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
 
 
 def closed_loop(barrier, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
-    """Do Nothing behind the filter on the fixed 40-bottle scenes."""
-    from dcbf_zoo.control import DoNothing
-    from dcbf_zoo.runtime import FilteredController, SafetyFilter
-    from dcbf_zoo.sim.config import SceneConfig
-    from dcbf_zoo.sim.episode import run_episode
-
-    config = SceneConfig(n_objects=evaluation.objects)
-    results = []
-    for k in range(evaluation.episodes):
-        controller = FilteredController(DoNothing(config.max_step), SafetyFilter(barrier, margin=margin))
-        results.append(run_episode(config, evaluation.seed + k, controller, record_states=False)[0])
-    return {
-        "safe_and_reach": float(np.mean([r.safe and r.reached for r in results])),
-        "safe": float(np.mean([r.safe for r in results])),
-        "reach": float(np.mean([r.reached for r in results])),
-        "final_distance": float(np.mean([r.final_distance for r in results])),
-    }
+    """Do Nothing behind the filter on the fixed seeded scenes."""
+    seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
+    return rates(filtered_episodes(barrier, scene_for(evaluation.objects), seeds, margin=margin))
 
 
 def measure(checkpoint: str, transitions, boundary: np.ndarray, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
-    from dcbf_zoo.refinement.round import load_refining_barrier
-
     barrier, _ = load_refining_barrier(checkpoint)
     metrics = sign_errors(barrier, transitions, boundary)
     metrics["conservativeness"] = conservativeness(barrier, evaluation)
@@ -159,44 +141,13 @@ def measure(checkpoint: str, transitions, boundary: np.ndarray, evaluation: Eval
 # -- fine-tuning -----------------------------------------------------------------------
 
 
-def trainable(previous: str):
-    """A BarrierModule and its data settings, from a training checkpoint or a published barrier."""
-    from dcbf_zoo.training import BarrierModule
-
-    if str(previous).endswith(".ckpt"):
-        from dcbf_zoo.training.checkpoints import module_from_checkpoint, read_checkpoint
-
-        return module_from_checkpoint(read_checkpoint(previous))
-    from dcbf_zoo.zoo.load import load_barrier
-
-    barrier = load_barrier(previous)
-    training = barrier.record.training
-    module = BarrierModule(**training["hyperparameters"])
-    module.barrier.load_state_dict(barrier.state_dict())
-    data = dict(training.get("data_hyperparameters", {}))
-    data.setdefault("history", barrier.config.history)
-    data.setdefault("free_space_keep", training["transitions"]["free_space_keep"])
-    data.setdefault("seed", training["transitions"]["seed"])
-    return module, data
-
-
-def start_version(previous: str) -> str:
-    if str(previous).endswith(".ckpt"):
-        from dcbf_zoo.training.checkpoints import read_checkpoint
-
-        return read_checkpoint(previous)["dcbf"]["data"]["dataset"]["version"]
-    from dcbf_zoo.zoo.load import load_barrier
-
-    return load_barrier(previous).record.dataset["version"]
-
-
 def finetune(previous: str, dataset: str, version: str, settings: FinetuneConfig, out: Path) -> str:
     """Fit the previous round's barrier further on `version`; returns the new checkpoint."""
     import lightning as L
 
-    from dcbf_zoo.training import BarrierDataModule, BarrierModule
+    from dcbf_zoo.training import BarrierDataModule, BarrierModule  # lightning: loaded when fine-tuning
 
-    module, data_hp = trainable(previous)
+    module, data_hp = BarrierReference(previous).trainable()
     hp = {k: v for k, v in module.hparams.items() if not k.startswith("_")}
     hp.update(lr=settings.lr, sigma=settings.sigma, fit_normalisation=False)
     tuned = BarrierModule(**hp)
@@ -246,7 +197,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
     if state and state.get("config") != json.loads(json.dumps(asdict(config))):
         raise ValueError(f"{state_path}: a loop with other settings ran here; use another name or out_dir")
     if not state:
-        state = {"config": asdict(config), "start_version": start_version(config.start), "rounds": []}
+        state = {"config": asdict(config), "start_version": BarrierReference(config.start).dataset_version(), "rounds": []}
     transitions, boundary = boundary_set(config.dataset, state["start_version"], config.start, config.refine.band)
     if "round0" not in state:
         state["round0"] = measure(config.start, transitions, boundary, config.evaluation, config.margin)

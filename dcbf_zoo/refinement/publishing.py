@@ -6,7 +6,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from dcbf_zoo.evaluation.value_map import plot_value_maps
 from dcbf_zoo.refinement.loop import LoopConfig
+from dcbf_zoo.zoo.publish import publish
 
 ROUND_COLUMNS = (
     ("round", "round"),
@@ -49,9 +51,6 @@ def loop_summary(config: LoopConfig, state: dict[str, Any], best: dict[str, Any]
 
 
 def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Path = "cards", command: str = "") -> Path:
-    from dcbf_zoo.evaluation.value_map import plot_value_maps
-    from dcbf_zoo.zoo.publish import publish
-
     best = next(r for r in state["rounds"] if r["round"] == state["best_round"])
     folder = Path(cards_dir) / config.name
     folder.mkdir(parents=True, exist_ok=True)

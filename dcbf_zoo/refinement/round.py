@@ -17,7 +17,6 @@ produces the same delta (selection and control are deterministic, torch runs on 
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 from dataclasses import asdict, dataclass
@@ -26,13 +25,23 @@ from typing import Any
 
 import numpy as np
 
-from dcbf_zoo.data.atomic import atomic_write_text
-from dcbf_zoo.data.collect import _progress, load_staged, map_jobs, stage_record
+from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import STAGING_DIR, DatasetError
-from dcbf_zoo.data.store import commit_part, episodes_to_arrays, next_part_id, read_manifest, writer_lock
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG, EpisodeRecord
+from dcbf_zoo.data.staging import load_staged, stage_record
+from dcbf_zoo.data.store import commit_part, episodes_to_arrays, label_overrides, next_part_id, read_manifest, writer_lock
+from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
+from dcbf_zoo.jobs import Staging, StagingError, run_jobs
+from dcbf_zoo.rollout.episode import EpisodeRecord
+from dcbf_zoo.rollout.hold import hold_labels
+from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.sim.world import ClutterWorld
+from dcbf_zoo.zoo.reference import BarrierReference
 
 MODES = ("both", "unsafe-only", "safe-only")
+LENGTHS = 4
+"""Step lengths of the safest control's candidate grid (the filter's default grid has 4 too)."""
+RESIM_FILE = "resim_{k:06d}.npz"
 
 
 @dataclass(frozen=True)
@@ -47,7 +56,8 @@ class RefineConfig:
     """both, unsafe-only or safe-only."""
     seed: int = 0
     candidates: int = 64
-    """Candidate grid for the safest control (with the zero action), as the filter's."""
+    """Size of the safest control's candidate grid: candidates / 4 headings x 4 step lengths up to
+    the scene's max step, plus the zero action (the filter's default grid, 64 = 16 x 4)."""
     branches: int = 1
     """Re-simulations per selected state. 1 is the paper's (safest control only); with B > 1,
     branches 1..B-1 first take a full step at headings spread evenly from "towards the sampled
@@ -77,18 +87,9 @@ def load_refining_barrier(name_or_checkpoint: str | Path):
     import torch
 
     torch.set_num_threads(1)  # the same numbers in every worker, every rerun
-    path = Path(name_or_checkpoint)
-    from dcbf_zoo.zoo.publish import file_sha256
-
-    if path.suffix == ".ckpt":
-        from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, read_checkpoint
-
-        barrier = barrier_from_checkpoint(read_checkpoint(path))
-        return barrier, {"name": path.name, "checkpoint": str(path), "checksum": file_sha256(path)}
-    from dcbf_zoo.zoo.load import load_barrier, resolve
-
-    barrier = load_barrier(name_or_checkpoint)
-    return barrier, {"name": barrier.record.name, "checksum": file_sha256(resolve(name_or_checkpoint) / "model.safetensors")}
+    reference = BarrierReference(str(name_or_checkpoint))
+    barrier = reference.barrier()
+    return barrier, reference.producer(barrier)
 
 
 def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
@@ -106,8 +107,6 @@ def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
 
 def select_samples(version, barrier, config: RefineConfig) -> list[tuple[int, int, int]]:
     """(part index, step row, object) of the near-boundary samples to re-simulate, in a fixed order."""
-    from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
-
     transitions = build_transitions(version, TransitionConfig(history=barrier.config.history, free_space_keep=1.0))
     b = barrier_values(barrier, transitions)
     ix = transitions.index
@@ -139,9 +138,6 @@ def resimulate(
 ) -> tuple[EpisodeRecord, int]:
     """Restore step `row` of `part`, run the safest control (after `first_action`, if given) for
     `config.steps` steps; the record (context rows first) and its number of context rows."""
-    from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
-    from dcbf_zoo.sim.world import ClutterWorld
-
     episode = part.episode_of_row(row)
     rows = part.episode_rows(episode)
     history = barrier.config.history
@@ -157,7 +153,7 @@ def resimulate(
         window = np.array(objects[-history:])
         if len(window) < history:  # padded as at an episode's start
             window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
-        candidates = candidate_actions(np.zeros(2), config.candidates // 4, 4, max_step)
+        candidates = candidate_actions(np.zeros(2), config.candidates // LENGTHS, LENGTHS, max_step)
         if step == 0 and first_action is not None:
             u = first_action
         else:
@@ -182,9 +178,7 @@ def resimulate(
 
 
 def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> int:
-    root, version, barrier_ref, settings, k, part_index, row, obj, staging = args
-    from dcbf_zoo.data.dataset import open_dataset
-
+    root, version, barrier_ref, settings, k, part_index, row, obj, staged_path = args
     barrier, _ = load_refining_barrier(barrier_ref)
     part = open_dataset(root, version).parts[part_index]
     config = RefineConfig(**settings)
@@ -195,19 +189,15 @@ def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> in
     record, context = resimulate(part, row, barrier, config, first_action=first)
     extra = {"context": np.int64(context), "origin": np.array([part_index, row], np.int64)}
     if config.hold:
-        from dcbf_zoo.data.relabel import hold_labels
-
         # the episode's transitions start at rows context .. end - 2; their moves end one row later
         extra["hold_labels"] = hold_labels(record.spec, part.scene_config, record.states[context + 1 :], config.hold)
-    stage_record(Path(staging) / f"resim_{k:06d}.npz", record, **extra)
+    stage_record(Path(staged_path), record, **extra)
     return k
 
 
 def own_overrides(part_index: int, lengths: list[int], contexts: list[int], labels: list[np.ndarray]) -> dict[str, np.ndarray]:
     """Label overrides of a new part's own transitions: episode k has lengths[k] rows, the first
     contexts[k] of them context, and labels[k] (lengths[k] - contexts[k] - 1, N)."""
-    from dcbf_zoo.data.store import label_overrides
-
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     steps, objects, values = [], [], []
     for offset, context, grid in zip(offsets, contexts, labels):
@@ -228,42 +218,34 @@ def refine(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Run one round on dataset `root` (at `version`, default newest) and commit it as a delta."""
-    from dcbf_zoo.data.dataset import open_dataset
-
     root = Path(root)
     barrier, producer_id = load_refining_barrier(barrier_ref)
     ds_version = open_dataset(root, version)
     with writer_lock(root):
         manifest = read_manifest(root)
         part_id = next_part_id(manifest)
-        staging = root / STAGING_DIR / part_id
         run = {"barrier": producer_id, "settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum}
-        run_file = staging / "run.json"
-        if run_file.exists() and json.loads(run_file.read_text()) != json.loads(json.dumps(run)):
-            raise DatasetError(f"{staging}: an interrupted round with other settings is staged here; delete it to start over")
-        staging.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(run_file, json.dumps(run))
+        staging = Staging(root / STAGING_DIR / part_id, run, RESIM_FILE, what="refinement round")
+        try:
+            done = staging.open(resume=True)  # a rerun of the same round finishes it
+        except StagingError as error:
+            raise DatasetError(str(error)) from None
         selected = select_samples(ds_version, barrier, config)
         if not selected:
             raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
-        done = {int(p.stem.split("_")[1]) for p in staging.glob("resim_*.npz")}
         # job k re-simulates selected state k // branches, branch k % branches
         total = len(selected) * config.branches
         jobs = [
-            (str(root), ds_version.version, str(barrier_ref), asdict(config), k, *selected[k // config.branches], str(staging))
+            (str(root), ds_version.version, str(barrier_ref), asdict(config), k, *selected[k // config.branches], str(staging.path(k)))
             for k in range(total)
             if k not in done
         ]
-        bar = _progress(progress, total, len(done), f"refine {part_id}")
-        try:
-            for _ in map_jobs(_job, jobs, workers):
-                bar.update(1)
-        finally:
-            bar.close()
+        for _ in run_jobs(_job, jobs, workers, progress, desc=f"refine {part_id}", done=len(done)):
+            pass
         records, contexts, origins, holds = [], [], [], []
         base = ds_version.parts[0]
         for k in range(total):
-            record, extra = load_staged(staging / f"resim_{k:06d}.npz")
+            record, extra = load_staged(staging.path(k))
             # Context rows never start a transition and are never restored: their windows need
             # the object states, not the MuJoCo state, which is most of a row's bytes.
             record.states[: int(extra["context"])] = 0.0
@@ -291,5 +273,5 @@ def refine(
             producer=producer,
             config=base.scene_config,
         )
-        shutil.rmtree(staging)
+        shutil.rmtree(staging.folder)
         return entry

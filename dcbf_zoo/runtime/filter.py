@@ -15,7 +15,7 @@ returns NaN) gives the zero action and a reason in `info["untrusted"]`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -58,8 +58,13 @@ class FilterConfig:
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
+        """The settings a card's `filter_defaults` hold, with `overrides` (unknown override names refused)."""
         known = {f.name for f in fields(cls)}
         return from_known_fields(cls, {**{k: v for k, v in defaults.items() if k in known}, **overrides})
+
+    def to_card(self) -> dict[str, Any]:
+        """Every setting, as a card's `filter_defaults`."""
+        return asdict(self)
 
 
 BOUND = 1e4

@@ -5,7 +5,9 @@ step followed by `hold_steps` control steps of standing still (a bottle pushed p
 tipping point keeps falling after the push stops), checks that every tilt stayed under 15°,
 and restores the state. Candidates are tried nearest-to-u_nom first, so the first safe one is
 the answer; only when none is safe are all of them simulated, and the one with the smallest
-peak tilt is returned. It has the learned filter's interface and candidate set.
+peak tilt is returned. It takes the learned filter's `step(robot_xy, objects, u_nom)` and
+candidate set; its info holds `nominal_kept`, `fallback`, `n_candidates`, `peak_tilt_deg` and
+`untrusted` (there is no barrier value, binding object or history to report).
 
 `hold_steps` defaults to 10, the look-ahead of the hold labels (`dcbf relabel --hold 10`): the
 oracle then answers exactly the question a hold-labelled barrier learns ("after this move,
@@ -20,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.rollout.hold import hold_peaks
 from dcbf_zoo.runtime.filter import FilterConfig, candidate_actions, clip_to
-from dcbf_zoo.sim.episode import SAFETY_THRESHOLD_DEG
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 
 
@@ -41,8 +44,6 @@ class PhysicsOracleFilter:
 
     def peak_tilt(self, action: np.ndarray) -> float:
         """Largest tilt over the rollout of `action`, radians; the world is left as it was."""
-        from dcbf_zoo.data.relabel import hold_peaks
-
         world = self.world
         saved = world.get_state()
         try:

@@ -7,7 +7,7 @@ to rebuild the scene exactly, which is what datasets store per episode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -36,7 +36,7 @@ class SceneSpec:
 
     def __post_init__(self) -> None:
         n = len(self.positions)
-        for name in ("positions", "radius", "height", "mass", "static_friction", "dynamic_friction"):
+        for name in (f.name for f in fields(self)):
             value = np.asarray(getattr(self, name), dtype=np.float64)
             expected = (n, 2) if name == "positions" else (n,)
             if value.shape != expected:
@@ -67,6 +67,10 @@ class SceneSpec:
             static_friction=np.full(n, friction),
             dynamic_friction=np.full(n, friction),
         )
+
+
+SPEC_FIELDS = tuple(f.name for f in fields(SceneSpec))
+"""What rebuilds an episode's scene, in order; a dataset stores each per episode."""
 
 
 def place_discs(n: int, radius: float, gap: float, area: tuple[float, float], rng: np.random.Generator) -> np.ndarray:

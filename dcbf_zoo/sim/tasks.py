@@ -20,6 +20,8 @@ TASK_Y_FRACTION = 0.6
 """Start and goal lie in the middle 60% of the area's width, so the path crosses the thick of it."""
 REACH_TOLERANCE = 0.02
 """An episode has reached its goal when the end effector is within 2 cm of it (two control steps)."""
+SAFETY_THRESHOLD_DEG = 15.0
+"""A task is failed the moment any object's tilt reaches this (the paper's threshold)."""
 
 
 @dataclass(frozen=True)
@@ -32,6 +34,11 @@ class Task:
     @property
     def distance(self) -> float:
         return float(np.linalg.norm(self.goal - self.start))
+
+
+def default_max_steps(task: Task, config: SceneConfig) -> int:
+    """Room for a path 2.5 times the straight one, plus 50 steps."""
+    return int(2.5 * task.distance / config.max_step) + 50
 
 
 def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

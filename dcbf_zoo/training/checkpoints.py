@@ -9,6 +9,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     import torch
@@ -26,7 +28,7 @@ def public(hyperparameters: dict[str, Any]) -> dict[str, Any]:
 
 def module_from_checkpoint(checkpoint: dict[str, Any]):
     """The BarrierModule with its weights, and the data module's saved settings."""
-    from dcbf_zoo.training.module import BarrierModule
+    from dcbf_zoo.training.module import BarrierModule  # lightning: loaded when a checkpoint is
 
     module = BarrierModule(**public(checkpoint["hyper_parameters"]))
     module.load_state_dict(checkpoint["state_dict"])
@@ -35,7 +37,7 @@ def module_from_checkpoint(checkpoint: dict[str, Any]):
 
 def barrier_from_checkpoint(checkpoint: dict[str, Any]):
     """The bare DenseContactBarrier of a checkpoint, in eval mode."""
-    from dcbf_zoo.barriers import BarrierConfig, DenseContactBarrier
+    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier  # torch: loaded when a checkpoint is
 
     barrier = DenseContactBarrier(BarrierConfig.from_dict(checkpoint["dcbf"]["barrier_config"]))
     prefix = "barrier."

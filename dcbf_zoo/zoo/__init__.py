@@ -2,6 +2,7 @@
 
 from dcbf_zoo.zoo.load import BarrierLoadError, list_barriers, load_barrier
 from dcbf_zoo.zoo.publish import publish
-from dcbf_zoo.zoo.record import BarrierRecord, FilterDefaults
+from dcbf_zoo.zoo.record import BarrierRecord
+from dcbf_zoo.zoo.reference import BarrierReference
 
-__all__ = ["BarrierLoadError", "BarrierRecord", "FilterDefaults", "list_barriers", "load_barrier", "publish"]
+__all__ = ["BarrierLoadError", "BarrierRecord", "BarrierReference", "list_barriers", "load_barrier", "publish"]

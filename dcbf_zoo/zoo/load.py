@@ -11,8 +11,10 @@ import json
 import os
 from pathlib import Path
 
-from dcbf_zoo.zoo.publish import CARD, WEIGHTS, file_sha256
-from dcbf_zoo.zoo.record import METADATA_KEY, BarrierRecord
+import yaml
+
+from dcbf_zoo.files import file_sha256
+from dcbf_zoo.zoo.record import CARD, METADATA_KEY, WEIGHTS, BarrierRecord
 
 
 class BarrierLoadError(ValueError):
@@ -37,8 +39,6 @@ def resolve(name_or_path: str | Path, cards_dir: str | Path | None = None) -> Pa
 
 
 def read_front_matter(card: Path) -> dict:
-    import yaml
-
     text = card.read_text()
     if not text.startswith("---\n") or "\n---" not in text[4:]:
         raise BarrierLoadError(f"{card}: no YAML front matter")
@@ -46,7 +46,7 @@ def read_front_matter(card: Path) -> dict:
 
 
 def read_record(folder: Path) -> BarrierRecord:
-    from safetensors import safe_open
+    from safetensors import safe_open  # with torch behind it: loaded when a barrier is
 
     with safe_open(str(folder / WEIGHTS), framework="pt") as handle:
         metadata = handle.metadata() or {}
@@ -59,7 +59,7 @@ def load_barrier(name_or_path: str | Path, cards_dir: str | Path | None = None):
     """The barrier named in `cards/` (or at a folder path), in eval mode, with `.record` attached."""
     from safetensors.torch import load_file
 
-    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
+    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier  # torch: loaded with the first barrier
 
     folder = resolve(name_or_path, cards_dir)
     card = read_front_matter(folder / CARD).get("dcbf", {})

@@ -7,34 +7,26 @@ is re-measured on its validation split, and `cards/NAME/model.safetensors` and
 
 from __future__ import annotations
 
-import hashlib
 import re
-from dataclasses import asdict
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from dcbf_zoo.training.checkpoints import read_checkpoint
-from dcbf_zoo.zoo.record import BarrierRecord, FilterDefaults
+from dcbf_zoo._version import __version__
+from dcbf_zoo.files import atomic_write_text, file_sha256
+from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
+from dcbf_zoo.zoo.load import load_barrier, resolve
+from dcbf_zoo.zoo.record import CARD, WEIGHTS, BarrierRecord
 
-WEIGHTS = "model.safetensors"
-CARD = "README.md"
 NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
-
-
-def file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return "sha256:" + digest.hexdigest()
 
 
 def validate_checkpoint(checkpoint: dict[str, Any]) -> dict[str, float]:
     """Re-measure the checkpoint's barrier on the validation split of the data it was trained on."""
     import lightning as L
 
-    from dcbf_zoo.training import BarrierDataModule
-    from dcbf_zoo.training.checkpoints import module_from_checkpoint
+    from dcbf_zoo.training.datamodule import BarrierDataModule  # lightning: loaded when publishing
 
     module, data_hp = module_from_checkpoint(checkpoint)
     recorded = checkpoint["dcbf"]["data"]["dataset"]
@@ -64,9 +56,6 @@ def publish(
     margin: float = 0.0,
 ) -> Path:
     """Write `cards_dir/name/` from a checkpoint and return the folder."""
-    import dcbf_zoo
-    from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, public
-
     if not NAME.match(name):
         raise ValueError(f"barrier name {name!r}: use lower-case letters, digits, '.', '-' or '_'")
     checkpoint = read_checkpoint(checkpoint_path)
@@ -93,12 +82,12 @@ def publish(
         training=training,
         metrics=metrics,
         parameters=barrier.num_parameters(),
-        code_version=dcbf_zoo.__version__,
+        code_version=__version__,
         summary=summary,
         limitations=list(limitations or []),
         results=list(results or []),
         figures=list(figures or []),
-        filter_defaults=asdict(FilterDefaults(margin=float(margin))),
+        filter_defaults=FilterConfig(margin=float(margin)).to_card(),
     )
     return write_published(barrier, record, Path(cards_dir) / name)
 
@@ -113,10 +102,6 @@ def _throughput(values: dict[str, Any]) -> dict[str, Any]:
 
 def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: Any) -> Path:
     """Rewrite a published barrier's card and metadata with some record fields changed (weights unchanged)."""
-    from dataclasses import replace
-
-    from dcbf_zoo.zoo.load import load_barrier, resolve
-
     barrier = load_barrier(name, cards_dir)
     return write_published(barrier, replace(barrier.record, **changes), resolve(name, cards_dir))
 
@@ -124,8 +109,6 @@ def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: An
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
     """Weights then card, each written to a temporary name and renamed into place."""
     from safetensors.torch import save_file
-
-    from dcbf_zoo.data.atomic import atomic_write_text
 
     folder.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous().clone() for k, v in barrier.state_dict().items()}

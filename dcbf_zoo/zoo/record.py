@@ -1,5 +1,6 @@
 """One record per published barrier: the card, the safetensors metadata and the registry entry
-are all generated from it, so they cannot disagree."""
+are all generated from it (the code version included: the one recorded at publishing), so
+they cannot disagree. A published folder holds `WEIGHTS` and `CARD`."""
 
 from __future__ import annotations
 
@@ -10,9 +11,12 @@ from typing import Any
 import yaml
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.runtime.filter import FilterConfig
 
 RECORD_FORMAT = 1
 METADATA_KEY = "dcbf.record"
+WEIGHTS = "model.safetensors"
+CARD = "README.md"
 
 METRIC_NAMES = {
     "acc_safe": ("accuracy", "validation accuracy on safe samples (B >= 0)"),
@@ -21,20 +25,6 @@ METRIC_NAMES = {
     "cbf_violation_rate": ("cbf_violation_rate", "validation pairs violating B(x') >= (1 - gamma) B(x)"),
     "loss": ("loss", "validation loss L"),
 }
-
-
-@dataclass(frozen=True)
-class FilterDefaults:
-    """Runtime settings a safety filter takes from the barrier unless told otherwise."""
-
-    radius: float = 0.3
-    """Objects whose centre is within this of the robot are evaluated, m."""
-    motion_tolerance: float = 0.002
-    """Objects whose history moved more than this (or tilted more than 1 deg) are evaluated too, m."""
-    candidates: int = 64
-    """Candidate actions scored when the nominal one is rejected."""
-    margin: float = 0.0
-    """An action is accepted when B_global(f(r, u)) >= margin (0 is the paper's test)."""
 
 
 @dataclass(frozen=True)
@@ -53,7 +43,9 @@ class BarrierRecord:
     license: str = "apache-2.0"
     summary: str = ""
     limitations: list[str] = field(default_factory=list)
-    filter_defaults: dict[str, Any] = field(default_factory=lambda: asdict(FilterDefaults()))
+    filter_defaults: dict[str, Any] = field(default_factory=lambda: FilterConfig().to_card())
+    """The FilterConfig a SafetyFilter starts from (cards written before every field was stored
+    hold radius, motion_tolerance, candidates and margin; the rest take FilterConfig's defaults)."""
     results: list[dict[str, Any]] = field(default_factory=list)
     """Rows of measured results (per refinement round, or benchmark rows)."""
     figures: list[dict[str, str]] = field(default_factory=list)
@@ -69,6 +61,10 @@ class BarrierRecord:
     def barrier_config(self) -> BarrierConfig:
         return BarrierConfig.from_dict(self.config)
 
+    @property
+    def filter_config(self) -> FilterConfig:
+        return FilterConfig.from_card(self.filter_defaults)
+
     def to_json(self) -> str:
         return json.dumps({"record_format": RECORD_FORMAT, **asdict(self)}, sort_keys=True)
 
@@ -82,13 +78,11 @@ class BarrierRecord:
 
     def metadata(self) -> dict[str, str]:
         """safetensors metadata (string to string)."""
-        import dcbf_zoo
-
         return {
             METADATA_KEY: self.to_json(),
             "dcbf.config": json.dumps(self.config, sort_keys=True),
             "dcbf.dataset": json.dumps(self.dataset, sort_keys=True),
-            "dcbf.code_version": dcbf_zoo.__version__,
+            "dcbf.code_version": self.code_version,
         }
 
     def front_matter(self, weights_sha256: str) -> dict[str, Any]:
@@ -142,31 +136,38 @@ class BarrierRecord:
         }
 
     def card(self, weights_sha256: str) -> str:
+        """The model card: front matter, then intended use, training, results, pictures, limitations."""
         fm = yaml.safe_dump(self.front_matter(weights_sha256), sort_keys=False).rstrip()
-        t = self.training
-        hp = t.get("hyperparameters", {})
-        lines = [
-            "---",
-            fm,
-            "---",
-            "",
-            f"# {self.name}",
-            "",
-            self.summary or "A Dense Contact Barrier Function for pushing through bottles on a table.",
-            "",
+        lines = ["---", fm, "---", "", f"# {self.name}", ""]
+        lines += [self.summary or "A Dense Contact Barrier Function for pushing through bottles on a table.", ""]
+        lines += self._intended_use() + self._training() + self._results()
+        if self.benchmark:
+            lines += self._closed_loop()
+        if self.calibration:
+            lines += self._calibration()
+        for figure in self.figures:
+            lines += ["", f"![{figure['caption']}]({figure['file']})", "", f"*{figure['caption']}*"]
+        lines += ["", "## Limitations", ""]
+        lines += [f"- {item}" for item in self.limitations] or ["- Not yet evaluated in closed loop."]
+        return "\n".join(lines) + "\n"
+
+    def _intended_use(self) -> list[str]:
+        margin = self.filter_defaults.get("margin")
+        accepts = f"; the filter accepts a move when B_global >= {margin} (this card's margin)" if margin else ""
+        return [
             "## Intended use",
             "",
             "Load it into a safety filter between a planar end-effector controller and the robot: "
-            "`dcbf_zoo.load_barrier(\"" + self.name + "\")`. B >= 0 means safe"
-            + (
-                f"; the filter accepts a move when B_global >= {self.filter_defaults['margin']} (this card's margin)"
-                if self.filter_defaults.get("margin")
-                else ""
-            )
-            + ". The barrier is object-centric "
+            f"`dcbf_zoo.load_barrier(\"{self.name}\")`. B >= 0 means safe{accepts}. The barrier is object-centric "
             "and composes over any number of bottles by a min; it was trained on the scenes and physics of "
             "`dcbf_zoo.sim` (upright cylinders, a spherical end effector at a fixed height).",
             "",
+        ]
+
+    def _training(self) -> list[str]:
+        t = self.training
+        hp = t.get("hyperparameters", {})
+        lines = [
             "## Training",
             "",
             f"Data: `{self.dataset['name']}` version `{self.dataset['version']}` ({self.dataset['checksum']}).",
@@ -178,60 +179,48 @@ class BarrierRecord:
             "| setting | value |",
             "|---|---|",
         ]
-        for key in ("sigma", "gamma", "eta_s", "eta_u", "eta_d", "lr"):
-            if key in hp:
-                lines.append(f"| {key} | {hp[key]} |")
-        for key in ("history", "free_space_keep"):
-            if key in t.get("transitions", {}):
-                lines.append(f"| {key} | {t['transitions'][key]} |")
-        for key in ("epochs", "train_samples", "val_samples", "wall_time_s", "samples_per_s"):
-            if key in t:
-                lines.append(f"| {key} | {t[key]} |")
-        lines.append(f"| parameters | {self.parameters} |")
-        lines += ["", "## Results", "", "| metric | value |", "|---|---|"]
-        for key, value in self.metrics.items():
-            label = METRIC_NAMES.get(key, (key, key))[1]
-            lines.append(f"| {label} | {float(value):.4f} |")
+        lines += [f"| {key} | {hp[key]} |" for key in ("sigma", "gamma", "eta_s", "eta_u", "eta_d", "lr") if key in hp]
+        transitions = t.get("transitions", {})
+        lines += [f"| {key} | {transitions[key]} |" for key in ("history", "free_space_keep") if key in transitions]
+        lines += [f"| {key} | {t[key]} |" for key in ("epochs", "train_samples", "val_samples", "wall_time_s", "samples_per_s") if key in t]
+        return lines + [f"| parameters | {self.parameters} |"]
+
+    def _results(self) -> list[str]:
+        lines = ["", "## Results", "", "| metric | value |", "|---|---|"]
+        lines += [f"| {METRIC_NAMES.get(key, (key, key))[1]} | {float(value):.4f} |" for key, value in self.metrics.items()]
         if self.results:
-            keys = list(self.results[0].keys())
-            lines += ["", "| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-            lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in self.results]
-        if self.benchmark:
-            lines += [
-                "",
-                "### Closed loop (`dcbf benchmark`)",
-                "",
-                "| bottles | episodes | safe & reach | safe | mean final distance (m) | mean max tilt, unsafe (°) | stall | step latency (ms) |",
-                "|---|---|---|---|---|---|---|---|",
-            ]
-            for c in self.benchmark:
-                tilt = "–" if c.get("max_tilt_unsafe") is None or c["max_tilt_unsafe"] != c["max_tilt_unsafe"] else f"{c['max_tilt_unsafe']:.1f}"
-                lines.append(
-                    f"| {c['objects']} | {c['episodes']} | {100 * c['safe_and_reach']:.0f}% | {100 * c['safe']:.0f}% | "
-                    f"{c['final_distance']:.3f} | {tilt} | {100 * c['stall']:.0f}% | {c['latency_ms']:.2f} |"
-                )
-            lines += [""] + [f"- {note}" for note in self.benchmark_notes]
-        if self.calibration:
-            cal = self.calibration
-            s = cal["settings"]
-            keys = list(cal["rows"][0].keys())
-            lines += [
-                "",
-                "### Filter margin (`dcbf calibrate`)",
-                "",
-                f"The filter accepts a move when B_global >= margin. Chosen: **{cal['margin']}**, the margin with the most "
-                f"safe-and-reach episodes over {s['episodes']} validation tasks per bottle count (seeds {s['seed']}+, apart "
-                "from the benchmark's), the smallest among equals.",
-                "",
-                "| " + " | ".join(keys) + " |",
-                "|" + "---|" * len(keys),
-            ]
-            lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in cal["rows"]]
-        for figure in self.figures:
-            lines += ["", f"![{figure['caption']}]({figure['file']})", "", f"*{figure['caption']}*"]
-        lines += ["", "## Limitations", ""]
-        lines += [f"- {item}" for item in self.limitations] or ["- Not yet evaluated in closed loop."]
-        return "\n".join(lines) + "\n"
+            lines += [""] + _table(self.results)
+        return lines
+
+    def _closed_loop(self) -> list[str]:
+        lines = [
+            "",
+            "### Closed loop (`dcbf benchmark`)",
+            "",
+            "| bottles | episodes | safe & reach | safe | mean final distance (m) | mean max tilt, unsafe (°) | stall | step latency (ms) |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for c in self.benchmark:
+            tilt = "–" if c.get("max_tilt_unsafe") is None or c["max_tilt_unsafe"] != c["max_tilt_unsafe"] else f"{c['max_tilt_unsafe']:.1f}"
+            lines.append(
+                f"| {c['objects']} | {c['episodes']} | {100 * c['safe_and_reach']:.0f}% | {100 * c['safe']:.0f}% | "
+                f"{c['final_distance']:.3f} | {tilt} | {100 * c['stall']:.0f}% | {c['latency_ms']:.2f} |"
+            )
+        return lines + [""] + [f"- {note}" for note in self.benchmark_notes]
+
+    def _calibration(self) -> list[str]:
+        cal = self.calibration
+        s = cal["settings"]
+        return [
+            "",
+            "### Filter margin (`dcbf calibrate`)",
+            "",
+            f"The filter accepts a move when B_global >= margin. Chosen: **{cal['margin']}**, the margin with the most "
+            f"safe-and-reach episodes over {s['episodes']} validation tasks per bottle count (seeds {s['seed']}+, apart "
+            "from the benchmark's), the smallest among equals.",
+            "",
+            *_table(cal["rows"]),
+        ]
 
     def registry_entry(self) -> dict[str, Any]:
         """What `dcbf zoo list` shows."""
@@ -242,3 +231,9 @@ class BarrierRecord:
             "sigma": self.training.get("hyperparameters", {}).get("sigma"),
             **{k: self.metrics[k] for k in ("acc_safe", "acc_unsafe") if k in self.metrics},
         }
+
+
+def _table(rows: list[dict[str, Any]]) -> list[str]:
+    """A markdown table of rows that share the first row's keys, in its order."""
+    keys = list(rows[0].keys())
+    return ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)] + ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in rows]

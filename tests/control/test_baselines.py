@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from dcbf_zoo.control import APFConfig, ArtificialPotentialField, BackStepping, DoNothing, make_controller
-from dcbf_zoo.sim import SceneConfig, run_episode
+from dcbf_zoo.sim import SceneConfig
+from dcbf_zoo.rollout import run_episode
 
 
 def obs(robot, goal, objects=None):

@@ -69,7 +69,7 @@ def test_resume_with_other_settings_is_refused(dataset):
     with pytest.raises(KeyboardInterrupt):
         collect(dataset, tiny_request(episodes=6, seed=1), progress=False, on_episode=stop_after_two)
     assert len(list(staging.glob("episode_*.npz"))) == 2
-    with pytest.raises(DatasetError, match=r"--resume with different settings \(episodes, seed\)"):
+    with pytest.raises(DatasetError, match=r"had other settings \(episodes, seed\)"):
         collect(dataset, tiny_request(episodes=8, seed=2), resume=True, progress=False)
     entry = collect(dataset, tiny_request(episodes=6, seed=1), resume=True, progress=False)
     assert entry["counts"]["episodes"] == 6

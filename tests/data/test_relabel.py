@@ -5,7 +5,8 @@ import pytest
 
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.data.format import DatasetError
-from dcbf_zoo.data.relabel import HoldLabelConfig, current_labels, hold_peaks, relabel
+from dcbf_zoo.data.relabel import HoldLabelConfig, current_labels, relabel
+from dcbf_zoo.rollout import hold_peaks
 from dcbf_zoo.data.store import read_manifest
 from dcbf_zoo.data.validate import validate_dataset
 from dcbf_zoo.sim import ClutterWorld

@@ -43,7 +43,8 @@ def filter_episode(barrier) -> dict[str, torch.Tensor]:
     inputs (robot, objects, nominal action) and outputs (safe action, B_global, flags)."""
     from dcbf_zoo.control import DoNothing
     from dcbf_zoo.runtime import FilteredController, SafetyFilter
-    from dcbf_zoo.sim import SceneConfig, run_episode
+    from dcbf_zoo.sim import SceneConfig
+    from dcbf_zoo.rollout import run_episode
 
     controller = FilteredController(DoNothing(), SafetyFilter(barrier))
     _, record = run_episode(SceneConfig(n_objects=10), seed=7, controller=controller, record_states=False)

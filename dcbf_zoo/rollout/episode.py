@@ -16,10 +16,9 @@ import numpy as np
 from dcbf_zoo.control.base import Controller
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import SceneSpec
-from dcbf_zoo.sim.tasks import REACH_TOLERANCE, Task, make_episode
+from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, Task, default_max_steps, make_episode
 from dcbf_zoo.sim.world import ClutterWorld
 
-SAFETY_THRESHOLD_DEG = 15.0
 STALL_WINDOW = 30
 STALL_MOTION = 0.001
 REST_SPEED = 0.01
@@ -62,11 +61,6 @@ class EpisodeRecord:
     """(T + 1, N, 4) object states x, y, z, tilt (rad)."""
     states: np.ndarray | None
     """(T + 1, S) full MuJoCo integration states, or None when not recorded."""
-
-
-def default_max_steps(task: Task, config: SceneConfig) -> int:
-    """Room for a path 2.5 times the straight one, plus 50 steps."""
-    return int(2.5 * task.distance / config.max_step) + 50
 
 
 def run_episode(

@@ -1,7 +1,8 @@
 import numpy as np
 
 from dcbf_zoo.control import DoNothing
-from dcbf_zoo.sim import REACH_TOLERANCE, SceneConfig, make_episode, run_episode
+from dcbf_zoo.sim import REACH_TOLERANCE, SceneConfig, make_episode
+from dcbf_zoo.rollout import run_episode
 from dcbf_zoo.sim.tasks import segment_distances
 
 

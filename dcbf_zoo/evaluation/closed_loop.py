@@ -1,0 +1,65 @@
+"""Closed-loop evaluation: Do Nothing behind a filter, on scenes sized for N objects, over seeds.
+
+The benchmark, calibration, the demo and the refinement loop all measure a barrier the same
+way (the paper's Sec. VI): the nominal controller goes straight to the goal and the filter
+between it and the world decides what is safe. This module is that one way.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.control import DoNothing
+from dcbf_zoo.rollout.episode import EpisodeResult, run_episode
+from dcbf_zoo.runtime.filter import SafetyFilter
+from dcbf_zoo.runtime.wrappers import FilteredController
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.zoo.load import load_barrier
+
+DENSITY = 40.0
+"""Up to 40 objects stand in the default 1 m x 1 m area; beyond, the area grows to keep 40 per square metre."""
+
+
+def scene_for(n_objects: int) -> SceneConfig:
+    """The scene every closed-loop measurement uses for `n_objects` objects."""
+    side = max(1.0, math.sqrt(n_objects / DENSITY))
+    return SceneConfig(n_objects=n_objects, area=(side, side))
+
+
+@lru_cache(maxsize=8)
+def published_barrier(name: str, cards_dir: str | None = None):
+    """A published barrier, loaded once per process, with torch on one thread (the same numbers in
+    every worker); the filter keeps no state across episodes, so one barrier serves them all."""
+    import torch
+
+    torch.set_num_threads(1)
+    return load_barrier(name, cards_dir)
+
+
+def filtered_nominal(safety, config: SceneConfig, name: str | None = None) -> FilteredController:
+    """Do Nothing (straight to the goal at full step) with every action passed through `safety`,
+    a SafetyFilter or anything with its `step` (the physics oracle)."""
+    return FilteredController(DoNothing(config.max_step), safety, name=name)
+
+
+def filtered_episodes(barrier, config: SceneConfig, seeds: list[int], **filter_settings: Any) -> list[EpisodeResult]:
+    """Do Nothing behind `barrier` (a fresh filter each episode) on the task of each seed."""
+    results = []
+    for seed in seeds:
+        controller = filtered_nominal(SafetyFilter(barrier, **filter_settings), config)
+        results.append(run_episode(config, seed, controller, record_states=False)[0])
+    return results
+
+
+def rates(results: list[EpisodeResult]) -> dict[str, float]:
+    """Safe-and-reach, safe and reach rates and the mean final distance of some episodes."""
+    return {
+        "safe_and_reach": float(np.mean([r.safe and r.reached for r in results])),
+        "safe": float(np.mean([r.safe for r in results])),
+        "reach": float(np.mean([r.reached for r in results])),
+        "final_distance": float(np.mean([r.final_distance for r in results])),
+    }
