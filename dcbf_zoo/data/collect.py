@@ -38,11 +38,11 @@ class CollectRequest:
 
     scene: dict[str, Any]
     """SceneConfig as a dict."""
-    policy: str
-    """Collection policy: a baseline controller's name."""
     episodes: int
     """Number of episodes."""
-    seed: int
+    policy: str = "backstep"
+    """Collection policy: a baseline controller's name (the paper's is back-stepping)."""
+    seed: int = 0
     """Seed of the run; episode k uses a seed derived from it."""
 
     def __post_init__(self) -> None:

@@ -11,7 +11,6 @@ is truncated after `max_steps`; a violation does not end it, so that its full co
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from typing import Any
 
 import gymnasium as gym
@@ -33,8 +32,15 @@ class ClutterEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, n_objects: int = 4, config: SceneConfig | None = None, max_steps: int | None = None) -> None:
-        self.config = replace(config or SceneConfig(), n_objects=n_objects)
+    def __init__(self, n_objects: int | None = None, config: SceneConfig | None = None, max_steps: int | None = None) -> None:
+        """`n_objects` alone sets the bottles of the default scene (4 when neither is given); with a
+        `config`, it must agree with `config.n_objects` or be left out."""
+        if config is not None and n_objects is not None and n_objects != config.n_objects:
+            raise ValueError(
+                f"ClutterEnv(n_objects={n_objects}, config=SceneConfig(n_objects={config.n_objects}, ...)): "
+                "two different bottle counts; give one of them"
+            )
+        self.config = config if config is not None else SceneConfig(**({} if n_objects is None else {"n_objects": n_objects}))
         self.max_steps = max_steps
         n = self.config.n_objects
         far = WORLD_BOUND

@@ -114,11 +114,17 @@ def run_job(job: tuple[str, int, int, str]) -> dict[str, Any]:
 @dataclass(frozen=True)
 class BenchmarkConfig:
     methods: tuple[str, ...]
+    """Methods to run: do_nothing, backstep, apf, initial, ours:<published barrier>, oracle."""
     counts: tuple[int, ...] = DEFAULT_COUNTS
+    """Bottle counts, one cell each (beyond 40 the area grows to keep 40 per square metre)."""
     episodes: int = 100
+    """Seeded tasks per method and bottle count."""
     oracle_episodes: int = 20
+    """Tasks for the physics oracle, the first of the same ones (it is slow)."""
     seed: int = 10_000
+    """Episode k of every cell is task seed + k."""
     initial: str = DEFAULT_INITIAL
+    """The barrier called Initial; Ours are the published barriers refined from it."""
 
     def jobs(self) -> list[tuple[str, int, int, str]]:
         # Interleave methods so that a partial run already covers every method.

@@ -41,16 +41,23 @@ class FinetuneConfig:
     epochs: int = 3
     """Fine-tuning epochs per round; the epoch with the best validation balanced accuracy is kept."""
     lr: float = 5e-4
+    """Learning rate of the fine-tuning."""
     sigma: float = 0.01
+    """Robustness margin of the decrease loss L_d (paper Sec. V-B)."""
     batch_size: int = 1024
+    """Samples per batch."""
 
 
 @dataclass(frozen=True)
 class EvalConfig:
     objects: int = 40
+    """Bottles in the loop's own closed-loop scenes."""
     episodes: int = 10
+    """How many seeded scenes (their seeds lie apart from the benchmark's)."""
     seed: int = 1000
+    """Scene k is task seed + k."""
     grid: int = 41
+    """Value-map lattice (grid x grid) for the conservativeness measure."""
     push_steps: int = 30
     """Conservativeness is measured after this many Do Nothing steps, so bottles are in contact."""
 
@@ -58,26 +65,27 @@ class EvalConfig:
 @dataclass(frozen=True)
 class LoopConfig:
     name: str
+    """The refined barrier's name (its runs go to out_dir/name, its card to cards/name)."""
     dataset: str
+    """The dataset folder every round appends its delta to."""
     start: str
     """The barrier the first round starts from: a published name or folder, or a training .ckpt."""
     rounds: int = 3
+    """Rounds of refine -> fine-tune -> measure."""
     out_dir: str = "runs/refine"
+    """Where each loop keeps its state.json, checkpoints and curves."""
     refine: RefineConfig = field(default_factory=RefineConfig)
+    """Each round's re-simulation settings (`dcbf refine`)."""
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+    """Each round's fine-tuning settings."""
     evaluation: EvalConfig = field(default_factory=EvalConfig)
+    """Each round's measurements."""
     workers: int = 2
+    """Worker processes for the re-simulations."""
     margin: float = 0.0
     """The filter's acceptance margin (B_global >= margin) in the closed-loop measurements, and
     in the published card's filter defaults."""
 
-    @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> LoopConfig:
-        values = dict(values)
-        values["refine"] = RefineConfig(**values.get("refine", {}))
-        values["finetune"] = FinetuneConfig(**values.get("finetune", {}))
-        values["evaluation"] = EvalConfig(**values.get("evaluation", {}))
-        return cls(**values)
 
 
 # -- measurements ----------------------------------------------------------------------

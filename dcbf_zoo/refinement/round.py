@@ -53,8 +53,9 @@ class RefineConfig:
     samples: int = 200
     """How many near-boundary samples to re-simulate."""
     mode: str = "both"
-    """both, unsafe-only or safe-only."""
+    """both (|B| <= band), unsafe-only (B in [-band, 0], more conservative) or safe-only (B in [0, band])."""
     seed: int = 0
+    """Seed of the draw of `samples` among the near-boundary samples."""
     candidates: int = 64
     """Size of the safest control's candidate grid: candidates / 4 headings x 4 step lengths up to
     the scene's max step, plus the zero action (the filter's default grid, 64 = 16 x 4)."""

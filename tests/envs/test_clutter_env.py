@@ -71,3 +71,15 @@ def test_bad_actions_and_settings():
     assert np.linalg.norm(info["applied_action"]) == pytest.approx(0.01)
     with pytest.raises(SceneConfigError, match="n_objects=500 is out of range"):
         gym.make("dcbf/Clutter-v0", n_objects=500)
+
+
+def test_a_bottle_count_given_twice_must_agree():
+    from dcbf_zoo.envs.clutter import ClutterEnv
+    from dcbf_zoo.sim import SceneConfig
+
+    assert ClutterEnv().config.n_objects == 4
+    assert ClutterEnv(n_objects=7).config.n_objects == 7
+    assert ClutterEnv(config=SceneConfig(n_objects=6)).config.n_objects == 6
+    assert ClutterEnv(n_objects=6, config=SceneConfig(n_objects=6)).config.n_objects == 6
+    with pytest.raises(ValueError, match=r"n_objects=5.*n_objects=6.*give one of them"):
+        ClutterEnv(n_objects=5, config=SceneConfig(n_objects=6))

@@ -1,28 +1,37 @@
 import json
 
 import pytest
+import yaml
 from huggingface_hub import ModelCard
 
 from dcbf_zoo.data import open_dataset
 from dcbf_zoo.refinement.loop import LoopConfig, run_loop
 from dcbf_zoo.refinement.publishing import publish_best
+from dcbf_zoo.refinement.recipe import parse
 from dcbf_zoo.zoo import load_barrier
 
 
 def tiny_loop(dataset, tmp_path, rounds=1):
-    return LoopConfig.from_dict(
-        {
-            "name": "tiny-refined",
-            "dataset": str(dataset),
-            "start": "bottles4-initial",
-            "rounds": rounds,
-            "out_dir": str(tmp_path / "runs"),
-            "workers": 1,
-            "refine": {"band": 0.5, "steps": 2, "samples": 3, "seed": 0},
-            "finetune": {"epochs": 1, "batch_size": 256},
-            "evaluation": {"objects": 4, "episodes": 1, "seed": 5, "grid": 9},
-        }
+    """The loop's config as the recipe reads it: a YAML file, then flags on top."""
+    config = tmp_path / "tiny.yaml"
+    config.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiny-refined",
+                "dataset": str(dataset),
+                "start": "bottles4-initial",
+                "rounds": 99,
+                "out_dir": str(tmp_path / "runs"),
+                "workers": 1,
+                "refine": {"band": 0.5, "steps": 2, "samples": 3, "seed": 0},
+                "finetune": {"epochs": 1, "batch_size": 256},
+                "evaluation": {"objects": 4, "episodes": 1, "seed": 5, "grid": 9},
+            }
+        )
     )
+    loop, publish, _ = parse(["--config", str(config), f"--rounds={rounds}"])
+    assert not publish and loop.refine.samples == 3 and loop.refine.steps == 2 and loop.refine.branches == 1
+    return loop
 
 
 def test_the_loop_refines_finetunes_measures_resumes_and_publishes(dataset, tmp_path):

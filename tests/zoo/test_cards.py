@@ -1,0 +1,23 @@
+"""Every shipped card is generated from the record inside its weights: regenerating it changes nothing."""
+
+import pytest
+from safetensors import safe_open
+
+from dcbf_zoo.files import file_sha256
+from dcbf_zoo.zoo.load import default_cards_dir, read_record
+from dcbf_zoo.zoo.record import CARD, WEIGHTS
+
+SHIPPED = sorted(p for p in default_cards_dir().glob("*") if (p / WEIGHTS).is_file())
+
+
+@pytest.mark.parametrize("folder", SHIPPED, ids=lambda p: p.name)
+def test_the_card_and_the_metadata_come_from_the_record(folder):
+    record = read_record(folder)
+    assert record.card(file_sha256(folder / WEIGHTS)) == (folder / CARD).read_text()
+    with safe_open(str(folder / WEIGHTS), framework="pt") as handle:
+        assert handle.metadata() == record.metadata()
+    assert record.filter_config.margin == record.filter_defaults.get("margin", 0.0)  # older cards left it out
+
+
+def test_the_zoo_ships_barriers():
+    assert len(SHIPPED) >= 6
