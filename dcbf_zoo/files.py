@@ -38,3 +38,13 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: handle.read(1 << 20), b""):
             digest.update(block)
     return "sha256:" + digest.hexdigest()
+
+
+CRASH_ENV = "DCBF_ZOO_CRASH_AT"
+
+
+def crash_point(name: str) -> None:
+    """A named moment of a commit. When `$DCBF_ZOO_CRASH_AT` names it, the process dies there at
+    once (exit code 75), as a kill would: how the fault-injection tests stop a real writer."""
+    if os.environ.get(CRASH_ENV) == name:
+        os._exit(75)

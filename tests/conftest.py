@@ -14,6 +14,14 @@ from dcbf_zoo.data.collect import collect
 from dcbf_zoo.sim import SceneConfig
 
 
+@pytest.fixture(scope="session", autouse=True)
+def verification_cache(tmp_path_factory):
+    """Readers remember verified parts; the tests keep that memory out of the user's cache."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("DCBF_ZOO_CACHE", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
 @pytest.fixture
 def small_config() -> SceneConfig:
     """Four bottles on a 0.6 m square with the paper's properties."""

@@ -19,7 +19,16 @@ import numpy as np
 from dcbf_zoo.control import make_controller
 from dcbf_zoo.data.format import BASE_ID, MANIFEST, STAGING_DIR, DatasetError
 from dcbf_zoo.data.staging import load_staged, stage_record
-from dcbf_zoo.data.store import commit_part, episodes_to_arrays, new_manifest, next_part_id, read_manifest, writer_lock
+from dcbf_zoo.data.store import (
+    finish_interrupted_commit,
+    commit_part,
+    episodes_to_arrays,
+    new_manifest,
+    next_part_id,
+    read_manifest,
+    run_id,
+    writer_lock,
+)
 from dcbf_zoo.jobs import Staging, StagingError, run_jobs
 from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.sim.config import SceneConfig
@@ -63,6 +72,31 @@ def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> int:
     return k
 
 
+def collection_run(request: CollectRequest) -> str:
+    """The run id of a collection: the same scene, episodes, policy and seed are the same run."""
+    return _run_of(request.scene, request.episodes, request.policy, request.seed)
+
+
+def _run_of(scene: Any, episodes: Any, policy: Any, seed: Any) -> str:
+    try:  # the full scene, so that a field added to SceneConfig later (at its default) is the same scene
+        scene = SceneConfig.from_dict(scene).to_dict()
+    except (TypeError, ValueError):
+        pass
+    return run_id("collect", {"scene": scene, "episodes": episodes, "policy": policy, "seed": seed})
+
+
+def _already_collected(manifest: dict[str, Any], request: CollectRequest) -> dict[str, Any] | None:
+    """The part this collection already committed. Parts written before runs were recorded are
+    recognised by the settings their producer kept."""
+    run = collection_run(request)
+    for entry in manifest["parts"]:
+        p = entry["producer"]
+        legacy = _run_of(p.get("scene_config"), p.get("episodes"), p.get("name"), p.get("seed")) if p.get("type") == "policy" else None
+        if p.get("run", legacy) == run:
+            return entry
+    return None
+
+
 def _open_staging(staging: Staging, resume: bool) -> set[int]:
     try:
         return staging.open(resume)
@@ -89,6 +123,10 @@ def collect(
     root = Path(root)
     with writer_lock(root):
         manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(root.name)
+        finish_interrupted_commit(root, manifest)
+        done_before = _already_collected(manifest, request)
+        if done_before is not None:  # a rerun, or a resume of a run killed after its commit
+            return {**done_before, "already_committed": True}
         part_id = next_part_id(manifest)
         staging = Staging(root / STAGING_DIR / part_id, request.__dict__, EPISODE_FILE, what="collection")
         done = _open_staging(staging, resume)
@@ -107,6 +145,7 @@ def collect(
             "seed": request.seed,
             "episodes": request.episodes,
             "scene_config": request.scene,
+            "run": collection_run(request),
         }
         if command:
             producer["command"] = command

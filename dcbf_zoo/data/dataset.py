@@ -2,7 +2,9 @@
 
 `open_dataset(path, version=None)` opens the newest version by default. Opening checks the
 manifest's and every part's format version and refuses, with `FormatVersionError`, a store
-this code does not understand. Arrays are read when asked for, not at open time.
+this code does not understand, and verifies the version's lineage and every part's content
+checksum (`verify.py`), so that nothing built on it reads bytes the manifest did not commit.
+Arrays are read when asked for, not at open time.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from dcbf_zoo.data.format import (
     VersionNotFoundError,
 )
 from dcbf_zoo.data.store import read_manifest, version_checksum
+from dcbf_zoo.data.verify import verify_content, verify_lineage
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import SPEC_FIELDS, SceneSpec
 from dcbf_zoo.sim.tasks import Task
@@ -108,6 +111,9 @@ def _open_part(root: Path, index: int, entry: dict[str, Any]) -> Part:
         raise DatasetError(f"part {entry['id']}: {path} has format {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
     if attrs.get("format_version") not in READABLE_VERSIONS:
         raise FormatVersionError(f"part {entry['id']} ({path})", attrs.get("format_version"))
+    for key, expected in (("part_id", entry["id"]), ("parent", entry["parent"])):
+        if attrs.get(key) != expected:
+            raise DatasetError(f"part {entry['id']}: {path} has attribute {key}={attrs.get(key)!r}; the manifest says {expected!r}")
     return Part(index=index, entry=entry, group=group)
 
 
@@ -156,8 +162,12 @@ class DatasetVersion:
         return f"DatasetVersion({self.name!r}, version={self.version!r}, parts={len(self.parts)}, transitions={c['transitions']})"
 
 
-def open_dataset(path: str | Path, version: str | None = None) -> DatasetVersion:
-    """Open dataset `path` at `version` (a part id such as "base" or "r003"; default: the newest)."""
+def open_dataset(path: str | Path, version: str | None = None, verify: bool = True) -> DatasetVersion:
+    """Open dataset `path` at `version` (a part id such as "base" or "r003"; default: the newest).
+
+    Raises DatasetError naming the file when the version's parts are out of order, outside the
+    folder, or their files are not the ones committed. `verify=False` skips the content
+    checksums (for a worker process re-opening a version its driver verified)."""
     root = Path(path)
     manifest = read_manifest(root)
     ids = [p["id"] for p in manifest["parts"]]
@@ -167,4 +177,9 @@ def open_dataset(path: str | Path, version: str | None = None) -> DatasetVersion
         version = ids[-1]
     if version not in ids:
         raise VersionNotFoundError(f"{root}: no version {version!r}; versions are {ids}")
-    return DatasetVersion(root, manifest, version)
+    parts = manifest["parts"][: ids.index(version) + 1]
+    verify_lineage(root, parts)  # before any path is opened: every part lies inside the folder
+    opened = DatasetVersion(root, manifest, version)  # refuses a format this code cannot read
+    if verify:
+        verify_content(root, parts)
+    return opened

@@ -43,7 +43,7 @@ def format_info(path: str | Path) -> str:
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for vid in newest.versions:
-        version = open_dataset(path, vid)
+        version = open_dataset(path, vid, verify=False)  # its parts were verified with the newest
         entry = version.parts[-1].entry
         c = effective_counts(version)
         share = c["unsafe"] / max(c["transitions"], 1)

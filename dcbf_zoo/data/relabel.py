@@ -29,7 +29,17 @@ import numpy as np
 
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
-from dcbf_zoo.data.store import commit_part, label_overrides, labels_only, read_manifest, transition_rows, writer_lock
+from dcbf_zoo.data.store import (
+    commit_part,
+    committed_run,
+    finish_interrupted_commit,
+    label_overrides,
+    labels_only,
+    read_manifest,
+    run_id,
+    transition_rows,
+    writer_lock,
+)
 from dcbf_zoo.data.transitions import label_grid
 from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.rollout.hold import hold_labels
@@ -56,7 +66,7 @@ def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.n
 
 def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np.ndarray]:
     root, version, part_index, episode, hold = args
-    part = open_dataset(root, version).parts[part_index]
+    part = open_dataset(root, version, verify=False).parts[part_index]  # the driver verified this version
     steps, labels = episode_hold_labels(part, episode, hold)
     return part_index, episode, steps, labels
 
@@ -85,9 +95,17 @@ def relabel(
     command: str | None = None,
 ) -> dict[str, Any] | None:
     """Hold-label every transition of `root` at `version` and commit the changes as a labels-only
-    delta. Returns its manifest entry, or None when no label changes (nothing is written)."""
+    delta. Returns its manifest entry (with `already_committed` when this very run committed it
+    before), or None when no label changes (nothing is written)."""
     root = Path(root)
     ds_version = open_dataset(root, version)
+    run = run_id("relabel", {"settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum})
+    with writer_lock(root):
+        manifest = read_manifest(root)
+        finish_interrupted_commit(root, manifest)
+    done_before = committed_run(manifest, run)
+    if done_before is not None:
+        return {**done_before, "already_committed": True}
     _check_newest(root, ds_version.version)
     grids = current_labels(ds_version)
     jobs = [
@@ -119,6 +137,7 @@ def relabel(
         "labelled": total,
         "to_unsafe": int(label.sum()),
         "to_safe": int(len(label) - label.sum()),
+        "run": run,
     }
     if command:
         producer["command"] = command

@@ -37,13 +37,15 @@ from dcbf_zoo.data.format import (
     MANIFEST,
     PARTS_DIR,
     SCHEMA,
+    STAGING_DIR,
     STATE_SPEC,
     TMP_DIR,
     DatasetError,
     DatasetLockedError,
     FormatVersionError,
 )
-from dcbf_zoo.files import atomic_write_text
+from dcbf_zoo.data.verify import tree_checksum
+from dcbf_zoo.files import atomic_write_text, crash_point
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
@@ -56,19 +58,6 @@ def _now() -> str:
 
 
 # -- checksums --------------------------------------------------------------------------
-
-
-def tree_checksum(root: Path) -> str:
-    """sha256 over every file under `root`: its path relative to `root`, then its bytes, in sorted order."""
-    digest = hashlib.sha256()
-    root = Path(root)
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0")
-        with open(path, "rb") as handle:
-            for block in iter(lambda: handle.read(1 << 20), b""):
-                digest.update(block)
-        digest.update(b"\0")
-    return "sha256:" + digest.hexdigest()
 
 
 def version_checksum(parts: Sequence[dict[str, Any]]) -> str:
@@ -311,6 +300,29 @@ def part_attrs(
     }
 
 
+def run_id(kind: str, settings: dict[str, Any]) -> str:
+    """The identity of a writing run: a hash of what it was asked to make. A part records the run
+    that wrote it (`producer["run"]`), so that the same run asked again writes nothing."""
+    text = json.dumps({"kind": kind, "settings": settings}, sort_keys=True)
+    return f"{kind}-{hashlib.sha256(text.encode()).hexdigest()[:16]}"
+
+
+def committed_run(manifest: dict[str, Any], run: str) -> dict[str, Any] | None:
+    """The part a run already committed, or None."""
+    return next((entry for entry in manifest["parts"] if entry["producer"].get("run") == run), None)
+
+
+def finish_interrupted_commit(root: Path, manifest: dict[str, Any]) -> None:
+    """What a writer killed after its manifest update left undone: the card (generated from the
+    manifest alone) is rewritten, and staging folders of parts the manifest already names (they
+    hold nothing the dataset lacks) are removed. The caller holds `writer_lock`."""
+    if not manifest["parts"]:
+        return
+    write_card(root, manifest)
+    for part in manifest["parts"]:
+        shutil.rmtree(Path(root) / STAGING_DIR / part["id"], ignore_errors=True)
+
+
 def next_part_id(manifest: dict[str, Any]) -> str:
     """`base` for an empty dataset, then r001, r002, ..."""
     parts = manifest["parts"]
@@ -353,10 +365,12 @@ def commit_part(
     try:
         write_part_store(tmp, part, attrs)
         checksum = tree_checksum(tmp)
+        crash_point("part-written")
         final.parent.mkdir(parents=True, exist_ok=True)
         if final.exists():  # an orphan from a writer killed between rename and manifest update
             shutil.rmtree(final)
         os.rename(tmp, final)
+        crash_point("part-renamed")
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
@@ -375,5 +389,7 @@ def commit_part(
     manifest["format_version"] = FORMAT_VERSION  # older parts stay readable as they are
     manifest.setdefault("info", {}).update(info or {})
     write_manifest(root, manifest)
+    crash_point("manifest-written")
     write_card(root, manifest)
+    crash_point("card-written")
     return entry

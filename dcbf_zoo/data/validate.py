@@ -30,9 +30,14 @@ from dcbf_zoo.data.format import (
     schema_for,
     DatasetError,
 )
-from dcbf_zoo.data.store import PartArrays, count_part, read_manifest, tree_checksum
+from dcbf_zoo.data.store import PartArrays, count_part, read_manifest
+from dcbf_zoo.data.verify import absent_hint, lineage_problems, tree_checksum
 
-REQUIRED_ENTRY_KEYS = ("id", "kind", "parent", "producer", "path", "n_objects", "counts", "checksum")
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+"""Training cuts windows into float32: a finite float64 beyond this becomes inf there."""
+BOUND_M = 1e4
+"""Positions, actions and sizes beyond this many metres are no table's."""
+METRIC_ARRAYS = ("steps/robot", "steps/action", "steps/objects", "episodes/start", "episodes/goal", "episodes/positions", "episodes/radius", "episodes/height")
 
 
 def validate_dataset(path: str | Path) -> list[str]:
@@ -45,7 +50,7 @@ def validate_dataset(path: str | Path) -> list[str]:
     problems = _check_manifest(manifest)
     if problems:
         return problems
-    sizes: list[int] = []
+    sizes: list[tuple[int, int]] = []
     for index, entry in enumerate(manifest["parts"]):
         problems += _check_part(root, index, entry, sizes)
     problems += _check_card(root, manifest)
@@ -60,44 +65,32 @@ def orphans(path: str | Path) -> list[str]:
 
 
 def _check_manifest(manifest: dict[str, Any]) -> list[str]:
-    problems = []
     parts = manifest.get("parts")
     if not isinstance(parts, list) or not parts:
         return [f"{MANIFEST}: 'parts' must be a non-empty list"]
-    seen: list[str] = []
-    for i, entry in enumerate(parts):
-        missing = [k for k in REQUIRED_ENTRY_KEYS if k not in entry]
-        if missing:
-            problems.append(f"{MANIFEST}: part #{i} lacks field(s) {missing}")
-            continue
-        expected_parent = seen[-1] if seen else None
-        if entry["parent"] != expected_parent:
-            problems.append(f"{MANIFEST}: part {entry['id']} has parent {entry['parent']!r}, expected {expected_parent!r}")
-        if i == 0 and (entry["id"] != BASE_ID or entry["kind"] != "base"):
-            problems.append(f"{MANIFEST}: the first part must be id 'base' of kind 'base', found {entry['id']!r} ({entry['kind']})")
-        if entry["id"] in seen:
-            problems.append(f"{MANIFEST}: part id {entry['id']!r} appears twice")
-        seen.append(entry["id"])
+    problems = lineage_problems(parts, where=MANIFEST)
+    ids = [entry.get("id") for entry in parts]
+    problems += [f"{MANIFEST}: part id {pid!r} appears twice" for pid in sorted({i for i in ids if ids.count(i) > 1}, key=str)]
     return problems
 
 
-def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int]) -> list[str]:
+def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[tuple[int, int]]) -> list[str]:
     import zarr
 
     pid = entry["id"]
     where = f"part {pid}"
     path = root / entry["path"]
     if not path.exists():
-        sizes.append(0)
+        sizes.append((0, 0))
         return [f"{where}: store {entry['path']} is missing"]
     problems = []
     checksum = tree_checksum(path)
     if checksum != entry["checksum"]:
-        problems.append(f"{where}: content checksum {checksum} disagrees with the manifest's {entry['checksum']}")
+        problems.append(f"{where}: content checksum {checksum} disagrees with the manifest's {entry['checksum']}{absent_hint(path)}")
     try:
         group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
     except Exception as error:
-        sizes.append(0)
+        sizes.append((0, 0))
         return problems + [f"{where}: {entry['path']} is not a readable Zarr v3 group ({error})"]
     attrs = dict(group.attrs)
     for key in REQUIRED_PART_ATTRS:
@@ -108,16 +101,17 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int])
     version = attrs.get("format_version")
     if version not in READABLE_VERSIONS:
         problems.append(f"{where}: attribute format_version is {version!r}, expected one of {list(READABLE_VERSIONS)}")
-        sizes.append(0)
+        sizes.append((0, 0))
         return problems
     schema = schema_for(version)
-    if attrs.get("part_id", pid) != pid:
-        problems.append(f"{where}: attribute part_id is {attrs.get('part_id')!r}, expected {pid!r}")
+    for key, expected in (("part_id", pid), ("parent", entry["parent"])):
+        if key in attrs and attrs[key] != expected:
+            problems.append(f"{where}: attribute {key} is {attrs[key]!r}, the manifest says {expected!r}")
 
     arrays, shape_problems = _read_arrays(group, where, schema)
     problems += shape_problems
     if shape_problems:
-        sizes.append(0)
+        sizes.append((0, 0))
         return problems
     ends = arrays["episodes/ends"]
     symbols = {
@@ -133,7 +127,7 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[int])
         if arrays[name].shape != expected:
             rows = f"{arrays[name].shape[0]} rows" if arrays[name].ndim else "a scalar"
             shape_problems.append(f"{where}, array {name}: shape {arrays[name].shape} ({rows}), expected {expected}")
-    sizes.append(symbols["S"])
+    sizes.append((symbols["S"], symbols["N"]))
     if shape_problems:
         return problems + shape_problems
     problems += _check_values(where, arrays, symbols, index, sizes)
@@ -165,12 +159,22 @@ def _read_arrays(group, where: str, schema: dict) -> tuple[dict[str, np.ndarray]
     return arrays, problems
 
 
-def _check_values(where: str, arrays: dict[str, np.ndarray], symbols: dict, index: int, sizes: list[int]) -> list[str]:
+def _check_values(where: str, arrays: dict[str, np.ndarray], symbols: dict, index: int, sizes: list[tuple[int, int]]) -> list[str]:
     problems = []
     for name, value in arrays.items():
-        if value.dtype.kind == "f" and not np.all(np.isfinite(value)):
+        if value.dtype.kind != "f":
+            continue
+        if not np.all(np.isfinite(value)):
             bad = int(np.sum(~np.isfinite(value)))
             problems.append(f"{where}, array {name}: {bad} non-finite values, expected all finite")
+            continue
+        limit = BOUND_M if name in METRIC_ARRAYS else FLOAT32_MAX
+        huge = np.abs(value) > limit
+        if np.any(huge):
+            problems.append(
+                f"{where}, array {name}: {int(huge.sum())} values beyond {limit:g} in magnitude (largest {float(np.abs(value).max()):g}), "
+                + ("expected metres on a table" if name in METRIC_ARRAYS else "expected values that fit float32")
+            )
     ends = arrays["episodes/ends"]
     if len(ends) == 0:
         if index == 0:
@@ -197,7 +201,7 @@ def _check_values(where: str, arrays: dict[str, np.ndarray], symbols: dict, inde
     return problems
 
 
-def _check_overrides(where: str, arrays: dict[str, np.ndarray], index: int, sizes: list[int]) -> list[str]:
+def _check_overrides(where: str, arrays: dict[str, np.ndarray], index: int, sizes: list[tuple[int, int]]) -> list[str]:
     part, step, obj, label = (arrays[f"overrides/{n}"] for n in ("part", "step", "object", "label"))
     if len(label) == 0:
         return []
@@ -207,11 +211,16 @@ def _check_overrides(where: str, arrays: dict[str, np.ndarray], index: int, size
         return problems
     if np.any((label != 0) & (label != 1)):
         problems.append(f"{where}, array overrides/label: values must be 0 (safe) or 1 (unsafe)")
-    limits = np.array(sizes[: index + 1])
-    if np.any((step < 0) | (step >= limits[part])):
+    steps, objects = (np.array([size[k] for size in sizes[: index + 1]]) for k in (0, 1))
+    if np.any((step < 0) | (step >= steps[part])):
         problems.append(f"{where}, array overrides/step: a step row lies outside its part's steps")
-    if np.any(obj < 0):
-        problems.append(f"{where}, array overrides/object: negative object index")
+    beyond = (obj < 0) | (obj >= objects[part])
+    if np.any(beyond):
+        k = int(np.flatnonzero(beyond)[0])
+        problems.append(
+            f"{where}, array overrides/object: {int(beyond.sum())} indices outside their part's objects "
+            f"(first: object {int(obj[k])} of part #{int(part[k])}, which has {int(objects[part[k]])}); expected 0 <= object < N"
+        )
     return problems
 
 
@@ -227,7 +236,7 @@ def _check_card(root: Path, manifest: dict[str, Any]) -> list[str]:
     if fields["version"] not in ids:
         return [f"README.md: version {fields['version']!r} is not in the manifest (versions {ids})"]
     expected = card_fields(manifest, fields["version"])
-    for key in ("name", "counts", "object_counts", "format_version"):
+    for key in ("name", "counts", "object_counts", "format_version", "license", "lineage"):
         if fields[key] != expected[key]:
             problems.append(f"README.md: field {key} is {json.dumps(fields[key])}, the manifest says {json.dumps(expected[key])}")
     return problems

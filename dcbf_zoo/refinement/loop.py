@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
 from dcbf_zoo.evaluation.value_map import scene_window, value_map
@@ -197,6 +198,17 @@ def selection_key(record: dict[str, Any]) -> tuple[float, float, int]:
     return (record["safe_and_reach"], record["boundary_balanced_acc"], record["round"])
 
 
+def _round_source(state: dict[str, Any], state_path: Path, r: int, dataset: str) -> str:
+    """The version round r refines: the dataset's newest when the round first starts, kept in the
+    state so that a loop killed after the round's delta was committed resumes into a no-op
+    (`refine` recognises its own run) instead of refining that delta again."""
+    pending = state.get("pending")
+    if pending is None or pending["round"] != r:
+        state["pending"] = {"round": r, "source_version": open_dataset(dataset).version}
+        atomic_write_text(state_path, json.dumps(state, indent=2))
+    return state["pending"]["source_version"]
+
+
 def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
     out = Path(config.out_dir) / config.name
     out.mkdir(parents=True, exist_ok=True)
@@ -216,7 +228,8 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         started_wall, started_cpu = time.perf_counter(), _cpu_seconds()
         round_dir = out / f"round{r:02d}"
         settings = RefineConfig(**{**asdict(config.refine), "seed": config.refine.seed + r})
-        entry = refine(config.dataset, previous, settings, workers=config.workers, progress=True)
+        source = _round_source(state, state_path, r, config.dataset)
+        entry = refine(config.dataset, previous, settings, version=source, workers=config.workers, progress=True)
         checkpoint = finetune(previous, config.dataset, entry["id"], config.finetune, round_dir)
         metrics = measure(checkpoint, transitions, boundary, config.evaluation, config.margin)
         record = {
@@ -232,6 +245,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
             "cpu_s": round(_cpu_seconds() - started_cpu, 1),
         }
         state["rounds"].append(record)
+        state.pop("pending", None)
         atomic_write_text(state_path, json.dumps(state, indent=2))
         log(f"round {r}: {record}")
         previous = checkpoint

@@ -28,7 +28,17 @@ import numpy as np
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import STAGING_DIR, DatasetError
 from dcbf_zoo.data.staging import load_staged, stage_record
-from dcbf_zoo.data.store import commit_part, episodes_to_arrays, label_overrides, next_part_id, read_manifest, writer_lock
+from dcbf_zoo.data.store import (
+    finish_interrupted_commit,
+    commit_part,
+    committed_run,
+    episodes_to_arrays,
+    label_overrides,
+    next_part_id,
+    read_manifest,
+    run_id,
+    writer_lock,
+)
 from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
 from dcbf_zoo.jobs import Staging, StagingError, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord
@@ -181,7 +191,7 @@ def resimulate(
 def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> int:
     root, version, barrier_ref, settings, k, part_index, row, obj, staged_path = args
     barrier, _ = load_refining_barrier(barrier_ref)
-    part = open_dataset(root, version).parts[part_index]
+    part = open_dataset(root, version, verify=False).parts[part_index]  # the driver verified this version
     config = RefineConfig(**settings)
     branch = k % config.branches
     robot = part.group["steps/robot"][row]
@@ -224,8 +234,12 @@ def refine(
     ds_version = open_dataset(root, version)
     with writer_lock(root):
         manifest = read_manifest(root)
-        part_id = next_part_id(manifest)
+        finish_interrupted_commit(root, manifest)
         run = {"barrier": producer_id, "settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum}
+        done_before = committed_run(manifest, run_id("refine", run))
+        if done_before is not None:  # this round of this version is in the dataset already
+            return {**done_before, "already_committed": True}
+        part_id = next_part_id(manifest)
         staging = Staging(root / STAGING_DIR / part_id, run, RESIM_FILE, what="refinement round")
         try:
             done = staging.open(resume=True)  # a rerun of the same round finishes it
@@ -266,6 +280,7 @@ def refine(
             "settings": asdict(config),
             "source_version": ds_version.version,
             "selected": len(selected),
+            "run": run_id("refine", run),
         }
         entry = commit_part(
             root,
