@@ -4,16 +4,21 @@ The timed state is real: Do Nothing runs through a seeded 40-bottle scene behind
 filter until the filter rejects the nominal action. From that moment's history window:
 N = 4 and 10 keep the bottles nearest the end effector; N = 160 and 640 add still bottles on
 a grid around the table at the same density (40 per square metre). The filter is primed with
-the window and its next step timed REPEATS times (median, 95th percentile), with one torch
-thread, twice: with selective evaluation (the card's radius and motion tolerance) and with
-every object evaluated (the composition's own cost). A power law latency ~ N^k is fitted to
-each column of medians.
+the window and its next step timed REPEATS times (median, 95th percentile), on the filter's
+one torch thread (`FilterConfig.threads`), twice: with selective evaluation (the card's radius
+and motion tolerance) and with every object evaluated (the composition's own cost). A power
+law latency ~ N^k is fitted to each column of medians.
 
 The oracle is timed on the same 40-bottle state: as it runs (trying candidates nearest to the
 nominal first, stopping at the first safe one) and over the full candidate set (the same work
 as the learned filter's rejected path).
 
-    python benchmarks/filter_latency.py [--barrier bottles4-initial] [--repeats 200]
+`--busy-core` times instead the N = 40 step with torch's default thread count against the
+filter's one thread, first on idle cores, then with a busy-loop process started beside it
+(what a controller, a simulator or a second worker does to the machine); the two settings
+alternate step by step, so drifts in the machine's load fall on both alike.
+
+    python benchmarks/filter_latency.py [--barrier bottles4-hold10-refined-s0.01] [--repeats 200] [--busy-core]
 """
 
 from __future__ import annotations
@@ -21,7 +26,10 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import subprocess
+import sys
 import time
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 import torch
@@ -90,14 +98,50 @@ def percentile(values, q):
     return float(np.percentile(np.array(values), q))
 
 
+@contextmanager
+def busy_core():
+    """A process spinning on one core for the duration of the block."""
+    spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    time.sleep(0.5)  # let it start spinning before anything is timed
+    try:
+        yield
+    finally:
+        spinner.kill()
+        spinner.wait()
+
+
+def thread_comparison(barrier, window: np.ndarray, robot: np.ndarray, u_nom: np.ndarray, repeats: int, default_threads: int) -> None:
+    """Median and p95 step latency at N = 40, torch's default threads against one, idle and with a core busy."""
+    settings = {f"{default_threads} (torch's default)": default_threads, "1 (the filter's default)": 1}
+    print(f"N = {window.shape[1]}, {repeats} timed steps per cell, nominal action rejected, the two settings alternating")
+    print("| cores | torch threads | median (ms) | p95 (ms) |")
+    print("|---|---|---|---|")
+    for load, context in (("idle", nullcontext), ("one busy", busy_core)):
+        times = {label: [] for label in settings}
+        filters = {label: SafetyFilter(barrier, threads=n) for label, n in settings.items()}
+        with context():
+            for _ in range(repeats):
+                for label, safety in filters.items():
+                    step_times, info = time_step(safety, window, robot, u_nom, 1)
+                    assert not info["nominal_kept"], "the nominal action was kept; this would not time the rejected path"
+                    times[label] += step_times
+        for label, values in times.items():
+            print(f"| {load} | {label} | {1e3 * statistics.median(values):.3f} | {1e3 * percentile(values, 95):.3f} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--barrier", default="bottles4-initial")
+    parser.add_argument("--barrier", default="bottles4-hold10-refined-s0.01")
     parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--busy-core", action="store_true", help="time N = 40 with torch's default threads against one, idle and with a core busy")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    default_threads = torch.get_num_threads()  # before anything sets it
     barrier = dcbf_zoo.load_barrier(args.barrier)
     world, window, robot, u_nom = rejected_state(barrier)
+    if args.busy_core:
+        print(f"barrier {args.barrier}; torch's default here is {default_threads} threads")
+        thread_comparison(barrier, window, robot, u_nom, args.repeats, default_threads)
+        return
     print(f"barrier {args.barrier}, one torch thread, {args.repeats} timed steps per cell, nominal action rejected")
     print("| N | selective: median (ms) | p95 (ms) | objects evaluated | candidates | all objects: median (ms) | p95 (ms) |")
     print("|---|---|---|---|---|---|---|")

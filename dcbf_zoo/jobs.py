@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,13 +23,20 @@ from dcbf_zoo.files import atomic_write_text
 RUN_FILE = "run.json"
 
 
+def _ignore_interrupts() -> None:
+    """Worker initializer: Ctrl-C reaches the whole process group, but only the driver should act
+    on it. It stops the pool (killing the workers) and keeps what was finished; a worker that
+    raised KeyboardInterrupt itself would die mid-write and break the pool's pipes instead."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def map_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int) -> Iterator[Any]:
     """fn over jobs, in this process or in `workers` worker processes (results in completion order)."""
     if workers <= 1 or len(jobs) <= 1:
         yield from map(fn, jobs)
         return
     context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
-    with context.Pool(processes=workers) as pool:
+    with context.Pool(processes=workers, initializer=_ignore_interrupts) as pool:
         yield from pool.imap_unordered(fn, jobs, chunksize=1)
 
 

@@ -13,9 +13,12 @@ def test_demo_command_prints_a_table_and_writes_the_picture(tmp_path, capsys):
 
 
 def test_bad_settings_give_one_clear_line(capsys):
-    assert main(["demo", "--objects", "0"]) == 2
+    assert main(["demo", "--objects", "0"]) == 2  # refused while parsing
     err = capsys.readouterr().err
-    assert "n_objects=0 is out of range" in err and "Traceback" not in err
+    assert err == "dcbf demo: error: argument --objects: got 0; expected a whole number >= 1\n"
+    assert main(["demo", "--objects", "500"]) == 2  # refused by SceneConfig: more than the table holds
+    err = capsys.readouterr().err
+    assert "n_objects=500 is out of range" in err and len(err.splitlines()) == 1 and "Traceback" not in err
 
 
 def test_importing_the_package_is_cheap():

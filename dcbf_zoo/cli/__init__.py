@@ -1,4 +1,10 @@
-"""The `dcbf` command."""
+"""The `dcbf` command.
+
+One rule for every subcommand: an error is one line on stderr, `dcbf <command>: error: <what was
+wrong and what was expected>`, exit code 2 (a failed check such as `dcbf dataset validate` exits
+1 on its own); Ctrl-C is one line saying what was kept, exit code 130. `dcbf --debug <command>`
+lets the exception through instead, traceback and all.
+"""
 
 from __future__ import annotations
 
@@ -8,21 +14,58 @@ import sys
 from dcbf_zoo.cli.commands import COMMANDS
 from dcbf_zoo.data.format import DatasetError
 
+INTERRUPTED = 130
+"""The shell's code for a process ended by SIGINT (128 + 2)."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a bad option is reported like every other error: one line, exit 2 (`--help`
+    still shows the usage)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dcbf", description="Dense Contact Barrier Functions: datasets, barriers, filters.")
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = OneLineParser(prog="dcbf", description="Dense Contact Barrier Functions: datasets, barriers, filters.")
+    parser.add_argument("--debug", action="store_true", help="on an error, raise it with its traceback instead of one line")
+    commands = parser.add_subparsers(dest="command", required=True)  # subparsers are OneLineParsers too
     for add in COMMANDS:
         add(commands)
     return parser
 
 
+def command_name(args: argparse.Namespace) -> str:
+    """`dcbf dataset validate`, `dcbf collect`, ...: the words that chose the subcommand."""
+    words = [args.command] + [getattr(args, f"{args.command}_command", None) or ""]
+    return " ".join(["dcbf", *filter(None, words)])
+
+
+def one_line(error: BaseException) -> str:
+    """An exception as one line: our own errors say what was wrong; others also say what they are."""
+    text = " ".join(str(error).split())
+    if isinstance(error, (ValueError, DatasetError, OSError)) and text:  # ours, and the file system's
+        return text
+    return f"{type(error).__name__}: {text or 'no message'} (dcbf --debug ... shows where)"
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as stop:  # --help, or a bad option already reported in one line
+        return stop.code if isinstance(stop.code, int) else 0 if stop.code is None else 2
     try:
         return args.run(args)
-    except (ValueError, DatasetError) as error:  # bad settings or data: one clear line, no traceback
-        print(f"dcbf {args.command}: error: {error}", file=sys.stderr)
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        kept = getattr(args, "kept", None) or "stopped before finishing"
+        print(f"{command_name(args)}: interrupted; {kept}", file=sys.stderr)
+        return INTERRUPTED
+    except Exception as error:
+        if args.debug:
+            raise
+        print(f"{command_name(args)}: error: {one_line(error)}", file=sys.stderr)
         return 2
 
 

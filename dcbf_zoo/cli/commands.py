@@ -1,7 +1,10 @@
 """The `dcbf` subcommands: each a parser-building function and the function that runs it.
 
 Options come from the config dataclasses the commands hand to the package (`options.add_fields`),
-so their defaults and help are written once, beside the fields.
+so their defaults and help are written once, beside the fields. Counts are checked while parsing
+(`whole_number`), paths before any work starts; what goes wrong later is raised and `main` turns
+it into one line. A command that leaves something worth keeping when interrupted says what
+(`_on_interrupt`), and every file a command writes is printed.
 """
 
 from __future__ import annotations
@@ -11,25 +14,28 @@ import sys
 import time
 from pathlib import Path
 
-from dcbf_zoo.cli.options import add_fields, default_of, from_args
+from dcbf_zoo.cli.options import add_fields, default_of, from_args, whole_number
 from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.data.collect import CollectRequest, collect
 from dcbf_zoo.data.export import export_hf
+from dcbf_zoo.data.format import STAGING_DIR
 from dcbf_zoo.data.info import format_info
 from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
 from dcbf_zoo.data.transitions import TransitionConfig
 from dcbf_zoo.data.validate import orphans, validate_dataset
 from dcbf_zoo.evaluation import benchmark as bench
-from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate
+from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate, write_calibration
 from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
 from dcbf_zoo.evaluation.targets import card_notes
-from dcbf_zoo.evaluation.value_map import plot_value_maps
+from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.zoo.load import list_barriers
+from dcbf_zoo.zoo.load import check_zoo
 from dcbf_zoo.zoo.publish import publish
 
 Subparsers = argparse._SubParsersAction
+COUNT = whole_number(1)
+"""How many of something (objects, episodes, workers): at least one."""
 
 
 def _quiet(parser: argparse.ArgumentParser) -> None:
@@ -38,7 +44,38 @@ def _quiet(parser: argparse.ArgumentParser) -> None:
 
 def _workers(parser: argparse.ArgumentParser, function) -> None:
     default = default_of(function, "workers")
-    parser.add_argument("--workers", type=int, default=default, help=f"worker processes (default {default})")
+    parser.add_argument("--workers", type=COUNT, default=default, help=f"worker processes (default {default})")
+
+
+def _on_interrupt(args: argparse.Namespace, kept: str) -> None:
+    """Say what Ctrl-C leaves behind from here on; `main` prints it in its one line."""
+    args.kept = kept
+
+
+def _folder_out(path: str, option: str = "--out") -> Path:
+    """An output folder: new, or an existing folder; an existing file is refused before any work."""
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{option} {path} is an existing file; expected a folder (new, or one to add to)")
+    return folder
+
+
+def _picture_out(path: str, option: str = "--out") -> Path:
+    """A picture's path: not a folder, and not below a file (its folder could not be made)."""
+    out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{option} {path} is a folder; expected a picture's file name, e.g. {out / 'picture.png'}")
+    above = next(p for p in out.parents if p.exists())  # the folder that would hold the new ones
+    if not above.is_dir():
+        raise ValueError(f"{option} {path}: {above} is a file, not a folder; expected a path whose folders can be made")
+    return out
+
+
+def _already_written(dataset: str, entry: dict) -> bool:
+    """Say so when the dataset writer found this very run committed before (nothing written)."""
+    if entry.get("already_committed"):
+        print(f"{dataset}: this run is already committed as part {entry['id']} (run {entry['producer'].get('run', 'recorded before run ids')}); nothing written")
+    return bool(entry.get("already_committed"))
 
 
 def _print_table(rows: list[dict]) -> None:
@@ -54,7 +91,7 @@ def _print_table(rows: list[dict]) -> None:
 
 def add_demo(commands: Subparsers) -> None:
     demo = commands.add_parser("demo", help="run the controllers on one seeded clutter task; print a table, draw a PNG")
-    demo.add_argument("--objects", type=int, default=40, help="number of bottles (default 40)")
+    demo.add_argument("--objects", type=COUNT, default=40, help="number of bottles (default 40)")
     demo.add_argument("--seed", type=int, default=3, help="task seed (default 3)")
     demo.add_argument("--out", default="demo.png", help="where to write the picture (default demo.png)")
     demo.add_argument(
@@ -67,10 +104,11 @@ def add_demo(commands: Subparsers) -> None:
 
 def run_demo_command(args: argparse.Namespace) -> int:
     config = SceneConfig(n_objects=args.objects)
+    out = _picture_out(args.out)
     print(f"dcbf demo: {args.objects} bottles, seed {args.seed}", flush=True)
     rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier)
     print(format_table(rows))
-    print(f"picture: {plot_demo(rows, config, Path(args.out))}")
+    print(f"picture: {plot_demo(rows, config, out)}")
     return 0
 
 
@@ -80,8 +118,8 @@ def run_demo_command(args: argparse.Namespace) -> int:
 def add_collect(commands: Subparsers) -> None:
     parser = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")
     parser.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
-    add_fields(parser, SceneConfig, only=("n_objects", "area"), flags={"n_objects": "--objects"})
-    add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS})
+    add_fields(parser, SceneConfig, only=("n_objects", "area"), flags={"n_objects": "--objects"}, parsers={"n_objects": COUNT})
+    add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
     _workers(parser, collect)
     parser.add_argument("--resume", action="store_true", help="continue an interrupted run with the same settings")
     _quiet(parser)
@@ -99,7 +137,11 @@ def run_collect(args: argparse.Namespace) -> int:
         f"--episodes {request.episodes} ", "--episodes 1200 "
     )
     info = {"regenerate": paper_scale if request.episodes < 1200 else made_with}
+    staged = _folder_out(args.out) / STAGING_DIR
+    _on_interrupt(args, f"finished episodes stay staged in {staged}: rerun with --resume to finish")
     entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info)
+    if _already_written(args.out, entry):
+        return 0
     c = entry["counts"]
     print(
         f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "
@@ -134,7 +176,7 @@ def run_validate(args: argparse.Namespace) -> int:
     for line in problems:
         print(f"{args.path}: {line}")
     if problems:
-        print(f"{len(problems)} problem(s) found", file=sys.stderr)
+        print(f"dcbf dataset validate: {args.path}: {len(problems)} problem(s) found", file=sys.stderr)
         return 1
     for orphan in orphans(args.path):
         print(f"{args.path}: note: {orphan} is not in the manifest (left by an interrupted writer; ignored)")
@@ -143,6 +185,7 @@ def run_validate(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
+    _folder_out(args.out)
     dataset = export_hf(args.path, args.out, version=args.version, config=from_args(TransitionConfig, args), parquet=args.parquet)
     print(f"{args.out}: {len(dataset)} transitions ({'parquet' if args.parquet else 'datasets.load_from_disk'})")
     return 0
@@ -157,7 +200,8 @@ def add_publish(commands: Subparsers) -> None:
     parser.add_argument("--name", required=True, help="barrier name, e.g. bottles4-initial")
     cards = default_of(publish, "cards_dir")
     parser.add_argument("--cards-dir", default=cards, help=f"where published barriers live (default {cards})")
-    parser.add_argument("--command", default=None, help="the exact training command, recorded in the card")
+    # not dest "command": that one names the subcommand (`dcbf publish`) in every message
+    parser.add_argument("--command", dest="training_command", default=None, help="the exact training command, recorded in the card")
     parser.add_argument("--summary", default="", help="one paragraph on what the barrier is")
     parser.add_argument("--limitation", action="append", default=[], help="a known limitation (repeatable)")
     margin = default_of(publish, "margin")
@@ -166,8 +210,10 @@ def add_publish(commands: Subparsers) -> None:
 
 
 def run_publish(args: argparse.Namespace) -> int:
+    if not Path(args.checkpoint).is_file():
+        raise ValueError(f"checkpoint {args.checkpoint} is not a file; expected a .ckpt written by recipes/train.py")
     folder = publish(
-        args.checkpoint, args.name, cards_dir=args.cards_dir, command=args.command, summary=args.summary,
+        args.checkpoint, args.name, cards_dir=args.cards_dir, command=args.training_command, summary=args.summary,
         limitations=args.limitation, margin=args.margin,
     )
     print(f"published {args.name}: {folder}/model.safetensors and {folder}/README.md")
@@ -177,16 +223,24 @@ def run_publish(args: argparse.Namespace) -> int:
 def add_zoo(commands: Subparsers) -> None:
     zoo = commands.add_parser("zoo", help="the published barriers")
     sub = zoo.add_subparsers(dest="zoo_command", required=True)
-    listing = sub.add_parser("list", help="published barriers with their dataset and headline metrics")
+    listing = sub.add_parser("list", help="published barriers with their dataset and headline metrics; exit 1 if any does not load")
     listing.add_argument("--cards-dir", default=None, help="default: the repository's cards/ (or $DCBF_ZOO_CARDS)")
     listing.set_defaults(run=run_zoo_list)
 
 
 def run_zoo_list(args: argparse.Namespace) -> int:
-    records = list_barriers(args.cards_dir)
+    records, problems = check_zoo(args.cards_dir)
+    _print_zoo(records)
+    # entries that do not load are left out of the table; say why, so a broken card is not just missing
+    for name, why in problems.items():
+        print(f"dcbf zoo list: {name} not listed: {why}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+def _print_zoo(records: list) -> None:
     if not records:
         print("no published barriers")
-        return 0
+        return
     print("| name | dataset | parameters | sigma | val acc safe | val acc unsafe |")
     print("|---|---|---|---|---|---|")
     for record in records:
@@ -195,7 +249,6 @@ def run_zoo_list(args: argparse.Namespace) -> int:
             f"| {e['name']} | {e['dataset']} | {e['parameters']} | {e['sigma']} | "
             f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} |"
         )
-    return 0
 
 
 # -- refine / relabel ------------------------------------------------------------------
@@ -213,7 +266,11 @@ def add_refine(commands: Subparsers) -> None:
 
 
 def run_refine(args: argparse.Namespace) -> int:
+    staged = Path(args.dataset) / STAGING_DIR
+    _on_interrupt(args, f"finished re-simulations stay staged in {staged}: rerun the same command to finish the round")
     entry = refine(args.dataset, args.barrier, from_args(RefineConfig, args), version=args.version, workers=args.workers, progress=not args.quiet)
+    if _already_written(args.dataset, entry):
+        return 0
     c = entry["counts"]
     print(
         f"{args.dataset}: wrote delta {entry['id']}: {entry['producer']['selected']} states re-simulated, {c['steps']} steps, "
@@ -234,9 +291,12 @@ def add_relabel(commands: Subparsers) -> None:
 def run_relabel(args: argparse.Namespace) -> int:
     config = from_args(HoldLabelConfig, args)
     command = f"dcbf relabel --dataset {args.dataset} --hold {config.hold} --workers {args.workers}"
+    _on_interrupt(args, f"nothing written: {args.dataset} is as it was")
     entry = relabel(args.dataset, config, workers=args.workers, progress=not args.quiet, command=command)
     if entry is None:
         print(f"{args.dataset}: every label already agrees with the {config.hold}-step hold rule; nothing written")
+        return 0
+    if _already_written(args.dataset, entry):
         return 0
     p = entry["producer"]
     print(
@@ -254,16 +314,17 @@ def add_plot(commands: Subparsers) -> None:
     sub = plot.add_subparsers(dest="plot_command", required=True)
     value_map = sub.add_parser("value-map", help="B_global over end-effector positions for one scene")
     value_map.add_argument("--barrier", action="append", required=True, help="barrier name or folder (repeat to compare)")
-    value_map.add_argument("--objects", type=int, default=40, help="number of bottles (default 40)")
+    value_map.add_argument("--objects", type=COUNT, default=40, help="number of bottles (default 40)")
     value_map.add_argument("--seed", type=int, default=0, help="task seed (default 0)")
     push = default_of(plot_value_maps, "push_steps")
-    value_map.add_argument("--push-steps", type=int, default=push, help=f"Do Nothing steps first, so bottles are in contact (default {push})")
-    value_map.add_argument("--out", default="value-map.png", help="where to write the picture (default value-map.png)")
+    value_map.add_argument("--push-steps", type=whole_number(0), default=push, help=f"Do Nothing steps first, so bottles are in contact (default {push})")
+    value_map.add_argument("--out", default=None, help="where to write the picture (default: runs/value-map/, named by the settings)")
     value_map.set_defaults(run=run_value_map)
 
 
 def run_value_map(args: argparse.Namespace) -> int:
-    out = plot_value_maps(args.barrier, n_objects=args.objects, seed=args.seed, out=Path(args.out), push_steps=args.push_steps)
+    out = _picture_out(args.out) if args.out else default_out(args.barrier, args.objects, args.seed, args.push_steps)
+    out = plot_value_maps(args.barrier, n_objects=args.objects, seed=args.seed, out=out, push_steps=args.push_steps)
     print(f"picture: {out}")
     return 0
 
@@ -272,9 +333,10 @@ def run_value_map(args: argparse.Namespace) -> int:
 
 
 def add_calibrate(commands: Subparsers) -> None:
-    parser = commands.add_parser("calibrate", help="choose a published barrier's filter margin on validation tasks; write it into the card")
+    parser = commands.add_parser("calibrate", help="choose a published barrier's filter margin on validation tasks (--write: into its card)")
     parser.add_argument("barrier", help="published barrier name or folder")
-    add_fields(parser, CalibrationConfig, flags={"counts": "--objects"})
+    add_fields(parser, CalibrationConfig, flags={"counts": "--objects"}, parsers={"counts": COUNT, "episodes": COUNT})
+    parser.add_argument("--write", action="store_true", help="write the chosen margin and the sweep into the card (default: only print them)")
     parser.add_argument("--cards-dir", default=None, help="where published barriers live (default: the package's cards)")
     _workers(parser, calibrate)
     _quiet(parser)
@@ -283,53 +345,75 @@ def add_calibrate(commands: Subparsers) -> None:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     config = from_args(CalibrationConfig, args)
-    margin, rows = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet)
-    _print_table(rows)
-    print(f"{args.barrier}: filter margin {margin} written into its card")
+    _on_interrupt(args, "nothing written")
+    result = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet)
+    _print_table(result.rows)
+    if not args.write:
+        print(f"{args.barrier}: best filter margin {result.margin}; card unchanged (--write records it)")
+        return 0
+    folder = write_calibration(args.barrier, result, cards_dir=args.cards_dir)
+    print(f"{args.barrier}: filter margin {result.margin} and its sweep written into {folder}")
     return 0
 
 
 def add_benchmark(commands: Subparsers) -> None:
     parser = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
-    add_fields(parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None})
+    add_fields(
+        parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
+        parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0)},
+    )
     _workers(parser, bench.run_benchmark)
-    parser.add_argument("--out", default="docs/benchmark", help="results.jsonl (resumable), tables and plots go here")
+    parser.add_argument(
+        "--out", default=None,
+        help="results.jsonl (resumable: rerun with the same --out), tables and plots go here "
+        "(default: a new runs/benchmark/<UTC time>/; the shipped results are --out docs/benchmark)",
+    )
     parser.add_argument("--update-cards", action="store_true", help="write each barrier's cells into its card")
     _quiet(parser)
     parser.set_defaults(run=run_benchmark)
 
 
+def _method(text: str) -> str:
+    """A benchmark method as --methods names it; anything else is refused while parsing."""
+    if text in (*bench.BASELINES, bench.INITIAL, bench.ORACLE) or (text.startswith("ours:") and text[5:]):
+        return text
+    known = ", ".join((*bench.BASELINES, bench.INITIAL, bench.ORACLE))
+    raise argparse.ArgumentTypeError(f"got {text!r}; expected one of {known} or ours:<published barrier>")
+
+
 def run_benchmark(args: argparse.Namespace) -> int:
     methods = tuple(args.methods or bench.default_methods(args.initial))
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
-    out = Path(args.out)
+    out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
+    print(f"dcbf benchmark: results go to {out}", flush=True)
+    _on_interrupt(args, f"finished episodes stay in {out / 'results.jsonl'}: rerun with --out {out} to finish")
     started = time.perf_counter()
     rows = bench.run_benchmark(config, out, workers=args.workers, progress=not args.quiet)
     wall = time.perf_counter() - started
     cells = bench.summarise(rows, methods, config.counts)
-    table = _write_results(cells, rows, config, out)
-    print(table)
+    print(bench.markdown_table(cells))
     for m in methods:
         latency = [c["latency_ms"] for c in cells if c["method"] == m]
         if latency:
             print(f"mean step latency {m}: {', '.join(f'{v:.2f}' for v in latency)} ms at {list(config.counts)} bottles")
     print(f"wall time of this run: {wall / 60:.1f} min ({len(rows)} episodes in {out / 'results.jsonl'})")
+    print(f"wrote {', '.join(str(p) for p in _write_results(cells, rows, config, out))}")
     if args.update_cards:
         _update_cards(cells, config)
     return 0
 
 
-def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> str:
-    """Tables and pictures of a benchmark run into `out`; returns the markdown table."""
-    table = bench.markdown_table(cells)
-    (out / "results.md").write_text(table + "\n")
+def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
+    """Tables and pictures of a benchmark run into `out`; returns the files written."""
+    (out / "results.md").write_text(bench.markdown_table(cells) + "\n")
     bench.write_csv(cells, out / "results.csv")
-    bench.plot_rates(cells, config.methods, out)
-    ours = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m not in ("do_nothing",)][:1]
-    pair = ("do_nothing", ours[0])
-    n = max(config.counts)
-    bench.plot_traces(pair, n, bench.telling_seed(rows, pair, n, config.seed), config.initial, out)
-    return table
+    written = [out / "results.md", out / "results.csv", *bench.plot_rates(cells, config.methods, out)]
+    # the traces compare Do Nothing with Ours (or, failing that, any other method); none if it ran alone
+    others = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m != "do_nothing"]
+    if others:
+        pair, n = ("do_nothing", others[0]), max(config.counts)
+        written.append(bench.plot_traces(pair, n, bench.telling_seed(rows, pair, n, config.seed), config.initial, out))
+    return written
 
 
 def _update_cards(cells: list[dict], config) -> None:

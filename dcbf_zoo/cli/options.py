@@ -3,7 +3,9 @@
 Each field becomes `--field-name` (or the flag given for it) with the field's type, its
 default and, as help, the docstring written under it. `tuple[X, ...]` fields take one or more
 values, `tuple[X, X]` exactly two, `bool` fields are switches, and fields typed `X | None`
-default to None.
+default to None. A field given a parse-time check in `parsers` (e.g. `whole_number(1)` for a count)
+is refused with its bad value named before any work starts: some dataclasses check their fields
+only when built, some not at all, and an error then can come late or from deep inside.
 """
 
 from __future__ import annotations
@@ -44,6 +46,21 @@ def _shown(value: Any) -> str:
     return str(value)
 
 
+def whole_number(at_least: int) -> Callable[[str], int]:
+    """An argparse type: an integer >= `at_least`; anything else is refused, the bad value named."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"got {text!r}; expected a whole number >= {at_least}") from None
+        if value < at_least:
+            raise argparse.ArgumentTypeError(f"got {value}; expected a whole number >= {at_least}")
+        return value
+
+    return parse
+
+
 def _argument(kind: Any, default: Any) -> dict[str, Any]:
     """argparse keywords for a field of type `kind`."""
     origin, args = typing.get_origin(kind), typing.get_args(kind)
@@ -68,11 +85,13 @@ def add_fields(
     flags: dict[str, str] | None = None,
     defaults: dict[str, Any] | None = None,
     choices: dict[str, tuple[Any, ...]] | None = None,
+    parsers: dict[str, Callable[[str], Any]] | None = None,
 ) -> None:
     """Add one option per field of dataclass `cls` (in field order). `defaults` replaces a field's
-    default on this command only; a field without a default becomes a required option."""
+    default on this command only; a field without a default becomes a required option; `parsers`
+    replaces the type that parses a field's value (each value, for a tuple)."""
     docs, hints = field_docs(cls), typing.get_type_hints(cls)
-    flags, defaults, choices = flags or {}, defaults or {}, choices or {}
+    flags, defaults, choices, parsers = flags or {}, defaults or {}, choices or {}, parsers or {}
     for f in fields(cls):
         if f.name in skip or (only is not None and f.name not in only):
             continue
@@ -87,6 +106,8 @@ def add_fields(
                 help_text += f" (default: {_shown(default)})"
         if f.name in choices:
             keywords["choices"] = choices[f.name]
+        if f.name in parsers:
+            keywords["type"] = parsers[f.name]
         flag = flags.get(f.name, "--" + f.name.replace("_", "-"))
         metavar = flag.lstrip("-").replace("-", "_").upper()
         if "choices" not in keywords and "action" not in keywords:

@@ -15,6 +15,7 @@ import json
 import math
 import time
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +137,21 @@ class BenchmarkConfig:
                         continue
                     out.append((method, n, self.seed + k, self.initial))
         return out
+
+
+RUNS_DIR = Path("runs") / "benchmark"
+"""Where a benchmark goes unless told: never the shipped docs/benchmark, which only an explicit
+`--out docs/benchmark` rewrites."""
+
+
+def fresh_run_folder(runs_dir: Path = RUNS_DIR, now: datetime | None = None) -> Path:
+    """A new folder for one benchmark run, named by its UTC start time (to the second; a clash,
+    two runs started within the same second, gets a numbered suffix rather than sharing results)."""
+    stamp = (now or datetime.now(timezone.utc)).strftime("%Y%m%dT%H%M%SZ")
+    folder, k = runs_dir / stamp, 1
+    while folder.exists():
+        folder, k = runs_dir / f"{stamp}-{k}", k + 1
+    return folder
 
 
 def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:

@@ -5,9 +5,10 @@ a learned barrier is least trustworthy just above its zero level (the robustness
 of training, Sec. IV-A, exists for that reason), so the margin is a per-barrier setting that
 travels in the card's `filter_defaults`. Calibration runs Do Nothing behind the filter at each
 candidate margin on seeded tasks whose seeds lie apart from the benchmark's (20000+ against
-10000+), counts safe-and-reach episodes over every bottle count, and writes the best margin
-(ties: the smallest, the least conservative) and the whole sweep into the card. The weights
-are unchanged.
+10000+), counts safe-and-reach episodes over every bottle count, and picks the best margin
+(ties: the smallest, the least conservative). Choosing writes nothing: the shipped cards change
+only through the separate, explicit `write_calibration` (`dcbf calibrate --write`), which records
+the margin and the whole sweep in the card; the weights are unchanged.
 """
 
 from __future__ import annotations
@@ -79,15 +80,27 @@ def best_margin(rows: list[dict[str, Any]]) -> float:
     return min(rows, key=lambda r: (-r["total"], r["margin"]))["margin"]
 
 
-def calibrate(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> tuple[float, list[dict[str, Any]]]:
-    """Sweep, then write the best margin and the sweep into the card; returns both."""
+@dataclass(frozen=True)
+class Calibration:
+    """The outcome of a margin sweep: the chosen margin, one row per margin, the settings used."""
+
+    margin: float
+    rows: list[dict[str, Any]]
+    config: CalibrationConfig
+
+    def as_record(self) -> dict[str, Any]:
+        """The card's `calibration` field."""
+        settings = {"counts": list(self.config.counts), "episodes": self.config.episodes, "seed": self.config.seed}
+        return {"settings": settings, "rows": self.rows, "margin": self.margin}
+
+
+def calibrate(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> Calibration:
+    """Sweep the margins and choose the best; writes nothing (`write_calibration` records it)."""
     rows = sweep(name, config, cards_dir, workers, progress)
-    margin = best_margin(rows)
-    settings = {"counts": list(config.counts), "episodes": config.episodes, "seed": config.seed}
-    rewrite_record(
-        name,
-        cards_dir,
-        filter_defaults={**load_barrier(name, cards_dir).record.filter_defaults, "margin": margin},
-        calibration={"settings": settings, "rows": rows, "margin": margin},
-    )
-    return margin, rows
+    return Calibration(margin=best_margin(rows), rows=rows, config=config)
+
+
+def write_calibration(name: str, result: Calibration, cards_dir: Path | None = None) -> Path:
+    """Make `result.margin` the barrier's filter margin and keep the sweep in its card; returns its folder."""
+    filter_defaults = {**load_barrier(name, cards_dir).record.filter_defaults, "margin": result.margin}
+    return rewrite_record(name, cards_dir, filter_defaults=filter_defaults, calibration=result.as_record())

@@ -32,11 +32,8 @@ def scene_for(n_objects: int) -> SceneConfig:
 
 @lru_cache(maxsize=8)
 def published_barrier(name: str, cards_dir: str | None = None):
-    """A published barrier, loaded once per process, with torch on one thread (the same numbers in
-    every worker); the filter keeps no state across episodes, so one barrier serves them all."""
-    import torch
-
-    torch.set_num_threads(1)
+    """A published barrier, loaded once per process (the filter keeps no state across episodes, so
+    one barrier serves them all; the filter runs its inference on one torch thread by itself)."""
     return load_barrier(name, cards_dir)
 
 

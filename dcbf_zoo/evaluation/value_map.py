@@ -47,6 +47,16 @@ def scene_window(config: SceneConfig, seed: int, history: int, push_steps: int) 
     return window, task, world.robot_xy
 
 
+RUNS_DIR = Path("runs") / "value-map"
+"""Where `dcbf plot value-map` draws unless told (not the working directory, where it would pile up)."""
+
+
+def default_out(barriers: list[str], n_objects: int, seed: int, push_steps: int, runs_dir: Path = RUNS_DIR) -> Path:
+    """runs/value-map/<barriers>_<N>-bottles_seed<S>_push<P>.png: the same settings draw the same picture."""
+    names = "+".join(Path(b).name for b in barriers)
+    return runs_dir / f"{names}_{n_objects}-bottles_seed{seed}_push{push_steps}.png"
+
+
 def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, push_steps: int = 0) -> Path:
     """One panel per barrier, the same scene: B_global, its zero contour, the bottles, start and goal."""
     import matplotlib

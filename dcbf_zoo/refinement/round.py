@@ -43,7 +43,7 @@ from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
 from dcbf_zoo.jobs import Staging, StagingError, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.rollout.hold import hold_labels
-from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
+from dcbf_zoo.runtime.filter import candidate_actions, global_barrier, torch_threads
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 from dcbf_zoo.zoo.reference import BarrierReference
@@ -95,20 +95,18 @@ class RefineConfig:
 
 def load_refining_barrier(name_or_checkpoint: str | Path):
     """A barrier from a published name/folder or a training checkpoint, and its producer id."""
-    import torch
-
-    torch.set_num_threads(1)  # the same numbers in every worker, every rerun
     reference = BarrierReference(str(name_or_checkpoint))
     barrier = reference.barrier()
     return barrier, reference.producer(barrier)
 
 
 def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
-    """B of every sample of a TransitionSet: (B,)."""
+    """B of every sample of a TransitionSet: (B,), on one torch thread (the same numbers in every
+    worker and every rerun, so the same samples are selected)."""
     import torch
 
     out = np.empty(len(transitions), np.float64)
-    with torch.inference_mode():
+    with torch.inference_mode(), torch_threads(1):
         for start in range(0, len(transitions), batch):
             which = np.arange(start, min(start + batch, len(transitions)))
             w = transitions.windows(which)

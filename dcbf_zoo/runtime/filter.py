@@ -8,13 +8,19 @@ those within `radius` of the robot, or whose state moved within their history by
 a tolerance. Each evaluated object's history is encoded once per step and shared by every
 candidate; all (object, candidate) pairs are scored in one batched call.
 
-Anything that cannot be trusted (a non-finite robot position or object state, a barrier that
-returns NaN) gives the zero action and a reason in `info["untrusted"]`.
+Anything that cannot be trusted or read (an input of the wrong shape or type, a non-finite
+robot position or object state, a barrier that returns NaN) gives the zero action and, in
+`info["untrusted"]`, what was wrong and what was expected; bad input never raises.
+
+Inference runs on `FilterConfig.threads` torch threads (one unless told otherwise), set for the
+step and restored after, so the filter neither fights a busy core nor changes the caller's setting.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -43,6 +49,11 @@ class FilterConfig:
     """An action is safe when B_global(f(r, u)) >= margin. 0 is the paper's test; a small positive
     margin (of the order of the robustness margin sigma) refuses the moves the barrier calls safe
     by a hair, where its errors lie."""
+    threads: int = 1
+    """Torch threads for the barrier's inference, set for each step and restored after. At the
+    filter's batch sizes more threads gain little on idle cores, and with a core busy they cost
+    stalls: at N = 40 on two cores one thread's 95th-percentile step is about a third of two's
+    (`python benchmarks/filter_latency.py --busy-core`)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -55,6 +66,8 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.lengths={self.lengths!r}: expected an integer >= 1")
         if not (isinstance(self.candidates, int) and self.candidates >= self.lengths and self.candidates % self.lengths == 0):
             raise ValueError(f"FilterConfig.candidates={self.candidates!r}: expected a multiple of lengths={self.lengths}")
+        if not (isinstance(self.threads, int) and not isinstance(self.threads, bool) and self.threads >= 1):
+            raise ValueError(f"FilterConfig.threads={self.threads!r}: expected an integer >= 1")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
@@ -73,6 +86,83 @@ BOUND = 1e4
 
 def _plausible(values: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= BOUND))
+
+
+ROBOT_LAYOUT = "(2,): the end effector's planar x, y in metres"
+ACTION_LAYOUT = "(2,): a planar step in metres"
+OBJECTS_LAYOUT = "(N, 4): x, y, z, tilt per object"
+
+
+def _is_pair(shape: tuple[int, ...]) -> bool:
+    return shape == (2,)
+
+
+def _is_object_table(shape: tuple[int, ...]) -> bool:
+    # (0,) is how `[]` and an empty array arrive: no objects, which is valid
+    return (len(shape) == 2 and shape[1] == 4) or shape == (0,)
+
+
+def read_array(value: Any, name: str, shape_ok: Callable[[tuple[int, ...]], bool], layout: str) -> tuple[np.ndarray | None, str | None]:
+    """`value` as a float64 array when it is real numbers of an accepted shape; else None and why."""
+    try:
+        array = np.asarray(value)
+    except Exception as error:  # ragged sequences and objects numpy cannot convert: a reason, not a crash
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        return None, f"{name} cannot be read as one array ({reason}); expected {layout}"
+    if array.dtype.kind not in "iuf":  # bools, complex, strings, objects: not coordinates
+        return None, f"{name} has dtype {array.dtype}; expected real numbers of shape {layout}"
+    if not shape_ok(array.shape):
+        return None, f"{name} has shape {array.shape}; expected {layout}"
+    return array.astype(np.float64), None
+
+
+INPUTS = {
+    "robot_xy": (_is_pair, ROBOT_LAYOUT, f"robot position is not a finite (2,) vector within {BOUND:g} m"),
+    "objects": (_is_object_table, OBJECTS_LAYOUT, f"an object state is not finite or lies beyond {BOUND:g} m"),
+    "u_nom": (_is_pair, ACTION_LAYOUT, f"nominal action is not a finite (2,) vector within {BOUND:g} m"),
+}
+"""Each input of a step, by name: its accepted shapes, its layout, and the reason given when it is out of bounds."""
+
+
+def read_input(value: Any, name: str) -> tuple[np.ndarray | None, str | None]:
+    """The step input `name` as a float64 array and None, or None and why it cannot be read or trusted."""
+    shape_ok, layout, implausible = INPUTS[name]
+    array, reason = read_array(value, name, shape_ok, layout)
+    if reason is None and not _plausible(array):
+        return None, implausible
+    return array, reason
+
+
+def read_inputs(robot_xy: Any, objects: Any, u_nom: Any) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, str | None]:
+    """(robot (2,), objects (N, 4), u_nom (2,)) as float64 arrays and None; or None and the first
+    reason one of them cannot be read or trusted."""
+    arrays = []
+    for value, name in zip((robot_xy, objects, u_nom), INPUTS):
+        array, reason = read_input(value, name)
+        if reason is not None:
+            return None, reason
+        arrays.append(array)
+    robot, table, u = arrays
+    return (robot, table.reshape(-1, 4), u), None
+
+
+@contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """Run the block on `threads` torch threads, then restore the caller's count.
+
+    The count is process-wide in torch, so torch work on another Python thread during the block
+    runs on this count too."""
+    import torch
+
+    before = torch.get_num_threads()
+    if before == threads:  # the common case, nested calls included: nothing to set or restore
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def clip_to(u: np.ndarray, max_step: float) -> np.ndarray:
@@ -155,24 +245,25 @@ class SafetyFilter:
         info.update(values)
         return info
 
-    def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """u_safe (2,) and info for this control step. objects: (N, 4) x, y, z, tilt (rad)."""
-        zero = np.zeros(2)
-        robot = np.asarray(robot_xy, dtype=np.float64).reshape(-1)
-        objects = np.asarray(objects, dtype=np.float64).reshape(-1, 4) if np.size(objects) else np.zeros((0, 4))
-        u = np.asarray(u_nom, dtype=np.float64).reshape(-1)
-        if robot.shape != (2,) or not _plausible(robot):
-            return zero, self._info(untrusted=f"robot position is not a finite (2,) vector within {BOUND:g} m")
-        if u.shape != (2,) or not _plausible(u):
-            return zero, self._info(untrusted=f"nominal action is not a finite (2,) vector within {BOUND:g} m")
-        if not _plausible(objects):
-            self.reset()  # the histories can no longer be trusted either
-            return zero, self._info(untrusted=f"an object state is not finite or lies beyond {BOUND:g} m", history_reset=True)
+    def step(self, robot_xy: Any, objects: Any, u_nom: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """u_safe (2,) and info for this control step. robot_xy (2,); objects (N, 4) x, y, z, tilt
+        (rad), N >= 0; u_nom (2,). Input that cannot be read or trusted gives the zero action."""
+        inputs, reason = read_inputs(robot_xy, objects, u_nom)
+        if reason is not None:
+            self.reset()  # this step is missing from every history, so none can be trusted
+            return np.zeros(2), self._info(untrusted=reason, history_reset=True)
+        robot, objects, u = inputs
         u = clip_to(u, self.config.max_step)
         restarted = self._push(objects)
         which = self._evaluated(robot)
         if len(which) == 0:
             return u, self._info(nominal_kept=True, history_reset=restarted)
+        with torch_threads(self.config.threads):  # set once for the step's encoding and both scorings
+            return self._decide(robot, u, which, restarted)
+
+    def _decide(self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool) -> tuple[np.ndarray, dict[str, Any]]:
+        """Keep u when B_global(r + u) >= margin, else the nearest safe candidate (or the safest)."""
+        zero = np.zeros(2)
         encoding, origin = self._encode(which)  # once per step, shared by every candidate
         scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
         if not np.all(np.isfinite(scores)):
@@ -206,36 +297,38 @@ class SafetyFilter:
         )
 
     def _encode(self, which: np.ndarray):
-        return encode_window(self.barrier, self._history[:, which])
+        return encode_window(self.barrier, self._history[:, which], self.config.threads)
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return score_actions(self.barrier, encoding, origin, robot, actions)
+        return score_actions(self.barrier, encoding, origin, robot, actions, self.config.threads)
 
 
-def encode_window(barrier, window: np.ndarray):
+def encode_window(barrier, window: np.ndarray, threads: int = 1):
     """Encodings (M, E) of M objects' histories `window` (T, M, 4), oldest first, each in the frame
-    of its oldest planar position; and those origins (M, 2)."""
+    of its oldest planar position; and those origins (M, 2). Runs on `threads` torch threads."""
     import torch
 
     hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
     origin = hist[:, 0, :2].copy()
     hist[:, :, :2] -= origin[:, None, :]
-    with torch.inference_mode():
+    with torch_threads(threads), torch.inference_mode():
         return barrier.encode(torch.from_numpy(hist)), origin
 
 
-def score_actions(barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """B of every (object, action) pair, the robot at r + action in each object's frame: (M, C)."""
+def score_actions(barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
+    """B of every (object, action) pair, the robot at r + action in each object's frame: (M, C).
+    Runs on `threads` torch threads."""
     import torch
 
     robots = (robot[None, None, :] + actions[None, :, :] - origin[:, None, :]).astype(np.float32)
-    with torch.inference_mode():
+    with torch_threads(threads), torch.inference_mode():
         return barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
 
 
-def global_barrier(barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+def global_barrier(barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
     """B_global(r + u) = min over the window's objects, for each of (C, 2) actions: (C,)."""
     if window.shape[1] == 0:
         return np.full(len(actions), np.inf)
-    encoding, origin = encode_window(barrier, window)
-    return score_actions(barrier, encoding, origin, robot, actions).min(axis=0)
+    with torch_threads(threads):
+        encoding, origin = encode_window(barrier, window, threads)
+        return score_actions(barrier, encoding, origin, robot, actions, threads).min(axis=0)

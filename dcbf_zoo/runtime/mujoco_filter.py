@@ -17,7 +17,8 @@ from dcbf_zoo.sim.world import tilt_from_quat
 
 
 def resolve_objects(model, objects: str | list[str]) -> list[int]:
-    """Body ids from a list of names, or every body whose name starts with a prefix."""
+    """Body ids from a list of names (an empty list is a scene with no objects), or every body
+    whose name starts with a prefix."""
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, i) or "" for i in range(model.nbody)]
     if isinstance(objects, str):
         ids = [i for i, n in enumerate(names) if n.startswith(objects)]
@@ -40,7 +41,8 @@ class MujocoSafetyFilter:
         if site < 0 and body < 0:
             raise ValueError(f"end_effector={end_effector!r} is neither a site nor a body of this model")
         self._ee = ("site", site) if site >= 0 else ("body", body)
-        self.object_ids = np.array(resolve_objects(model, objects))
+        # integer ids even when the list is empty: np.array([]) is float and cannot index xpos
+        self.object_ids = np.array(resolve_objects(model, objects), dtype=np.intp)
         self.safety = SafetyFilter(barrier, config, **overrides)
 
     def reset(self) -> None:

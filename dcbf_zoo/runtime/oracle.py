@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from dcbf_zoo.rollout.hold import hold_peaks
-from dcbf_zoo.runtime.filter import FilterConfig, candidate_actions, clip_to
+from dcbf_zoo.runtime.filter import FilterConfig, candidate_actions, clip_to, read_input
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 
@@ -54,9 +54,9 @@ class PhysicsOracleFilter:
 
     def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """Same signature as SafetyFilter.step; the state comes from the simulator, not the arguments."""
-        u = np.asarray(u_nom, dtype=np.float64)
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
-            return np.zeros(2), {"untrusted": "nominal action is not a finite (2,) vector", "nominal_kept": False, "fallback": False}
+        u, reason = read_input(u_nom, "u_nom")  # what it cannot read gives the zero action, as the learned filter's
+        if reason is not None:
+            return np.zeros(2), {"untrusted": reason, "nominal_kept": False, "fallback": False}
         u = clip_to(u, self.config.max_step)
         cfg = self.config
         candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)

@@ -161,6 +161,21 @@ class BarrierModule(L.LightningModule):
             "barrier_config": self.barrier_config.to_dict(),
             "data": self.data_record,
             "throughput": dict(self.throughput),
+            "fit": self.fit_record(),
+        }
+
+    def fit_record(self) -> dict | None:
+        """How the trainer ran, so that publishing can refuse checkpoints of debugging runs."""
+        trainer = self._trainer  # the `trainer` property raises when none is attached
+        if trainer is None:
+            return None
+        return {
+            "stage": trainer.state.fn.value if trainer.state.fn else None,
+            "fast_dev_run": trainer.fast_dev_run,  # False, or the number of batches it ran
+            "limit_train_batches": trainer.limit_train_batches,  # 1.0 is every batch, the int 1 one batch
+            "limit_val_batches": trainer.limit_val_batches,
+            "max_epochs": trainer.max_epochs,
+            "sanity_checking": trainer.sanity_checking,
         }
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:

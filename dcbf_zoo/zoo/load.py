@@ -1,24 +1,33 @@
-"""`dcbf_zoo.load_barrier(name_or_path)`: a published barrier, checked, ready for inference.
+"""`dcbf_zoo.load_barrier(reference)`: a published barrier, checked, ready for inference.
+
+A reference is a zoo name (looked up in `cards/`) unless it is plainly a path: a `Path`, or a
+string that holds a path separator, starts with "." or "~", or is absolute. So a folder in the
+working directory never shadows the zoo, and a name never walks out of it (".." is refused).
 
 Nothing is unpickled: weights come from safetensors, the record from its JSON metadata. The
-weights' checksum must match the card's, the card's config the weights' metadata, and every
-tensor the shape the config implies; otherwise loading refuses with the reason.
+weights' checksum must match the card's; the card and the record must agree on everything the
+runtime uses (config, dataset, parameters, filter defaults); every tensor must have the shape
+the config implies. Whatever is wrong, loading refuses with a `BarrierLoadError` that says so.
 """
 
 from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import yaml
 
 from dcbf_zoo.files import file_sha256
-from dcbf_zoo.zoo.record import CARD, METADATA_KEY, WEIGHTS, BarrierRecord
+from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.zoo.record import CARD, METADATA_KEY, NAME, NAME_RULE, WEIGHTS, BarrierRecord
 
 
 class BarrierLoadError(ValueError):
-    """A published barrier whose files disagree, or that cannot be found."""
+    """A published barrier that cannot be found or read, or whose files disagree."""
 
 
 def default_cards_dir() -> Path:
@@ -27,48 +36,168 @@ def default_cards_dir() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[2] / "cards"
 
 
-def resolve(name_or_path: str | Path, cards_dir: str | Path | None = None) -> Path:
-    path = Path(name_or_path)
-    if (path / WEIGHTS).is_file():
-        return path
-    folder = Path(cards_dir) if cards_dir else default_cards_dir()
-    if (folder / str(name_or_path) / WEIGHTS).is_file():
-        return folder / str(name_or_path)
-    known = sorted(p.name for p in folder.glob("*") if (p / WEIGHTS).is_file()) if folder.is_dir() else []
-    raise BarrierLoadError(f"no published barrier {str(name_or_path)!r}: not a folder with {WEIGHTS}, nor one of {known} in {folder}")
+# -- which folder a reference names ----------------------------------------------------
 
 
-def read_front_matter(card: Path) -> dict:
-    text = card.read_text()
+def is_path(reference: str | Path) -> bool:
+    """Whether a reference names a folder rather than a zoo entry."""
+    if isinstance(reference, Path):
+        return True
+    separators = [os.sep, "/"] + ([os.altsep] if os.altsep else [])
+    return any(s in reference for s in separators) or reference.startswith((".", "~")) or Path(reference).is_absolute()
+
+
+def resolve(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
+    """The folder a reference names (it need not hold valid files: loading checks those)."""
+    if not isinstance(reference, (str, Path)):
+        raise BarrierLoadError(f"barrier reference {reference!r}: expected a zoo name or a folder path")
+    text = str(reference)
+    if ".." in Path(text).parts:
+        raise BarrierLoadError(f"barrier reference {text!r} contains '..'; expected a zoo name or a folder path without '..'")
+    if is_path(reference):
+        folder = Path(text).expanduser()
+        if not folder.is_dir():
+            raise BarrierLoadError(f"no published barrier at {text!r}: not a folder")
+        return folder
+    if not NAME.match(text):
+        raise BarrierLoadError(f"barrier reference {text!r} is not a zoo name ({NAME_RULE}); write a folder as a path, e.g. './{text}'")
+    cards = Path(cards_dir) if cards_dir else default_cards_dir()
+    if not (cards / text).is_dir():
+        known = sorted(p.name for p in cards.glob("*") if (p / WEIGHTS).is_file()) if cards.is_dir() else []
+        raise BarrierLoadError(f"no published barrier {text!r}: not one of {known} in {cards}")
+    return cards / text
+
+
+# -- reading and cross-checking the files ----------------------------------------------
+
+READ_ERRORS = (OSError, ValueError, TypeError, KeyError, AttributeError, RuntimeError, yaml.YAMLError)
+"""What reading a damaged folder can raise below us: files, YAML, JSON, safetensors, torch."""
+
+
+@contextmanager
+def refusing(folder: Path) -> Iterator[None]:
+    """Turn any failure to read `folder` into a BarrierLoadError naming it: a published folder is
+    outside input, and callers catch one error type."""
+    from safetensors import SafetensorError
+
+    try:
+        yield
+    except BarrierLoadError:
+        raise
+    except (*READ_ERRORS, SafetensorError) as error:
+        raise BarrierLoadError(f"{folder}: cannot be read ({type(error).__name__}: {_first_line(error)})") from error
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else "no message"
+
+
+def _require(path: Path) -> Path:
+    if not path.is_file():
+        raise BarrierLoadError(f"{path} is missing; a published barrier holds {WEIGHTS} and {CARD}")
+    return path
+
+
+def read_front_matter(card: Path) -> dict[str, Any]:
+    """The card's YAML front matter, which must be a mapping."""
+    text = _require(card).read_text()
     if not text.startswith("---\n") or "\n---" not in text[4:]:
-        raise BarrierLoadError(f"{card}: no YAML front matter")
-    return yaml.safe_load(text[4 : text.index("\n---", 4)])
+        raise BarrierLoadError(f"{card}: no YAML front matter; expected the card to open with a '---' block")
+    try:
+        front = yaml.safe_load(text[4 : text.index("\n---", 4)])
+    except yaml.YAMLError as error:
+        raise BarrierLoadError(f"{card}: its front matter is not valid YAML ({_first_line(error)})") from error
+    if not isinstance(front, dict):
+        raise BarrierLoadError(f"{card}: its front matter is a {type(front).__name__}; expected a mapping")
+    return front
+
+
+def card_block(folder: Path) -> dict[str, Any]:
+    """The `dcbf` mapping of a card's front matter."""
+    block = read_front_matter(folder / CARD).get("dcbf")
+    if not isinstance(block, dict):
+        raise BarrierLoadError(f"{folder / CARD}: its front matter's 'dcbf' is {type(block).__name__}; expected a mapping")
+    return block
 
 
 def read_record(folder: Path) -> BarrierRecord:
-    from safetensors import safe_open  # with torch behind it: loaded when a barrier is
+    """The record in the weights' metadata."""
+    from safetensors import SafetensorError, safe_open  # with torch behind it: loaded when a barrier is
 
-    with safe_open(str(folder / WEIGHTS), framework="pt") as handle:
-        metadata = handle.metadata() or {}
+    path = _require(folder / WEIGHTS)
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            metadata = handle.metadata() or {}
+    except (OSError, SafetensorError) as error:
+        raise BarrierLoadError(f"{path}: not a readable safetensors file ({_first_line(error)})") from error
     if METADATA_KEY not in metadata:
-        raise BarrierLoadError(f"{folder / WEIGHTS}: no {METADATA_KEY} in its metadata; not a dcbf_zoo barrier")
-    return BarrierRecord.from_json(metadata[METADATA_KEY])
+        raise BarrierLoadError(f"{path}: no {METADATA_KEY} in its metadata; not a dcbf_zoo barrier")
+    try:
+        return BarrierRecord.from_json(metadata[METADATA_KEY])
+    except (ValueError, TypeError) as error:
+        raise BarrierLoadError(f"{path}: its {METADATA_KEY} cannot be read ({_first_line(error)})") from error
 
 
-def load_barrier(name_or_path: str | Path, cards_dir: str | Path | None = None):
-    """The barrier named in `cards/` (or at a folder path), in eval mode, with `.record` attached."""
+def _filter_config(folder: Path, whose: str, defaults: Any) -> FilterConfig:
+    if not isinstance(defaults, dict):
+        raise BarrierLoadError(f"{folder}: {whose} filter_defaults is a {type(defaults).__name__}; expected a mapping")
+    try:
+        return FilterConfig.from_card(defaults)
+    except ValueError as error:
+        raise BarrierLoadError(f"{folder}: {whose} filter_defaults are invalid ({error})") from error
+
+
+def _canonical(value: Any) -> Any:
+    """A value as JSON sees it (tuples are lists), so YAML and JSON copies compare equal."""
+    return json.loads(json.dumps(value, sort_keys=True, default=str))
+
+
+def _differing(card: Any, weights: Any) -> tuple[str, str]:
+    """How two disagreeing values differ: the differing keys of two mappings, else the values."""
+    if isinstance(card, dict) and isinstance(weights, dict):
+        keys = sorted(k for k in set(card) | set(weights) if card.get(k, "<absent>") != weights.get(k, "<absent>"))
+        show = lambda d: ", ".join(f"{k}={d.get(k, '<absent>')!r}" for k in keys)
+        return show(card), show(weights)
+    return repr(card), repr(weights)
+
+
+def check_agreement(folder: Path, card: dict[str, Any], record: BarrierRecord) -> None:
+    """The card's `dcbf` block and the weights' record must agree on what the runtime uses."""
+    pairs = {
+        "config": (card.get("config"), record.config),
+        "dataset": (card.get("dataset"), record.dataset),
+        "parameters": (card.get("parameters"), record.parameters),
+        # compared as the filter will read them: a field left out means its default on both sides
+        "filter_defaults": tuple(
+            _filter_config(folder, whose, value).to_card()
+            for whose, value in (("the card's", card.get("filter_defaults", {})), ("the weights'", record.filter_defaults))
+        ),
+    }
+    for field, (on_card, in_weights) in pairs.items():
+        on_card, in_weights = _canonical(on_card), _canonical(in_weights)
+        if on_card != in_weights:
+            ours, theirs = _differing(on_card, in_weights)
+            raise BarrierLoadError(f"{folder}: the card's {field} ({ours}) disagrees with the weights' ({theirs})")
+
+
+def verified_record(folder: Path) -> BarrierRecord:
+    """The weights' record, once the checksum and the card agree with it."""
+    card = card_block(folder)
+    digest = file_sha256(_require(folder / WEIGHTS))
+    if card.get("weights_sha256") != digest:
+        raise BarrierLoadError(f"{folder / WEIGHTS}: checksum {digest} disagrees with the card's {card.get('weights_sha256')}")
+    record = read_record(folder)
+    check_agreement(folder, card, record)
+    return record
+
+
+def _build(folder: Path, record: BarrierRecord):
+    """The barrier the record describes, holding the weights, once every tensor's shape fits."""
     from safetensors.torch import load_file
 
     from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier  # torch: loaded with the first barrier
 
-    folder = resolve(name_or_path, cards_dir)
-    card = read_front_matter(folder / CARD).get("dcbf", {})
-    digest = file_sha256(folder / WEIGHTS)
-    if card.get("weights_sha256") != digest:
-        raise BarrierLoadError(f"{folder / WEIGHTS}: checksum {digest} disagrees with the card's {card.get('weights_sha256')}")
-    record = read_record(folder)
-    if json.dumps(card.get("config"), sort_keys=True) != json.dumps(record.config, sort_keys=True):
-        raise BarrierLoadError(f"{folder}: the card's config {card.get('config')} disagrees with the weights' {record.config}")
     barrier = DenseContactBarrier(record.barrier_config)
     tensors = load_file(str(folder / WEIGHTS))
     expected = {k: tuple(v.shape) for k, v in barrier.state_dict().items()}
@@ -85,7 +214,38 @@ def load_barrier(name_or_path: str | Path, cards_dir: str | Path | None = None):
     return barrier
 
 
+def load_barrier(reference: str | Path, cards_dir: str | Path | None = None):
+    """The barrier named in `cards/` (or at a folder path), in eval mode, with `.record` attached."""
+    folder = resolve(reference, cards_dir)
+    with refusing(folder):
+        record = verified_record(folder)
+        if not is_path(reference) and record.name != folder.name:
+            # a zoo name promises that barrier: folders renamed or files moved between them break it
+            raise BarrierLoadError(f"{folder}: holds the barrier {record.name!r}; expected {folder.name!r}")
+        return _build(folder, record)
+
+
+# -- the zoo ---------------------------------------------------------------------------
+
+
+def check_zoo(cards_dir: str | Path | None = None) -> tuple[list[BarrierRecord], dict[str, str]]:
+    """Load every entry of the zoo: the records of those that load, by name, and for each that
+    does not, its folder name -> why (one line)."""
+    cards = Path(cards_dir) if cards_dir else default_cards_dir()
+    entries = sorted(p for p in cards.glob("*") if (p / WEIGHTS).exists() or (p / CARD).exists()) if cards.is_dir() else []
+    records, problems = [], {}
+    for entry in entries:
+        if not NAME.match(entry.name):  # it could not be loaded by its name, so it is not in the zoo
+            problems[entry.name] = f"{entry}: the folder name is not a zoo name ({NAME_RULE})"
+            continue
+        try:
+            records.append(load_barrier(entry.name, cards).record)
+        except BarrierLoadError as error:
+            problems[entry.name] = str(error)
+    return records, problems
+
+
 def list_barriers(cards_dir: str | Path | None = None) -> list[BarrierRecord]:
-    """Every published barrier's record, by name."""
-    folder = Path(cards_dir) if cards_dir else default_cards_dir()
-    return [read_record(p) for p in sorted(folder.glob("*")) if (p / WEIGHTS).is_file()]
+    """Every published barrier that loads and is what its folder's name says, by name (`check_zoo`
+    says what is wrong with the others)."""
+    return check_zoo(cards_dir)[0]

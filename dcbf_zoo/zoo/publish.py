@@ -1,25 +1,68 @@
 """`dcbf publish CHECKPOINT --name NAME`: a Lightning checkpoint becomes a published barrier.
 
-The checkpoint is read with `torch.load(weights_only=True)` (no arbitrary objects), the barrier
-is re-measured on its validation split, and `cards/NAME/model.safetensors` and
-`cards/NAME/README.md` are written from one `BarrierRecord`, each to a temporary file first.
+The checkpoint is read with `torch.load(weights_only=True)` (no arbitrary objects) and must come
+from a whole fit (no fast_dev_run, every batch of every epoch), the barrier is re-measured on
+its validation split, and `cards/NAME/model.safetensors` and `cards/NAME/README.md` are written
+from one `BarrierRecord`, each to a temporary file first. Every refusal is a `PublishError` of
+one line that says what was wrong and what was expected.
 """
 
 from __future__ import annotations
 
-import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from dcbf_zoo._version import __version__
+from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.files import atomic_write_text, file_sha256
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
 from dcbf_zoo.zoo.load import load_barrier, resolve
-from dcbf_zoo.zoo.record import CARD, WEIGHTS, BarrierRecord
+from dcbf_zoo.zoo.record import CARD, NAME, NAME_RULE, WEIGHTS, BarrierRecord
 
-NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
+FULL = 1.0
+"""Lightning's limit_train_batches / limit_val_batches for "every batch"."""
+
+
+class PublishError(ValueError):
+    """A checkpoint, name or setting that publish refuses."""
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+def read_publishable(checkpoint_path: str | Path) -> dict[str, Any]:
+    """The checkpoint, if it is one of BarrierModule's and records the data it was fitted on."""
+    expected = "expected a Lightning checkpoint written by recipes/train.py"
+    try:
+        checkpoint = read_checkpoint(checkpoint_path)
+    except ValueError as error:  # read_checkpoint's own refusal, which names the file
+        raise PublishError(f"{_one_line(error)}; {expected}") from error
+    except Exception as error:  # torch.load raises many types (unpickling, zip, OS); each is one refusal
+        raise PublishError(f"{checkpoint_path}: cannot be read ({type(error).__name__}: {_one_line(error)}); {expected}") from error
+    dataset = checkpoint["dcbf"].get("data", {}).get("dataset") if isinstance(checkpoint["dcbf"], dict) else None
+    if not isinstance(dataset, dict):
+        raise PublishError(f"{checkpoint_path}: records no training dataset; expected a checkpoint of a fit with BarrierDataModule")
+    return checkpoint
+
+
+def check_full_fit(checkpoint: dict[str, Any], path: str | Path) -> None:
+    """Refuse checkpoints of debugging runs: a card's numbers must come from a whole fit."""
+    fit = checkpoint["dcbf"].get("fit")
+    if not isinstance(fit, dict):
+        raise PublishError(f"{path}: records no fit settings (saved outside trainer.fit, or by an older dcbf_zoo); expected a checkpoint of a full fit")
+    if fit.get("fast_dev_run"):
+        raise PublishError(f"{path}: saved by a fit with fast_dev_run={fit['fast_dev_run']!r}; expected a full fit (fast_dev_run off)")
+    if fit.get("sanity_checking"):
+        raise PublishError(f"{path}: saved during the sanity check before training; expected a checkpoint saved by the fit itself")
+    for key in ("limit_train_batches", "limit_val_batches"):
+        value = fit.get(key)
+        # Lightning reads the int 1 as one batch and the float 1.0 as every batch
+        if not (isinstance(value, float) and value == FULL):
+            raise PublishError(f"{path}: fitted with {key}={value!r}; expected a full fit ({key}={FULL}, every batch)")
 
 
 def validate_checkpoint(checkpoint: dict[str, Any]) -> dict[str, float]:
@@ -35,12 +78,34 @@ def validate_checkpoint(checkpoint: dict[str, Any]) -> dict[str, float]:
     trainer = L.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_model_summary=False)
     datamodule.setup("validate")
     if datamodule.dataset_ref["checksum"] != recorded["checksum"]:
-        raise ValueError(
-            f"dataset {recorded['path']} version {recorded['version']} now has checksum {datamodule.dataset_ref['checksum']}, "
-            f"but the barrier was trained on {recorded['checksum']}"
+        raise PublishError(
+            f"dataset {recorded['path']} version {recorded['version']} now has checksum {datamodule.dataset_ref['checksum']}; "
+            f"expected {recorded['checksum']}, the data the barrier was trained on"
         )
     (metrics,) = trainer.validate(module, datamodule=datamodule, verbose=False)
     return {k.removeprefix("val/"): float(v) for k, v in metrics.items()}
+
+
+def remeasure(checkpoint: dict[str, Any], path: str | Path) -> dict[str, float]:
+    """`validate_checkpoint`, its failures as one-line refusals."""
+    try:
+        return validate_checkpoint(checkpoint)
+    except PublishError:
+        raise
+    except (DatasetError, OSError, ValueError, KeyError) as error:
+        where = checkpoint.get("datamodule_hyper_parameters", {}).get("dataset")  # where the data module reads
+        version = checkpoint["dcbf"]["data"]["dataset"].get("version")
+        raise PublishError(
+            f"{path}: cannot be re-measured on {where}@{version} ({type(error).__name__}: {_one_line(error)}); "
+            "expected the dataset it was trained on, readable where the checkpoint says"
+        ) from error
+
+
+def _filter_defaults(margin: Any) -> dict[str, Any]:
+    try:
+        return FilterConfig(margin=float(margin)).to_card()
+    except (TypeError, ValueError) as error:
+        raise PublishError(f"margin {margin!r}: expected a non-negative number ({_one_line(error)})") from error
 
 
 def publish(
@@ -56,12 +121,14 @@ def publish(
     margin: float = 0.0,
 ) -> Path:
     """Write `cards_dir/name/` from a checkpoint and return the folder."""
-    if not NAME.match(name):
-        raise ValueError(f"barrier name {name!r}: use lower-case letters, digits, '.', '-' or '_'")
-    checkpoint = read_checkpoint(checkpoint_path)
+    if not (isinstance(name, str) and NAME.match(name)):
+        raise PublishError(f"barrier name {name!r} is not a zoo name; expected {NAME_RULE}")
+    filter_defaults = _filter_defaults(margin)  # before the checkpoint: a bad setting costs no re-measuring
+    checkpoint = read_publishable(checkpoint_path)
+    check_full_fit(checkpoint, checkpoint_path)
     barrier = barrier_from_checkpoint(checkpoint)
     config = barrier.config
-    metrics = validate_checkpoint(checkpoint)
+    metrics = remeasure(checkpoint, checkpoint_path)
     data = checkpoint["dcbf"]["data"]
     hyper = public(checkpoint["hyper_parameters"])
     training = {
@@ -87,7 +154,7 @@ def publish(
         limitations=list(limitations or []),
         results=list(results or []),
         figures=list(figures or []),
-        filter_defaults=FilterConfig(margin=float(margin)).to_card(),
+        filter_defaults=filter_defaults,
     )
     return write_published(barrier, record, Path(cards_dir) / name)
 

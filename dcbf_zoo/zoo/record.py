@@ -5,7 +5,8 @@ they cannot disagree. A published folder holds `WEIGHTS` and `CARD`."""
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+import re
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Any
 
 import yaml
@@ -17,6 +18,10 @@ RECORD_FORMAT = 1
 METADATA_KEY = "dcbf.record"
 WEIGHTS = "model.safetensors"
 CARD = "README.md"
+
+NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
+"""A zoo name: what `publish` accepts and `load_barrier` looks up in `cards/`."""
+NAME_RULE = "2 to 81 lower-case letters, digits, '.', '-' or '_', starting with a letter or digit"
 
 METRIC_NAMES = {
     "acc_safe": ("accuracy", "validation accuracy on safe samples (B >= 0)"),
@@ -70,10 +75,18 @@ class BarrierRecord:
 
     @classmethod
     def from_json(cls, text: str) -> BarrierRecord:
-        values = json.loads(text)
+        """The record a `to_json` wrote; ValueError, saying what is wrong, for anything else."""
+        values = json.loads(text)  # json.JSONDecodeError is a ValueError
+        if not isinstance(values, dict):
+            raise ValueError(f"barrier record is a JSON {type(values).__name__}; expected an object")
         found = values.pop("record_format", None)
         if found != RECORD_FORMAT:
             raise ValueError(f"barrier record format {found!r}; this dcbf_zoo reads {RECORD_FORMAT}")
+        known = {f.name for f in fields(cls)}
+        required = {f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING}
+        unknown, missing = sorted(set(values) - known), sorted(required - set(values))
+        if unknown or missing:
+            raise ValueError(f"barrier record with unknown fields {unknown} and missing fields {missing}; expected the fields {sorted(known)}")
         return cls(**values)
 
     def metadata(self) -> dict[str, str]:

@@ -104,3 +104,32 @@ def test_the_trace_figure_shows_a_task_where_do_nothing_tips_and_ours_gets_throu
     ]
     assert telling_seed(rows, ("do_nothing", "ours:x"), 40, default=99) == 3
     assert telling_seed(rows[:4], ("do_nothing", "ours:x"), 40, default=99) == 99
+
+
+def test_the_benchmark_command_writes_a_fresh_run_folder_unless_given_out(tmp_path, monkeypatch, capsys):
+    from dcbf_zoo.cli import main
+
+    monkeypatch.chdir(tmp_path)  # runs/ is relative to where the command runs
+    argv = ["benchmark", "--methods", "do_nothing", "--objects", "4", "--episodes", "1", "--workers", "1", "--quiet"]
+    assert main(argv) == 0 and main(argv) == 0
+    runs = sorted((tmp_path / "runs" / "benchmark").iterdir())
+    assert len(runs) == 2  # each run its own folder: nothing read back from, or written over, another run
+    for run in runs:
+        assert {"results.jsonl", "results.md", "results.csv", "safe_and_reach.png"} <= {p.name for p in run.iterdir()}
+    printed = capsys.readouterr().out
+    assert f"results go to {runs[0].relative_to(tmp_path)}" in printed and f"wrote {runs[0].relative_to(tmp_path)}" in printed
+    given = tmp_path / "given"
+    assert main([*argv, "--out", str(given)]) == 0
+    assert (given / "results.md").exists() and len(list((tmp_path / "runs" / "benchmark").iterdir())) == 2
+
+
+def test_a_fresh_run_folder_never_reuses_an_earlier_one(tmp_path):
+    from datetime import datetime, timezone
+
+    from dcbf_zoo.evaluation.benchmark import fresh_run_folder
+
+    now = datetime(2025, 1, 2, 3, 4, 5, tzinfo=timezone.utc)
+    first = fresh_run_folder(tmp_path, now)
+    assert first == tmp_path / "20250102T030405Z"
+    first.mkdir()
+    assert fresh_run_folder(tmp_path, now) == tmp_path / "20250102T030405Z-1"

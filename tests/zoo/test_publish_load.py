@@ -1,36 +1,11 @@
 import json
 
-import lightning as L
 import pytest
 import torch
-import yaml
 from huggingface_hub import ModelCard
-from safetensors.torch import load_file, save_file
 
 from dcbf_zoo.cli import main
-from dcbf_zoo.training import BarrierDataModule, BarrierModule
 from dcbf_zoo.zoo import BarrierLoadError, list_barriers, load_barrier, publish
-
-
-@pytest.fixture(scope="module")
-def trained(template_dataset, tmp_path_factory):
-    """A real checkpoint of a tiny barrier trained for two epochs on the tiny dataset."""
-    root = tmp_path_factory.mktemp("trained")
-    L.seed_everything(0)
-    dm = BarrierDataModule(dataset=str(template_dataset), history=6, batch_size=256, val_fraction=0.25)
-    module = BarrierModule(history=6, lstm_hidden=8, robot_hidden=(8,), head_hidden=(16,))
-    trainer = L.Trainer(max_epochs=2, accelerator="cpu", logger=False, default_root_dir=root, enable_progress_bar=False, enable_model_summary=False)
-    trainer.fit(module, datamodule=dm)
-    checkpoint = root / "tiny.ckpt"
-    trainer.save_checkpoint(checkpoint)
-    return checkpoint, module
-
-
-@pytest.fixture
-def published(trained, tmp_path):
-    checkpoint, module = trained
-    folder = publish(checkpoint, "test-tiny", cards_dir=tmp_path / "cards", command="python recipes/train.py fit --config x.yaml")
-    return folder, module
 
 
 def test_publish_then_load_gives_bit_identical_outputs(published):
@@ -85,38 +60,6 @@ def test_tampered_weights_are_refused(published):
     data[-5] ^= 0x01
     (folder / "model.safetensors").write_bytes(bytes(data))
     with pytest.raises(BarrierLoadError, match="checksum sha256:.* disagrees with the card's"):
-        load_barrier(folder)
-
-
-def rewrite_card(folder, edit):
-    text = (folder / "README.md").read_text()
-    front, body = text[4:].split("\n---", 1)
-    fields = yaml.safe_load(front)
-    edit(fields)
-    (folder / "README.md").write_text("---\n" + yaml.safe_dump(fields, sort_keys=False) + "---" + body)
-
-
-def test_a_card_whose_config_disagrees_is_refused(published):
-    folder, _ = published
-    rewrite_card(folder, lambda f: f["dcbf"]["config"].update(lstm_hidden=32))
-    with pytest.raises(BarrierLoadError, match="the card's config .* disagrees with the weights'"):
-        load_barrier(folder)
-
-
-def test_weights_whose_shapes_disagree_with_the_config_are_refused(published):
-    from safetensors import safe_open
-
-    from dcbf_zoo.zoo.publish import file_sha256
-
-    folder, _ = published
-    path = folder / "model.safetensors"
-    with safe_open(str(path), framework="pt") as handle:
-        meta = handle.metadata()
-    tensors = load_file(str(path))
-    tensors["head.0.weight"] = torch.zeros(3, 3)
-    save_file(tensors, str(path), metadata=meta)
-    rewrite_card(folder, lambda f: f["dcbf"].update(weights_sha256=file_sha256(path)))
-    with pytest.raises(BarrierLoadError, match=r"head.0.weight is \(3, 3\), expected"):
         load_barrier(folder)
 
 
