@@ -241,12 +241,13 @@ def _print_zoo(records: list) -> None:
     if not records:
         print("no published barriers")
         return
-    print("| name | dataset | parameters | sigma | val acc safe | val acc unsafe |")
-    print("|---|---|---|---|---|---|")
+    print("| name | dataset | parameters | sigma | margin | control period | val acc safe | val acc unsafe |")
+    print("|---|---|---|---|---|---|---|---|")
     for record in records:
         e = record.registry_entry()
+        period = f"{e['control_period'] * 1e3:g} ms" if e["control_period"] else "not recorded"
         print(
-            f"| {e['name']} | {e['dataset']} | {e['parameters']} | {e['sigma']} | "
+            f"| {e['name']} | {e['dataset']} | {e['parameters']} | {e['sigma']} | {e['margin']:g} | {period} | "
             f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} |"
         )
 

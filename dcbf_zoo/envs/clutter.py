@@ -1,7 +1,8 @@
 """`dcbf/Clutter-v0`: reach a goal across a table of bottles without tipping any beyond 15 deg.
 
 Observation (dict, float64): ``robot`` (2,) end-effector x, y; ``goal`` (2,); ``objects``
-(N, 4) x, y, z, tilt (rad) per bottle. Action: a planar waypoint displacement in
+(N, 4) x, y, z, tilt (rad) per bottle; ``object_sizes`` (N, 2) radius and height (m). Info
+carries ``time``, the simulated seconds since the episode began. Action: a planar waypoint displacement in
 Box(-0.01, 0.01, (2,)); one longer than 1 cm (a diagonal corner of the box) is scaled down to
 1 cm, keeping its direction. Reward: progress towards the goal in metres, minus 1 on the step
 a bottle first tips past the threshold. The episode terminates when the goal is reached and
@@ -51,6 +52,7 @@ class ClutterEnv(gym.Env):
                 "robot": spaces.Box(-far, far, (2,), np.float64),
                 "goal": spaces.Box(-far, far, (2,), np.float64),
                 "objects": spaces.Box(low, high, (n, 4), np.float64),
+                "object_sizes": spaces.Box(0.0, far, (n, 2), np.float64),
             }
         )
         step = self.config.max_step
@@ -76,8 +78,10 @@ class ClutterEnv(gym.Env):
             "reached": distance <= REACH_TOLERANCE,
             "distance": distance,
             "episode_seed": self.episode_seed,
+            "time": float(world.data.time),
         }
-        return {"robot": robot, "goal": goal.copy(), "objects": objects}, info
+        sizes = np.stack([world.spec.radius, world.spec.height], axis=1)
+        return {"robot": robot, "goal": goal.copy(), "objects": objects, "object_sizes": sizes}, info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Draw a new scene and task; with `seed`, episode `seed` of `make_episode`, the same every time."""

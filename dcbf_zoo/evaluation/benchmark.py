@@ -22,13 +22,13 @@ from typing import Any
 import numpy as np
 
 from dcbf_zoo.control import make_controller
-from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
 from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.rollout.episode import run_episode
-from dcbf_zoo.runtime.filter import SafetyFilter
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.tasks import REFERENCE_PERIOD
 from dcbf_zoo.zoo.load import list_barriers
 from dcbf_zoo.zoo.publish import rewrite_record
 
@@ -64,7 +64,7 @@ def make_method(method: str, config: SceneConfig, initial: str):
     if method == ORACLE:
         return filtered_nominal(PhysicsOracleFilter(), config, name=ORACLE)
     name = initial if method == INITIAL else method.split(":", 1)[1]
-    return filtered_nominal(SafetyFilter(published_barrier(name)), config, name=method)
+    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method)
 
 
 class Timed:
@@ -88,10 +88,10 @@ class Timed:
         return u
 
 
-def run_job(job: tuple[str, int, int, str]) -> dict[str, Any]:
+def run_job(job: tuple[str, int, int, str, float]) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    method, n_objects, seed, initial = job
-    config = scene_for(n_objects)
+    method, n_objects, seed, initial, period = job
+    config = scene_for(n_objects, period)
     controller = Timed(make_method(method, config, initial))
     started = time.perf_counter()
     result, _ = run_episode(config, seed, controller, record_states=False)
@@ -107,6 +107,7 @@ def run_job(job: tuple[str, int, int, str]) -> dict[str, Any]:
         "path_length": float(result.path_length),
         "steps": int(result.steps),
         "barrier": initial if method == INITIAL else None,
+        "control_period": period,
         "step_latency_ms": 1e3 * controller.seconds / max(controller.calls, 1),
         "wall_s": time.perf_counter() - started,
     }
@@ -126,8 +127,11 @@ class BenchmarkConfig:
     """Episode k of every cell is task seed + k."""
     initial: str = DEFAULT_INITIAL
     """The barrier called Initial; Ours are the published barriers refined from it."""
+    control_period: float = REFERENCE_PERIOD
+    """Seconds per control step of every scene (a multiple of the 2 ms timestep); the filters are
+    told it, and adapt to it when it is not their barrier's."""
 
-    def jobs(self) -> list[tuple[str, int, int, str]]:
+    def jobs(self) -> list[tuple[str, int, int, str, float]]:
         # Interleave methods so that a partial run already covers every method.
         out = []
         for n in self.counts:
@@ -135,7 +139,7 @@ class BenchmarkConfig:
                 for method in self.methods:
                     if method == ORACLE and k >= self.oracle_episodes:
                         continue
-                    out.append((method, n, self.seed + k, self.initial))
+                    out.append((method, n, self.seed + k, self.initial, self.control_period))
         return out
 
 
@@ -170,16 +174,18 @@ def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress
     return [r for r in rows if row_key(r) in wanted]
 
 
-def job_key(job: tuple[str, int, int, str]) -> tuple:
-    """What makes an episode's result reusable: the method (and, for Initial, which barrier it is), count, seed."""
-    method, n, seed, initial = job
-    return method, n, seed, initial if method == INITIAL else None
+def job_key(job: tuple[str, int, int, str, float]) -> tuple:
+    """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
+    count, seed and control period."""
+    method, n, seed, initial, period = job
+    return method, n, seed, initial if method == INITIAL else None, round(period, 9)
 
 
 def row_key(row: dict[str, Any]) -> tuple:
-    # rows written before the barrier was recorded came from the one-step bottles4-initial
+    # rows written before the barrier was recorded came from the one-step bottles4-initial, and
+    # rows without a period ran at the default 40 ms
     barrier = (row.get("barrier") or "bottles4-initial") if row["method"] == INITIAL else None
-    return row["method"], row["objects"], row["seed"], barrier
+    return row["method"], row["objects"], row["seed"], barrier, round(row.get("control_period", REFERENCE_PERIOD), 9)
 
 
 # -- summaries ------------------------------------------------------------------------

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
 from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.filter import SafetyFilter
@@ -51,7 +51,7 @@ class CalibrationConfig:
 def _job(args: tuple[str, str | None, float, int, int]) -> tuple[float, int, bool, bool]:
     name, cards_dir, margin, n, seed = args
     config = scene_for(n)
-    controller = filtered_nominal(SafetyFilter(published_barrier(name, cards_dir), margin=margin), config)
+    controller = filtered_nominal(scene_filter(published_barrier(name, cards_dir), config, margin=margin), config)
     result, _ = run_episode(config, seed, controller, record_states=False)
     return margin, n, bool(result.safe), bool(result.reached)
 

@@ -8,6 +8,7 @@ between it and the world decides what is safe. This module is that one way.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from functools import lru_cache
 from typing import Any
 
@@ -24,10 +25,23 @@ DENSITY = 40.0
 """Up to 40 objects stand in the default 1 m x 1 m area; beyond, the area grows to keep 40 per square metre."""
 
 
-def scene_for(n_objects: int) -> SceneConfig:
-    """The scene every closed-loop measurement uses for `n_objects` objects."""
+def scene_for(n_objects: int, control_period: float | None = None) -> SceneConfig:
+    """The scene every closed-loop measurement uses for `n_objects` objects; at another control
+    period (s, a multiple of the 2 ms timestep) than the default 40 ms, with as many fewer or more
+    MuJoCo steps per control step."""
     side = max(1.0, math.sqrt(n_objects / DENSITY))
-    return SceneConfig(n_objects=n_objects, area=(side, side))
+    scene = SceneConfig(n_objects=n_objects, area=(side, side))
+    if control_period is None:
+        return scene
+    substeps = round(control_period / scene.timestep)
+    if substeps < 1 or abs(substeps * scene.timestep - control_period) > 1e-9:
+        raise ValueError(f"control_period={control_period!r}: expected a positive multiple of the {scene.timestep} s timestep")
+    return replace(scene, substeps=substeps)
+
+
+def scene_filter(barrier, config: SceneConfig, **settings: Any) -> SafetyFilter:
+    """A SafetyFilter told the scene's control period (a benchmark's observations carry no time)."""
+    return SafetyFilter(barrier, control_period=config.control_period, **settings)
 
 
 @lru_cache(maxsize=8)
@@ -47,7 +61,7 @@ def filtered_episodes(barrier, config: SceneConfig, seeds: list[int], **filter_s
     """Do Nothing behind `barrier` (a fresh filter each episode) on the task of each seed."""
     results = []
     for seed in seeds:
-        controller = filtered_nominal(SafetyFilter(barrier, **filter_settings), config)
+        controller = filtered_nominal(scene_filter(barrier, config, **filter_settings), config)
         results.append(run_episode(config, seed, controller, record_states=False)[0])
     return results
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from dcbf_zoo.control import make_controller
 from dcbf_zoo.control.baselines import CONTROLLERS
-from dcbf_zoo.evaluation.closed_loop import filtered_nominal
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, scene_filter
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
 from dcbf_zoo.rollout.episode import EpisodeRecord, EpisodeResult, run_episode
 from dcbf_zoo.runtime.filter import SafetyFilter
@@ -27,7 +27,7 @@ def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRI
     """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier`."""
     if name != LEARNED:
         return make_controller(name, config)
-    return filtered_nominal(SafetyFilter(load_barrier(barrier)), config, name=LEARNED)
+    return filtered_nominal(scene_filter(load_barrier(barrier), config), config, name=LEARNED)
 
 
 @dataclass

@@ -19,6 +19,7 @@ step and restored after, so the filter neither fights a busy core nor changes th
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
@@ -27,6 +28,17 @@ from typing import Any
 import numpy as np
 
 from dcbf_zoo.configs import from_known_fields
+from dcbf_zoo.runtime.envelope import (
+    Envelope,
+    EnvelopeError,
+    EnvelopeWarning,
+    geometry_problem,
+    is_close,
+    period_problem,
+    push_height_problem,
+    speed_problem,
+)
+from dcbf_zoo.runtime.history import MATCH, ObjectHistory
 
 
 @dataclass(frozen=True)
@@ -54,6 +66,11 @@ class FilterConfig:
     filter's batch sizes more threads gain little on idle cores, and with a core busy they cost
     stalls: at N = 40 on two cores one thread's 95th-percentile step is about a third of two's
     (`python benchmarks/filter_latency.py --busy-core`)."""
+    control_period: float | None = None
+    """Seconds between calls of `step`. None: measured from the `time` each step is given, or,
+    without one, taken to be the barrier's own (its card's envelope)."""
+    strict: bool = False
+    """Raise `EnvelopeError` when used outside the barrier's envelope, instead of warning once per episode."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -68,6 +85,11 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.candidates={self.candidates!r}: expected a multiple of lengths={self.lengths}")
         if not (isinstance(self.threads, int) and not isinstance(self.threads, bool) and self.threads >= 1):
             raise ValueError(f"FilterConfig.threads={self.threads!r}: expected an integer >= 1")
+        period = self.control_period
+        if period is not None and not (isinstance(period, (int, float)) and math.isfinite(period) and 1e-4 <= period <= 10):
+            raise ValueError(f"FilterConfig.control_period={period!r}: expected None or seconds in [0.0001, 10]")
+        if not isinstance(self.strict, bool):
+            raise ValueError(f"FilterConfig.strict={self.strict!r}: expected True or False")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
@@ -146,6 +168,20 @@ def read_inputs(robot_xy: Any, objects: Any, u_nom: Any) -> tuple[tuple[np.ndarr
     return (robot, table.reshape(-1, 4), u), None
 
 
+def _read_extras(time: Any, sizes: Any, push_height: Any, n_objects: int) -> str | None:
+    """Why the optional inputs of a step cannot be read, or None."""
+    for name, value in (("time", time), ("push_height", push_height)):
+        if value is not None and not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)):
+            return f"{name}={value!r}; expected a finite number of {'seconds' if name == 'time' else 'metres'}"
+    if sizes is not None:
+        array, reason = read_array(sizes, "sizes", lambda shape: shape == (n_objects, 2) or (n_objects == 0 and shape == (0,)), f"({n_objects}, 2): radius, height per object")
+        if reason is not None:
+            return reason
+        if not (np.all(np.isfinite(array)) and np.all(array >= 0) and np.all(array <= BOUND)):
+            return f"sizes must be finite, non-negative metres; expected ({n_objects}, 2): radius, height per object"
+    return None
+
+
 @contextmanager
 def torch_threads(threads: int) -> Iterator[None]:
     """Run the block on `threads` torch threads, then restore the caller's count.
@@ -193,32 +229,59 @@ def choose(candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray, margin: flo
 
 
 class SafetyFilter:
-    """Filters a nominal planar action through a learned barrier composed over objects by a min."""
+    """Filters a nominal planar action through a learned barrier composed over objects by a min.
+
+    The barrier's question is asked at its own control period P (its card's envelope): object
+    histories are kept at P from time-stamped states, and a move u commanded for a period p < P
+    is judged as the robot's travel over P at that speed, u P / p, limited to the barrier's
+    largest step; the returned action is scaled back to p. Called every P (the default), this is
+    exactly the paper's filter.
+    """
 
     def __init__(self, barrier, config: FilterConfig | None = None, **overrides: Any) -> None:
         self.barrier = barrier
         record = getattr(barrier, "record", None)
         defaults = record.filter_defaults if record is not None else {}
         self.config = config or FilterConfig.from_card(defaults, **overrides)
+        self.envelope = Envelope.from_dict(getattr(record, "envelope", None))
         self.history_length = barrier.config.history
+        self._objects = ObjectHistory(self.history_length, self.envelope.control_period)
         self.reset()
 
     def reset(self) -> None:
-        """Forget every object's history (call at the start of an episode)."""
-        self._history: np.ndarray | None = None  # (T, N, 4), oldest first
+        """Forget every object's history and every envelope warning (call at the start of an episode)."""
+        self._objects.reset()
+        self._history: np.ndarray | None = None  # (T, N, 4) the barrier's window, oldest first
+        self._steps = 0
+        self._measured = self.envelope.control_period
+        self._warned: set[str] = set()
 
-    # -- history -------------------------------------------------------------------------
+    # -- history and period --------------------------------------------------------------
 
-    def _push(self, objects: np.ndarray) -> bool:
-        """Append this step's object states; True when the history had to start over."""
-        restarted = self._history is None or self._history.shape[1] != len(objects)
-        if restarted:
-            # Before the first observation an object is taken to have rested where it is now,
-            # as training windows are padded at an episode's start.
-            self._history = np.repeat(objects[None].astype(np.float32), self.history_length, axis=0)
-        else:
-            self._history = np.concatenate([self._history[1:], objects[None].astype(np.float32)])
-        return restarted
+    def _stamp(self, time: float | None) -> float:
+        """This step's time: given, or counted in steps of the configured (else the barrier's) period."""
+        if time is not None:
+            return float(time)
+        return self._steps * (self.config.control_period or self.envelope.control_period)
+
+    def _period(self, now: float, restarted: bool, previous: float | None) -> float:
+        """The period this step is called at: configured, measured from the stamps (the last one
+        measured when called again at the same moment), or the barrier's."""
+        if self.config.control_period is not None:
+            return self.config.control_period
+        if restarted or previous is None:
+            self._measured = self.envelope.control_period
+        elif now - previous > MATCH:
+            self._measured = now - previous
+        return self._measured
+
+    def _push(self, now: float, objects: np.ndarray) -> tuple[bool, float]:
+        """Add this step's states; whether the history started over, and the period measured."""
+        previous = self._objects.last_time
+        restarted = self._objects.push(now, objects)
+        self._history = self._objects.window()
+        self._steps += 1
+        return restarted, self._period(now, restarted, previous)
 
     def _evaluated(self, robot: np.ndarray) -> np.ndarray:
         """Indices of the objects the barrier must look at this step."""
@@ -245,21 +308,53 @@ class SafetyFilter:
         info.update(values)
         return info
 
-    def step(self, robot_xy: Any, objects: Any, u_nom: Any) -> tuple[np.ndarray, dict[str, Any]]:
+    def step(
+        self, robot_xy: Any, objects: Any, u_nom: Any, time: float | None = None, sizes: Any = None, push_height: float | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """u_safe (2,) and info for this control step. robot_xy (2,); objects (N, 4) x, y, z, tilt
-        (rad), N >= 0; u_nom (2,). Input that cannot be read or trusted gives the zero action."""
+        (rad), N >= 0; u_nom (2,). Optional: `time` (s) of these states, from which the period is
+        measured (the first call of an episode, before there is a period to measure, is taken at
+        `FilterConfig.control_period` or else the barrier's); `sizes` (N, 2) radius and height (m)
+        and `push_height` (m above the table), checked against the envelope. Input that cannot be
+        read or trusted gives the zero action. info adds `control_period` (the one this step was
+        taken at) and `envelope` (this step's ways outside the barrier's envelope; [] inside)."""
         inputs, reason = read_inputs(robot_xy, objects, u_nom)
+        if reason is None:
+            reason = _read_extras(time, sizes, push_height, len(inputs[1]))
         if reason is not None:
-            self.reset()  # this step is missing from every history, so none can be trusted
+            self._objects.reset()  # this step is missing from every history, so none can be trusted
             return np.zeros(2), self._info(untrusted=reason, history_reset=True)
-        robot, objects, u = inputs
-        u = clip_to(u, self.config.max_step)
-        restarted = self._push(objects)
+        robot, objects, u_raw = inputs
+        restarted, period = self._push(self._stamp(time), objects)
+        envelope = self._check_envelope(period, u_raw, sizes, push_height)
+        # called faster than the barrier's period P: judge P of travel at the commanded speed
+        scale = 1.0 if is_close(period, self.envelope.control_period) else max(1.0, self.envelope.control_period / period)
+        u = clip_to(u_raw * scale, self.config.max_step)
         which = self._evaluated(robot)
         if len(which) == 0:
-            return u, self._info(nominal_kept=True, history_reset=restarted)
-        with torch_threads(self.config.threads):  # set once for the step's encoding and both scorings
-            return self._decide(robot, u, which, restarted)
+            u_safe, info = u, self._info(nominal_kept=True, history_reset=restarted)
+        else:
+            with torch_threads(self.config.threads):  # set once for the step's encoding and both scorings
+                u_safe, info = self._decide(robot, u, which, restarted)
+        info.update(control_period=period, envelope=envelope)
+        return (u_safe / scale if scale != 1.0 else u_safe), info
+
+    def _check_envelope(self, period: float, u: np.ndarray, sizes: Any, push_height: float | None) -> list[str]:
+        """This step's ways outside the envelope; each kind warned once per episode (or raised when strict)."""
+        found = {
+            "period": period_problem(self.envelope, period),
+            "speed": speed_problem(self.envelope, float(np.hypot(u[0], u[1])), period),
+            "geometry": geometry_problem(self.envelope, np.asarray(sizes, dtype=np.float64)) if sizes is not None else None,
+            "push_height": push_height_problem(self.envelope, push_height),
+        }
+        problems = {kind: text for kind, text in found.items() if text}
+        for kind, text in problems.items():
+            if self.config.strict:
+                raise EnvelopeError(f"outside the barrier's envelope: {text}")
+            if kind not in self._warned:
+                self._warned.add(kind)
+                warnings.warn(f"dcbf_zoo filter outside the barrier's envelope: {text}", EnvelopeWarning, stacklevel=3)
+        return list(problems.values())
 
     def _decide(self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool) -> tuple[np.ndarray, dict[str, Any]]:
         """Keep u when B_global(r + u) >= margin, else the nearest safe candidate (or the safest)."""

@@ -3,6 +3,10 @@
 It reads the end effector's planar position (a body or a site) and the objects' states (x,
 y, z of each body and its tilt, the angle between its z axis and world z) from `MjData`,
 which must be up to date (after `mj_forward` or `mj_step`), then filters the nominal action.
+The time of each call (`data.time`) gives the control period the filter adapts to; each
+object's geometry (`object_sizes`: from its collision geoms) and the end effector's height
+above the table (the lowest object bottom at the episode's first call) are checked against
+the barrier's envelope.
 """
 
 from __future__ import annotations
@@ -43,10 +47,24 @@ class MujocoSafetyFilter:
         self._ee = ("site", site) if site >= 0 else ("body", body)
         # integer ids even when the list is empty: np.array([]) is float and cannot index xpos
         self.object_ids = np.array(resolve_objects(model, objects), dtype=np.intp)
+        self.sizes, self._bottoms = object_geometry(model, self.object_ids)
         self.safety = SafetyFilter(barrier, config, **overrides)
+        self._table: float | None = None
 
     def reset(self) -> None:
         self.safety.reset()
+        self._table = None
+
+    def push_height(self) -> float | None:
+        """The end effector's height above the table: the lowest object bottom, taken at the first
+        call of an episode (the objects stand on it then). None without objects."""
+        if len(self.object_ids) == 0:
+            return None
+        if self._table is None:
+            self._table = float(np.min(self.data.xpos[self.object_ids, 2] + self._bottoms))
+        kind, index = self._ee
+        z = self.data.site_xpos[index, 2] if kind == "site" else self.data.xpos[index, 2]
+        return float(z) - self._table
 
     def robot_xy(self) -> np.ndarray:
         kind, index = self._ee
@@ -63,4 +81,27 @@ class MujocoSafetyFilter:
 
     def filter(self, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """The safe planar action for this control step, and the filter's info."""
-        return self.safety.step(self.robot_xy(), self.object_states(), u_nom)
+        return self.safety.step(
+            self.robot_xy(), self.object_states(), u_nom, time=float(self.data.time), sizes=self.sizes, push_height=self.push_height()
+        )
+
+
+def object_geometry(model, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each body's size from its collision geoms, upright as at rest: (N, 2) horizontal half-extent
+    (the radius of a cylinder) and vertical extent (its height) in metres, and (N,) the height of
+    its bottom relative to the body's origin. Any geom type: MuJoCo's bounding box of each geom
+    (`geom_aabb`), offset by its position in the body (its rotation in the body is not applied)."""
+    sizes = np.zeros((len(body_ids), 2))
+    bottoms = np.zeros(len(body_ids))
+    colliding = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    for k, body in enumerate(body_ids):
+        geoms = np.flatnonzero((model.geom_bodyid == body) & colliding)
+        if len(geoms) == 0:
+            continue
+        centre = model.geom_pos[geoms] + model.geom_aabb[geoms, :3]
+        half = model.geom_aabb[geoms, 3:]
+        sizes[k, 0] = float(np.max(np.hypot(centre[:, 0], centre[:, 1]) + np.max(half[:, :2], axis=1)))
+        top, bottom = np.max(centre[:, 2] + half[:, 2]), np.min(centre[:, 2] - half[:, 2])
+        sizes[k, 1] = float(top - bottom)
+        bottoms[k] = float(bottom)
+    return sizes, bottoms

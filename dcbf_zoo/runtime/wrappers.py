@@ -37,7 +37,9 @@ class FilteredController:
 class SafetyFilterWrapper(gym.Wrapper):
     """Filters the actions of an env whose observations hold `robot` (2,) and `objects` (N, 4).
 
-    The filter's info is added to each step's info under "filter".
+    Where the env gives them, the observation's `object_sizes` (N, 2) and the info's `time` (s)
+    reach the filter too (envelope checks; the control period). The filter's info is added to
+    each step's info under "filter".
     """
 
     def __init__(self, env: gym.Env, barrier, **filter_settings: Any) -> None:
@@ -51,15 +53,16 @@ class SafetyFilterWrapper(gym.Wrapper):
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
         self.safety.reset()
-        self._observation = observation
+        self._observation, self._time = observation, info.get("time")
         return observation, info
 
     def step(self, action):
         if self._observation is None:
             raise RuntimeError("call reset() before step()")
-        u, filter_info = self.safety.step(self._observation["robot"], self._observation["objects"], action)
+        seen = self._observation
+        u, filter_info = self.safety.step(seen["robot"], seen["objects"], action, time=self._time, sizes=seen.get("object_sizes"))
         observation, reward, terminated, truncated, info = self.env.step(u)
-        self._observation = observation
+        self._observation, self._time = observation, info.get("time")
         info = dict(info)
         info["filter"] = filter_info
         info["nominal_action"] = np.asarray(action, dtype=np.float64)

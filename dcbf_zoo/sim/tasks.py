@@ -36,9 +36,18 @@ class Task:
         return float(np.linalg.norm(self.goal - self.start))
 
 
+REFERENCE_PERIOD = 0.04
+"""The default scene's control period: 1 cm per 40 ms, 0.25 m/s, the speed of the zoo's data."""
+
+
 def default_max_steps(task: Task, config: SceneConfig) -> int:
-    """Room for a path 2.5 times the straight one, plus 50 steps."""
-    return int(2.5 * task.distance / config.max_step) + 50
+    """Room for a path 2.5 times the straight one, plus 50 steps, at one max_step per control step;
+    at control periods shorter than 40 ms, as much time as at 40 ms (a filter holds a robot called
+    faster to the speed of its data, so it needs more, shorter steps)."""
+    steps = int(2.5 * task.distance / config.max_step) + 50
+    if config.control_period >= REFERENCE_PERIOD * (1 - 1e-9):
+        return steps
+    return int(round(steps * REFERENCE_PERIOD / config.control_period))
 
 
 def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -14,8 +14,10 @@ from pathlib import Path
 from typing import Any
 
 from dcbf_zoo._version import __version__
+from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.files import atomic_write_text, file_sha256
+from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
 from dcbf_zoo.zoo.load import load_barrier, resolve
@@ -101,6 +103,13 @@ def remeasure(checkpoint: dict[str, Any], path: str | Path) -> dict[str, float]:
         ) from error
 
 
+def training_envelope(checkpoint: dict[str, Any]) -> dict[str, Any]:
+    """The envelope of the data a checkpoint was trained on (the version it records)."""
+    where = checkpoint["datamodule_hyper_parameters"]["dataset"]
+    version = checkpoint["dcbf"]["data"]["dataset"]["version"]
+    return Envelope.of_dataset(open_dataset(where, version)).to_dict()
+
+
 def _filter_defaults(margin: Any) -> dict[str, Any]:
     try:
         return FilterConfig(margin=float(margin)).to_card()
@@ -155,6 +164,7 @@ def publish(
         results=list(results or []),
         figures=list(figures or []),
         filter_defaults=filter_defaults,
+        envelope=training_envelope(checkpoint),
     )
     return write_published(barrier, record, Path(cards_dir) / name)
 
@@ -174,9 +184,12 @@ def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: An
 
 
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
-    """Weights then card, each written to a temporary name and renamed into place."""
+    """Weights then card, each written to a temporary name and renamed into place. The card is
+    written from the record as the weights' metadata will give it back (JSON with sorted keys), so
+    that a card regenerated from a loaded barrier is the same text."""
     from safetensors.torch import save_file
 
+    record = BarrierRecord.from_json(record.to_json())
     folder.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous().clone() for k, v in barrier.state_dict().items()}
     tmp = folder / f".{WEIGHTS}.tmp"

@@ -12,6 +12,7 @@ from typing import Any
 import yaml
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.runtime.envelope import Envelope, describe
 from dcbf_zoo.runtime.filter import FilterConfig
 
 RECORD_FORMAT = 1
@@ -61,6 +62,9 @@ class BarrierRecord:
     """What the benchmark says about the targets, from the measurements."""
     calibration: dict[str, Any] = field(default_factory=dict)
     """The filter-margin sweep on validation tasks (`dcbf calibrate`): settings, rows, chosen margin."""
+    envelope: dict[str, Any] = field(default_factory=dict)
+    """The conditions the training data covered (`runtime.envelope.Envelope`): control period,
+    largest step, object sizes, push heights. Empty in records written before it was kept."""
 
     @property
     def barrier_config(self) -> BarrierConfig:
@@ -145,6 +149,7 @@ class BarrierRecord:
                 "parameters": self.parameters,
                 "code_version": self.code_version,
                 "filter_defaults": self.filter_defaults,
+                **({"envelope": self.envelope} if self.envelope else {}),
             },
         }
 
@@ -153,7 +158,7 @@ class BarrierRecord:
         fm = yaml.safe_dump(self.front_matter(weights_sha256), sort_keys=False).rstrip()
         lines = ["---", fm, "---", "", f"# {self.name}", ""]
         lines += [self.summary or "A Dense Contact Barrier Function for pushing through bottles on a table.", ""]
-        lines += self._intended_use() + self._training() + self._results()
+        lines += self._intended_use() + self._envelope() + self._training() + self._results()
         if self.benchmark:
             lines += self._closed_loop()
         if self.calibration:
@@ -176,6 +181,11 @@ class BarrierRecord:
             "`dcbf_zoo.sim` (upright cylinders, a spherical end effector at a fixed height).",
             "",
         ]
+
+    def _envelope(self) -> list[str]:
+        if not self.envelope:
+            return []
+        return ["## Operating envelope", "", *describe(Envelope.from_dict(self.envelope)), ""]
 
     def _training(self) -> list[str]:
         t = self.training
@@ -242,6 +252,8 @@ class BarrierRecord:
             "dataset": f"{self.dataset['name']}@{self.dataset['version']}",
             "parameters": self.parameters,
             "sigma": self.training.get("hyperparameters", {}).get("sigma"),
+            "margin": self.filter_config.margin,
+            "control_period": Envelope.from_dict(self.envelope).control_period if self.envelope else None,
             **{k: self.metrics[k] for k in ("acc_safe", "acc_unsafe") if k in self.metrics},
         }
 

@@ -20,10 +20,11 @@ def test_passes_gymnasiums_own_checker(n):
 def test_spaces_and_observation_keys():
     env = gym.make("dcbf/Clutter-v0", n_objects=6)
     obs, info = env.reset(seed=0)
-    assert set(obs) == {"robot", "goal", "objects"}
+    assert set(obs) == {"robot", "goal", "objects", "object_sizes"}
     assert obs["robot"].shape == (2,) and obs["goal"].shape == (2,) and obs["objects"].shape == (6, 4)
+    np.testing.assert_allclose(obs["object_sizes"], np.tile([0.05, 0.20], (6, 1)))
     assert env.action_space == gym.spaces.Box(-0.01, 0.01, (2,), np.float64)
-    assert {"tilt_deg", "safe", "reached", "distance"} <= set(info)
+    assert {"tilt_deg", "safe", "reached", "distance", "time"} <= set(info) and info["time"] == 0.0
     assert info["tilt_deg"].shape == (6,)
 
 

@@ -71,12 +71,12 @@ def test_results_of_another_initial_barrier_are_not_reused():
     from dcbf_zoo.evaluation.benchmark import job_key, row_key
 
     old = {"method": "initial", "objects": 4, "seed": 10_000}  # written before rows named their barrier
-    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial"))
-    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial"))
+    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial", 0.04))
+    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04))
     new = {**old, "barrier": "bottles4-hold10-initial"}
-    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial"))
+    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04))
     baseline = {"method": "apf", "objects": 4, "seed": 10_000, "barrier": None}
-    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial"))
+    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial", 0.04))
 
 
 def test_default_methods_take_the_refined_barriers_of_the_initial_one():
@@ -133,3 +133,12 @@ def test_a_fresh_run_folder_never_reuses_an_earlier_one(tmp_path):
     assert first == tmp_path / "20250102T030405Z"
     first.mkdir()
     assert fresh_run_folder(tmp_path, now) == tmp_path / "20250102T030405Z-1"
+
+
+def test_rows_of_another_control_period_are_not_reused():
+    from dcbf_zoo.evaluation.benchmark import job_key, row_key
+
+    old = {"method": "do_nothing", "objects": 4, "seed": 10_000}  # written before periods were recorded: 40 ms
+    assert row_key(old) == job_key(("do_nothing", 4, 10_000, "x", 0.04))
+    assert row_key(old) != job_key(("do_nothing", 4, 10_000, "x", 0.02))
+    assert row_key({**old, "control_period": 0.02}) == job_key(("do_nothing", 4, 10_000, "x", 0.02))

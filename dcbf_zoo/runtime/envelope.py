@@ -1,0 +1,161 @@
+"""A barrier's operating envelope: the conditions its training data covered, and a clear word outside them.
+
+A barrier answers one question: is the robot safe one control step after this move, at the
+control period and speeds of its data (bottles-4: 40 ms, at most 1 cm a step, 0.25 m/s), for
+objects of the sizes it saw, pushed at the heights it saw. The card states those ranges
+(`BarrierRecord.envelope`); the filter adapts to what it can (the period: see
+`history.ObjectHistory` and `SafetyFilter`) and, for the rest, warns once per episode with the
+numbers (`EnvelopeWarning`), or raises (`EnvelopeError`) when `FilterConfig.strict` is set.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+TOLERANCE = 0.05
+"""Sizes and push heights within 5% of the ranges seen count as inside (float noise, a bottle of
+5.1 cm against 5 cm)."""
+SLOWEST = 2.0
+"""Control periods up to twice the barrier's are adapted: its history is resampled from states
+that arrive at most two trained steps apart. Slower ones are outside the envelope."""
+
+
+class EnvelopeWarning(UserWarning):
+    """The filter is used outside the conditions its barrier was trained in."""
+
+
+class EnvelopeError(ValueError):
+    """`FilterConfig.strict` and the filter is used outside its barrier's envelope."""
+
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Envelope:
+    control_period: float = 0.04
+    """Seconds per control step of the training data."""
+    max_step: float = 0.01
+    """Longest move per control step in the data, m (so the top speed is max_step / control_period)."""
+    radius: Range | None = None
+    """Object radii (horizontal half-extent) seen in training, m; None: not recorded."""
+    height: Range | None = None
+    """Object heights seen in training, m; None: not recorded."""
+    push_height: Range | None = None
+    """Heights above the table at which the pusher met objects in training, m; None: not recorded."""
+    objects: tuple[int, int] | None = None
+    """Objects per training scene (the barrier composes over any number at run time)."""
+    mass: Range | None = None
+    """Object masses drawn in training, kg (unseen at run time: for the card only)."""
+
+    @property
+    def max_speed(self) -> float:
+        """The top speed of the training data, m/s."""
+        return self.max_step / self.control_period
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any] | None) -> Envelope:
+        """From a card's `envelope` block. Cards written before envelopes were recorded hold none:
+        they get the package's default scene's period and step, and no geometry ranges."""
+        values = dict(values or {})
+        known = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in cls.__dataclass_fields__}
+        return cls(**known)
+
+    @classmethod
+    def of_dataset(cls, version) -> Envelope:
+        """The envelope of a dataset version: every episode part's scene and the sizes stored per object."""
+        parts = [p for p in version.parts if p.n_steps > 0]
+        configs = [p.scene_config for p in parts]
+        periods = {round(c.control_period, 9) for c in configs}
+        if len(periods) != 1:
+            raise ValueError(f"{version.root}@{version.version}: parts of control periods {sorted(periods)} s; an envelope needs one")
+        radius = np.concatenate([p.read("episodes/radius").ravel() for p in parts])
+        height = np.concatenate([p.read("episodes/height").ravel() for p in parts])
+        span = lambda values: (float(np.min(values)), float(np.max(values)))
+        return cls(
+            control_period=configs[0].control_period,
+            max_step=max(c.max_step for c in configs),
+            radius=span(radius),
+            height=span(height),
+            push_height=span([c.ee_height for c in configs]),
+            objects=(min(p.n_objects for p in parts), max(p.n_objects for p in parts)),
+            mass=(min(c.mass_range[0] for c in configs), max(c.mass_range[1] for c in configs)),
+        )
+
+
+def _outside(value: float, bounds: Range) -> bool:
+    return value < bounds[0] * (1 - TOLERANCE) or value > bounds[1] * (1 + TOLERANCE)
+
+
+def period_problem(envelope: Envelope, period: float | None) -> str | None:
+    if period is None or period <= SLOWEST * envelope.control_period * (1 + 1e-9):
+        return None
+    return (
+        f"control period {period * 1e3:.1f} ms is more than {SLOWEST:g}x the barrier's {envelope.control_period * 1e3:.1f} ms: "
+        "its object histories would be interpolated across more than one training step"
+    )
+
+
+def speed_problem(envelope: Envelope, step: float, period: float) -> str | None:
+    speed = step / period
+    if speed <= envelope.max_speed * (1 + TOLERANCE):
+        return None
+    return (
+        f"nominal speed {speed:.3f} m/s ({step * 100:.2f} cm per {period * 1e3:.1f} ms) exceeds the barrier's "
+        f"{envelope.max_speed:.3f} m/s ({envelope.max_step * 100:g} cm per {envelope.control_period * 1e3:.1f} ms): moves are limited to it"
+    )
+
+
+def geometry_problem(envelope: Envelope, sizes: np.ndarray) -> str | None:
+    """sizes (N, 2) radius, height in metres."""
+    for column, name, bounds in ((0, "radius", envelope.radius), (1, "height", envelope.height)):
+        if bounds is None or len(sizes) == 0:
+            continue
+        bad = [i for i, value in enumerate(sizes[:, column]) if _outside(float(value), bounds)]
+        if bad:
+            i = bad[0]
+            return (
+                f"object {i} has {name} {sizes[i, column] * 100:.1f} cm ({len(bad)} object(s) outside); the barrier was "
+                f"trained on {name}s {bounds[0] * 100:.1f}-{bounds[1] * 100:.1f} cm"
+            )
+    return None
+
+
+def push_height_problem(envelope: Envelope, push_height: float | None) -> str | None:
+    if push_height is None or envelope.push_height is None or not _outside(push_height, envelope.push_height):
+        return None
+    lo, hi = envelope.push_height
+    return f"push height {push_height * 100:.1f} cm above the table; the barrier was trained at {lo * 100:.1f}-{hi * 100:.1f} cm"
+
+
+def describe(envelope: Envelope) -> list[str]:
+    """The envelope as card lines."""
+    cm = lambda r: f"{r[0] * 100:g}-{r[1] * 100:g} cm" if r[0] != r[1] else f"{r[0] * 100:g} cm"
+    lines = [
+        f"- control period {envelope.control_period * 1e3:g} ms, at most {envelope.max_step * 100:g} cm a step "
+        f"({envelope.max_speed:.2f} m/s). Called at another period the filter keeps object histories at "
+        f"{envelope.control_period * 1e3:g} ms from time-stamped states; a move commanded for a shorter period is judged "
+        f"as {envelope.control_period * 1e3:g} ms of travel at its speed, limited to {envelope.max_speed:.2f} m/s, and one "
+        f"for a longer period by where it ends; periods above {SLOWEST * envelope.control_period * 1e3:g} ms are outside the envelope",
+    ]
+    if envelope.radius is not None:
+        lines.append(f"- object radius {cm(envelope.radius)}, height {cm(envelope.height)}")
+    if envelope.push_height is not None:
+        lines.append(f"- pushed at {cm(envelope.push_height)} above the table")
+    if envelope.objects is not None:
+        lines.append(f"- {envelope.objects[0]}-{envelope.objects[1]} objects per training scene" if envelope.objects[0] != envelope.objects[1] else f"- {envelope.objects[0]} objects per training scene")
+    if envelope.mass is not None:
+        lines.append(f"- masses {envelope.mass[0]:g}-{envelope.mass[1]:g} kg (unseen by the filter; the history reveals them)")
+    lines.append(f"- outside these ranges (sizes and push heights beyond {TOLERANCE:.0%}) the filter warns once per episode; `strict=True` raises")
+    return lines
+
+
+def is_close(a: float, b: float) -> bool:
+    return math.isclose(a, b, rel_tol=1e-6, abs_tol=1e-9)
