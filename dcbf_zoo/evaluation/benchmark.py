@@ -14,6 +14,7 @@ import csv
 import json
 import math
 import time
+import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -26,6 +27,7 @@ from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier,
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
 from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.rollout.episode import run_episode
+from dcbf_zoo.runtime.envelope import EnvelopeWarning
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.tasks import REFERENCE_PERIOD
@@ -94,7 +96,9 @@ def run_job(job: tuple[str, int, int, str, float]) -> dict[str, Any]:
     config = scene_for(n_objects, period)
     controller = Timed(make_method(method, config, initial))
     started = time.perf_counter()
-    result, _ = run_episode(config, seed, controller, record_states=False)
+    with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
+        warnings.simplefilter("ignore", EnvelopeWarning)
+        result, _ = run_episode(config, seed, controller, record_states=False)
     return {
         "method": method,
         "objects": n_objects,
