@@ -255,6 +255,7 @@ class SafetyFilter:
         self._steps = 0
         self._measured = self.envelope.control_period
         self._warned: set[str] = set()
+        self._checked_period, self._checked_step = -1.0, -1.0  # a period and step length found inside
 
     # -- history and period --------------------------------------------------------------
 
@@ -341,13 +342,18 @@ class SafetyFilter:
 
     def _check_envelope(self, period: float, u: np.ndarray, sizes: Any, push_height: float | None) -> list[str]:
         """This step's ways outside the envelope; each kind warned once per episode (or raised when strict)."""
+        step = math.hypot(float(u[0]), float(u[1]))
+        if sizes is None and push_height is None and period == self._checked_period and step <= self._checked_step:
+            return []  # the common case, a period and speed found inside before: nothing to build
         found = {
             "period": period_problem(self.envelope, period),
-            "speed": speed_problem(self.envelope, float(np.hypot(u[0], u[1])), period),
+            "speed": speed_problem(self.envelope, step, period),
             "geometry": geometry_problem(self.envelope, np.asarray(sizes, dtype=np.float64)) if sizes is not None else None,
             "push_height": push_height_problem(self.envelope, push_height),
         }
         problems = {kind: text for kind, text in found.items() if text}
+        if not (problems.get("period") or problems.get("speed")):
+            self._checked_period, self._checked_step = period, max(step, self._checked_step if period == self._checked_period else 0.0)
         for kind, text in problems.items():
             if self.config.strict:
                 raise EnvelopeError(f"outside the barrier's envelope: {text}")

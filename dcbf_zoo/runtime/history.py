@@ -28,6 +28,7 @@ class ObjectHistory:
     def reset(self) -> None:
         self._times: list[float] = []
         self._states: list[np.ndarray] = []
+        self._window: np.ndarray | None = None  # kept step by step while the stamps are P apart
 
     @property
     def last_time(self) -> float | None:
@@ -39,25 +40,38 @@ class ObjectHistory:
         States at the time of the newest ones replace them."""
         if self._times and self._states[-1].shape == objects.shape and abs(time - self._times[-1]) <= MATCH:
             self._states[-1] = np.array(objects, dtype=np.float64)  # called again at the same moment
+            self._window = None
             return False
         restarted = not self._times or self._states[-1].shape != objects.shape or time < self._times[-1]
         if restarted:
             self.reset()
+        aligned = not restarted and self._window is not None and abs(time - self._times[-1] - self.period) <= MATCH
         self._times.append(float(time))
         self._states.append(np.array(objects, dtype=np.float64))
         self._forget(time)
+        newest = self._states[-1][None].astype(np.float32)
+        if restarted:  # padded as a training window at an episode's start
+            self._window = np.repeat(newest, self.length, axis=0)
+        elif aligned:  # one training period on: the window moves by one state, as in training
+            self._window = np.concatenate([self._window[1:], newest])
+        else:
+            self._window = None
         return restarted
 
     def _forget(self, now: float) -> None:
         """Drop states older than the one just before the window's oldest target (it brackets it)."""
         oldest = now - (self.length - 1) * self.period - MATCH
+        times = self._times
         keep = 0
-        while keep + 1 < len(self._times) and self._times[keep + 1] <= oldest:
+        while keep + 1 < len(times) and times[keep + 1] <= oldest:
             keep += 1
-        del self._times[:keep], self._states[:keep]
+        if keep:
+            del times[:keep], self._states[:keep]
 
     def window(self) -> np.ndarray:
         """(T, N, 4) float32, oldest first, at the trained period back from the newest stamp."""
+        if self._window is not None:
+            return self._window
         times = np.array(self._times)
         states = np.stack(self._states)
         targets = times[-1] - self.period * np.arange(self.length - 1, -1, -1)
