@@ -115,24 +115,28 @@ def speed_problem(envelope: Envelope, step: float, period: float) -> str | None:
 
 def geometry_problem(envelope: Envelope, sizes: np.ndarray) -> str | None:
     """sizes (N, 2) radius, height in metres."""
-    for column, name, bounds in ((0, "radius", envelope.radius), (1, "height", envelope.height)):
+    for column, name, plural, bounds in ((0, "radius", "radii", envelope.radius), (1, "height", "heights", envelope.height)):
         if bounds is None or len(sizes) == 0:
             continue
-        bad = [i for i, value in enumerate(sizes[:, column]) if _outside(float(value), bounds)]
-        if bad:
-            i = bad[0]
+        low, high = bounds[0] * (1 - TOLERANCE), bounds[1] * (1 + TOLERANCE)
+        bad = np.flatnonzero((sizes[:, column] < low) | (sizes[:, column] > high))
+        if len(bad):
+            i = int(bad[0])
             return (
                 f"object {i} has {name} {sizes[i, column] * 100:.1f} cm ({len(bad)} object(s) outside); the barrier was "
-                f"trained on {name}s {bounds[0] * 100:.1f}-{bounds[1] * 100:.1f} cm"
+                f"trained on {plural} of {_centimetres(bounds)}"
             )
     return None
+
+
+def _centimetres(bounds: Range) -> str:
+    return f"{bounds[0] * 100:.1f} cm" if bounds[0] == bounds[1] else f"{bounds[0] * 100:.1f}-{bounds[1] * 100:.1f} cm"
 
 
 def push_height_problem(envelope: Envelope, push_height: float | None) -> str | None:
     if push_height is None or envelope.push_height is None or not _outside(push_height, envelope.push_height):
         return None
-    lo, hi = envelope.push_height
-    return f"push height {push_height * 100:.1f} cm above the table; the barrier was trained at {lo * 100:.1f}-{hi * 100:.1f} cm"
+    return f"push height {push_height * 100:.1f} cm above the table; the barrier was trained at {_centimetres(envelope.push_height)}"
 
 
 def describe(envelope: Envelope) -> list[str]:

@@ -256,6 +256,8 @@ class SafetyFilter:
         self._measured = self.envelope.control_period
         self._warned: set[str] = set()
         self._checked_period, self._checked_step = -1.0, -1.0  # a period and step length found inside
+        self._sizes_seen: np.ndarray | None = None
+        self._sizes_verdict: str | None = None
 
     # -- history and period --------------------------------------------------------------
 
@@ -265,14 +267,15 @@ class SafetyFilter:
             return float(time)
         return self._steps * (self.config.control_period or self.envelope.control_period)
 
-    def _period(self, now: float, restarted: bool, previous: float | None) -> float:
+    def _period(self, now: float, previous: float | None) -> float:
         """The period this step is called at: configured, measured from the stamps (the last one
-        measured when called again at the same moment), or the barrier's."""
+        measured when called again at the same moment; the barrier's at an episode's first step
+        or when the clock went back), or the barrier's."""
         if self.config.control_period is not None:
             return self.config.control_period
-        if restarted or previous is None:
+        if previous is None or now < previous - MATCH:
             self._measured = self.envelope.control_period
-        elif now - previous > MATCH:
+        elif now - previous > MATCH:  # also when objects appeared or vanished: the clock still tells
             self._measured = now - previous
         return self._measured
 
@@ -282,7 +285,7 @@ class SafetyFilter:
         restarted = self._objects.push(now, objects)
         self._history = self._objects.window()
         self._steps += 1
-        return restarted, self._period(now, restarted, previous)
+        return restarted, self._period(now, previous)
 
     def _evaluated(self, robot: np.ndarray) -> np.ndarray:
         """Indices of the objects the barrier must look at this step."""
@@ -305,6 +308,8 @@ class SafetyFilter:
             "n_candidates": 0,
             "untrusted": None,
             "history_reset": False,
+            "control_period": self._measured if self.config.control_period is None else self.config.control_period,
+            "envelope": [],
         }
         info.update(values)
         return info
@@ -323,8 +328,7 @@ class SafetyFilter:
         if reason is None:
             reason = _read_extras(time, sizes, push_height, len(inputs[1]))
         if reason is not None:
-            self._objects.reset()  # this step is missing from every history, so none can be trusted
-            return np.zeros(2), self._info(untrusted=reason, history_reset=True)
+            return np.zeros(2), self._info(untrusted=reason, history_reset=self._keep_history(objects, time))
         robot, objects, u_raw = inputs
         restarted, period = self._push(self._stamp(time), objects)
         envelope = self._check_envelope(period, u_raw, sizes, push_height)
@@ -340,20 +344,39 @@ class SafetyFilter:
         info.update(control_period=period, envelope=envelope)
         return (u_safe / scale if scale != 1.0 else u_safe), info
 
+    def _geometry(self, sizes: np.ndarray) -> str | None:
+        """The sizes' verdict, kept while the same sizes come back (they rarely change in an episode)."""
+        if self._sizes_seen is None or self._sizes_seen.shape != sizes.shape or not np.array_equal(self._sizes_seen, sizes):
+            self._sizes_seen, self._sizes_verdict = sizes.copy(), geometry_problem(self.envelope, sizes)
+        return self._sizes_verdict
+
+    def _keep_history(self, objects: Any, time: Any) -> bool:
+        """On an untrusted step: readable object states at a readable time still extend the
+        histories (a bad action or robot position says nothing against them); otherwise the step
+        is missing from every history, which starts over. True when it started over."""
+        table, reason = read_input(objects, "objects")
+        if reason is None and _read_extras(time, None, None, 0) is None:
+            return self._push(self._stamp(time), table.reshape(-1, 4))[0]
+        self._objects.reset()
+        return True
+
     def _check_envelope(self, period: float, u: np.ndarray, sizes: Any, push_height: float | None) -> list[str]:
-        """This step's ways outside the envelope; each kind warned once per episode (or raised when strict)."""
-        step = math.hypot(float(u[0]), float(u[1]))
-        if sizes is None and push_height is None and period == self._checked_period and step <= self._checked_step:
-            return []  # the common case, a period and speed found inside before: nothing to build
-        found = {
-            "period": period_problem(self.envelope, period),
-            "speed": speed_problem(self.envelope, step, period),
-            "geometry": geometry_problem(self.envelope, np.asarray(sizes, dtype=np.float64)) if sizes is not None else None,
-            "push_height": push_height_problem(self.envelope, push_height),
-        }
+        """This step's ways outside the envelope; each kind warned once per episode (or raised when strict).
+
+        The speed is the commanded step as the filter takes it (clipped to its largest step, as
+        at any period) per period: at the barrier's period a longer command is only clipped."""
+        step = min(math.hypot(float(u[0]), float(u[1])), self.config.max_step)
+        found: dict[str, str | None] = {}
+        if not (is_close(period, self._checked_period) and step <= self._checked_step):
+            found["period"] = period_problem(self.envelope, period)
+            found["speed"] = speed_problem(self.envelope, step, period)
+            if not (found["period"] or found["speed"]):  # remember a period and step found inside
+                same = is_close(period, self._checked_period)
+                self._checked_period, self._checked_step = period, max(step, self._checked_step) if same else step
+        if sizes is not None:
+            found["geometry"] = self._geometry(np.asarray(sizes, dtype=np.float64))
+        found["push_height"] = push_height_problem(self.envelope, push_height)
         problems = {kind: text for kind, text in found.items() if text}
-        if not (problems.get("period") or problems.get("speed")):
-            self._checked_period, self._checked_step = period, max(step, self._checked_step if period == self._checked_period else 0.0)
         for kind, text in problems.items():
             if self.config.strict:
                 raise EnvelopeError(f"outside the barrier's envelope: {text}")

@@ -78,7 +78,8 @@ class ObjectHistory:
         out = np.empty((self.length, *states.shape[1:]))
         for j, target in enumerate(targets):
             out[j] = self._at(times, states, target)
-        return out.astype(np.float32)
+        self._window = out.astype(np.float32)  # the next stamp one period on moves it by one state
+        return self._window
 
     @staticmethod
     def _at(times: np.ndarray, states: np.ndarray, target: float) -> np.ndarray:

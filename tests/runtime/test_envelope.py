@@ -138,9 +138,9 @@ def test_a_robot_called_faster_than_trained_is_warned_once_per_episode_and_limit
 @pytest.mark.parametrize(
     "geometry, period, match",
     [
-        ({"radius": 0.035, "height": 0.28}, 0.04, r"object 0 has radius 3.5 cm \(3 object\(s\) outside\); the barrier was trained on radiuss 5.0-5.0 cm"),
+        ({"radius": 0.035, "height": 0.28}, 0.04, r"object 0 has radius 3.5 cm \(3 object\(s\) outside\); the barrier was trained on radii of 5.0 cm"),
         ({"radius": 0.05, "height": 0.14}, 0.04, r"object 0 has height 14.0 cm"),
-        ({"pusher_z": 0.05}, 0.04, r"push height 5.0 cm above the table; the barrier was trained at 12.0-12.0 cm"),
+        ({"pusher_z": 0.05}, 0.04, r"push height 5.0 cm above the table; the barrier was trained at 12.0 cm"),
         ({}, 0.1, r"control period 100.0 ms is more than 2x the barrier's 40.0 ms"),
     ],
 )
@@ -172,3 +172,41 @@ def test_the_card_states_the_envelope_and_old_cards_get_the_default_scene():
     assert envelope.radius == (0.05, 0.05) and envelope.height == (0.2, 0.2) and envelope.push_height == (0.12, 0.12)
     assert Envelope.from_dict({}) == Envelope()
     assert Envelope.from_dict(envelope.to_dict()) == envelope
+
+
+def test_an_unreadable_action_keeps_the_object_histories():
+    safety = SafetyFilter(DiscBarrier(clearance=0.01, history=4))
+    for k in range(3):
+        safety.step([0.0, 0.0], [[0.5 + 0.01 * k, 0.0, 0.1, 0.0]], [0.01, 0.0], time=0.04 * k)
+    u, info = safety.step([0.0, 0.0], [[0.53, 0.0, 0.1, 0.0]], [float("nan"), 0.0], time=0.12)
+    assert not u.any() and info["untrusted"] and not info["history_reset"]
+    assert "control_period" in info and info["envelope"] == []
+    np.testing.assert_allclose(safety._history[:, 0, 0], [0.50, 0.51, 0.52, 0.53], atol=1e-6)
+
+
+def test_objects_that_appear_mid_episode_keep_the_measured_period():
+    safety = SafetyFilter(DiscBarrier(clearance=0.01, history=4))
+    for k in range(3):
+        safety.step([0.0, 0.0], [[1.0, 1.0, 0.1, 0.0]], [0.002, 0.0], time=0.01 * k)
+    u, info = safety.step([0.0, 0.0], [[1.0, 1.0, 0.1, 0.0], [-1.0, 1.0, 0.1, 0.0]], [0.01, 0.0], time=0.03)
+    assert info["history_reset"] and info["control_period"] == pytest.approx(0.01)
+    assert np.linalg.norm(u) <= 0.0025 + 1e-12  # still held to the trained speed
+
+
+def test_at_the_trained_period_a_longer_command_is_only_clipped_not_outside():
+    safety = SafetyFilter(DiscBarrier(clearance=0.01, history=4), strict=True)
+    for k in range(3):
+        u, info = safety.step([0.0, 0.0], [[1.0, 1.0, 0.1, 0.0]], [0.01, 0.01], time=0.04 * k)  # 1.41 cm
+    assert info["envelope"] == [] and np.linalg.norm(u) == pytest.approx(0.01)
+
+
+def test_the_step_by_step_window_resumes_after_an_irregular_stamp():
+    history, states = ObjectHistory(length=4, period=0.04), []
+    stamps = [0.0, 0.0, 0.04, 0.08, 0.12, 0.16, 0.20]  # a repeated call at the first moment
+    for k, t in enumerate(stamps):
+        states.append(np.full((2, 4), float(k)))
+        history.push(t, states[-1])
+        shifted = history.window().copy()
+        history._window = None  # recomputed from the stamps, the window must be the same
+        np.testing.assert_array_equal(shifted, history.window())
+    assert history._window is not None
