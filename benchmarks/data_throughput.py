@@ -14,6 +14,7 @@ Prints, each measured in this run:
      epoch of batches over it (target < 4 GB).
 
     python benchmarks/data_throughput.py [--episodes 48] [--repeats 3] [--skip-paper-scale]
+    python benchmarks/data_throughput.py --episodes 2 --repeats 1 --paper-episodes 4 --paper-steps 50   # a smoke run
 """
 
 from __future__ import annotations
@@ -125,6 +126,7 @@ def write_synthetic(root: Path, episodes: int = 1200, steps: int = 2000, objects
         "episodes/positions": np.zeros((episodes, objects, 2)),
         "episodes/origin_part": np.full(episodes, -1, np.int64),
         "episodes/origin_step": np.full(episodes, -1, np.int64),
+        "episodes/context": np.zeros(episodes, np.int64),  # dataset format 2: no history-only rows here
         **{f"episodes/{k}": np.ones((episodes, objects)) for k in ("mass", "friction", "static_friction", "dynamic_friction", "radius", "height")},
         **empty_overrides(),
     }
@@ -137,6 +139,8 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=48)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-paper-scale", action="store_true")
+    parser.add_argument("--paper-episodes", type=int, default=1200, help="episodes of the synthetic paper-scale version")
+    parser.add_argument("--paper-steps", type=int, default=2000, help="steps per synthetic episode")
     args = parser.parse_args()
     scene = SceneConfig(n_objects=4, area=(0.5, 0.5)).to_dict()
     request = CollectRequest(scene=scene, policy="backstep", episodes=args.episodes, seed=0)
@@ -158,7 +162,7 @@ def main() -> None:
         stored = open_dataset(tmp / "one").counts()["steps"]
         print(f"4. {bytes_on_disk(tmp / 'one') / stored:,.0f} bytes on disk per step (4 bottles, full MuJoCo state included)")
         if not args.skip_paper_scale:
-            write_synthetic(tmp / "paper")
+            write_synthetic(tmp / "paper", episodes=args.paper_episodes, steps=args.paper_steps)
             out = subprocess.run([sys.executable, "-c", PAPER_SCALE, str(tmp / "paper")], capture_output=True, text=True, check=True)
             n, rss, built, total = out.stdout.split()
             print(

@@ -2,6 +2,7 @@
 
     git show aa0b42b:dcbf_zoo/runtime/filter.py > /tmp/filter_before.py   # before the operating envelope
     python benchmarks/filter_step_overhead.py /tmp/filter_before.py
+    python benchmarks/filter_step_overhead.py dcbf_zoo/runtime/filter.py --seeds 1 --steps 5 --repeats 1   # a smoke run
 
 The earlier `runtime/filter.py` is self-contained, so it loads beside the current one; both
 filter the same recorded 40-bottle steps (Do Nothing's, four seeded benchmark tasks), in turn,
@@ -10,6 +11,7 @@ and the medians and their ratio are printed. The target for the envelope work: w
 
 from __future__ import annotations
 
+import argparse
 import importlib.util
 import statistics
 import sys
@@ -49,11 +51,17 @@ def recorded_steps(barrier, seeds=(10000, 10001, 10002, 10003), steps=150) -> li
 
 
 def main() -> None:
-    earlier = load_earlier(sys.argv[1])
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("earlier", help="an earlier dcbf_zoo/runtime/filter.py")
+    parser.add_argument("--seeds", type=int, default=4, help="seeded benchmark tasks recorded (10000 on)")
+    parser.add_argument("--steps", type=int, default=150, help="Do Nothing steps recorded per task")
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    earlier = load_earlier(args.earlier)
     barrier = dcbf_zoo.load_barrier("bottles4-hold10-refined-s0.01")
-    episodes = recorded_steps(barrier)
+    episodes = recorded_steps(barrier, seeds=tuple(range(10000, 10000 + args.seeds)), steps=args.steps)
     times: dict[str, list[float]] = {"earlier": [], "current": []}
-    for _ in range(5):
+    for _ in range(args.repeats):
         for recorded in episodes:
             filters = {"earlier": earlier.SafetyFilter(barrier), "current": SafetyFilter(barrier)}
             for k, args in enumerate(recorded):

@@ -2,11 +2,16 @@
 
 Importing the package is cheap: it registers the Gymnasium environment ``dcbf/Clutter-v0``
 (by entry-point string, so MuJoCo is loaded only when the environment is made) and nothing
-heavier.
+heavier. On a machine without a display it sets ``MUJOCO_GL=egl`` (unless set) before anything
+imports MuJoCo, so that offscreen rendering works (``dcbf_zoo.display``).
 """
 
-from dcbf_zoo._version import __version__
-from dcbf_zoo.envs.registration import register_envs as _register_envs
+from dcbf_zoo.display import choose_gl_backend as _choose_gl_backend
+
+_choose_gl_backend()
+
+from dcbf_zoo._version import __version__  # noqa: E402  (after the GL choice: nothing below may import mujoco first)
+from dcbf_zoo.envs.registration import register_envs as _register_envs  # noqa: E402
 
 _register_envs()
 

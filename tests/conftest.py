@@ -22,6 +22,17 @@ def verification_cache(tmp_path_factory):
         yield
 
 
+@pytest.fixture(scope="session", autouse=True)
+def user_zoo(tmp_path_factory):
+    """The user's own zoo and datasets folders (`dcbf_zoo.places`) live in a temporary folder, so
+    that no test publishes into, or reads from, the home directory of whoever runs them."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("xdg-data")))
+        patch.delenv("DCBF_ZOO_CARDS", raising=False)
+        patch.delenv("DCBF_ZOO_DATASETS", raising=False)
+        yield
+
+
 @pytest.fixture
 def small_config() -> SceneConfig:
     """Four bottles on a 0.6 m square with the paper's properties."""

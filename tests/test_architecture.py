@@ -8,7 +8,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "dcbf_zoo"
 
 LAYERS = (
-    ("_version", "configs", "files"),
+    ("_version", "configs", "files", "places", "display"),
     ("jobs",),
     ("sim", "barriers"),
     ("control", "envs"),

@@ -22,7 +22,7 @@ def test_bad_settings_give_one_clear_line(capsys):
 
 
 def test_importing_the_package_is_cheap():
-    code = "import sys, dcbf_zoo; print(sorted(m for m in ('mujoco', 'torch', 'lightning', 'zarr') if m in sys.modules))"
+    code = "import sys, dcbf_zoo; print(sorted(m for m in ('mujoco', 'torch', 'lightning', 'zarr', 'ray') if m in sys.modules))"
     printed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert printed.strip() == "[]"
 

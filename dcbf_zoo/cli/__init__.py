@@ -13,6 +13,7 @@ import sys
 
 from dcbf_zoo.cli.commands import COMMANDS
 from dcbf_zoo.data.format import DatasetError
+from dcbf_zoo.jobs import WorkerLost
 
 INTERRUPTED = 130
 """The shell's code for a process ended by SIGINT (128 + 2)."""
@@ -65,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as error:
         if args.debug:
             raise
-        print(f"{command_name(args)}: error: {one_line(error)}", file=sys.stderr)
+        # a run that stopped part-way (a Ray worker lost for good) keeps what an interrupted one does
+        kept = f"; {args.kept}" if isinstance(error, WorkerLost) and getattr(args, "kept", None) else ""
+        print(f"{command_name(args)}: error: {one_line(error)}{kept}", file=sys.stderr)
         return 2
 
 

@@ -24,13 +24,15 @@ from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
 from dcbf_zoo.data.transitions import TransitionConfig
 from dcbf_zoo.data.validate import orphans, validate_dataset
 from dcbf_zoo.evaluation import benchmark as bench
+from dcbf_zoo.evaluation import video as video_module
 from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate, write_calibration
 from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
 from dcbf_zoo.evaluation.targets import card_notes
 from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
+from dcbf_zoo.jobs import EXECUTORS, Executor
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.zoo.load import check_zoo
+from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
 from dcbf_zoo.zoo.publish import publish
 
 Subparsers = argparse._SubParsersAction
@@ -43,8 +45,17 @@ def _quiet(parser: argparse.ArgumentParser) -> None:
 
 
 def _workers(parser: argparse.ArgumentParser, function) -> None:
+    """--workers, and where they run: --executor local|ray, --address, --retries (one `Executor`)."""
     default = default_of(function, "workers")
-    parser.add_argument("--workers", type=COUNT, default=default, help=f"worker processes (default {default})")
+    parser.add_argument("--workers", type=COUNT, default=default, help=f"worker processes; with Ray, jobs at once (default {default})")
+    add_fields(parser, Executor, flags={"kind": "--executor"}, choices={"kind": EXECUTORS}, parsers={"retries": whole_number(0)})
+
+
+def _executor(args: argparse.Namespace) -> Executor:
+    """The parsed executor, refused now (one line) if it cannot run here, e.g. Ray not installed."""
+    executor = from_args(Executor, args)
+    executor.check()
+    return executor
 
 
 def _on_interrupt(args: argparse.Namespace, kept: str) -> None:
@@ -99,6 +110,7 @@ def add_demo(commands: Subparsers) -> None:
         help="which controllers to run (dcbf: Do Nothing through the learned filter)",
     )
     demo.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier for the dcbf filter (default {DEFAULT_BARRIER})")
+    demo.add_argument("--video", default=None, help="also write an MP4 of Do Nothing beside Do Nothing behind the filter, e.g. demo.mp4")
     demo.set_defaults(run=run_demo_command)
 
 
@@ -106,9 +118,63 @@ def run_demo_command(args: argparse.Namespace) -> int:
     config = SceneConfig(n_objects=args.objects)
     out = _picture_out(args.out)
     print(f"dcbf demo: {args.objects} bottles, seed {args.seed}", flush=True)
+    video = _video_out(args.video) if args.video else None
     rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier)
     print(format_table(rows))
     print(f"picture: {plot_demo(rows, config, out)}")
+    if video:
+        written = video_module.write_video(video_module.task_tracks(config, args.seed, args.barrier), video)
+        print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
+    return 0
+
+
+# -- render ----------------------------------------------------------------------------
+
+
+def _video_out(path: str, option: str = "--video") -> Path:
+    out = _picture_out(path, option)
+    if out.suffix.lower() != ".mp4":
+        raise ValueError(f"{option} {path}: expected an .mp4 file name")
+    return out
+
+
+def add_render(commands: Subparsers) -> None:
+    parser = commands.add_parser(
+        "render", help="an MP4 (and GIF) of a seeded task, Do Nothing beside the filter, or of a stored dataset episode replayed"
+    )
+    parser.add_argument("--objects", type=COUNT, default=40, help="number of bottles of the task (default 40)")
+    parser.add_argument("--seed", type=int, default=3, help="task seed (default 3, the demo's)")
+    parser.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier behind Do Nothing (default {DEFAULT_BARRIER})")
+    parser.add_argument("--margin", type=float, default=None, help="the filter's margin (default: the card's)")
+    parser.add_argument("--dataset", default=None, help="instead of a task: a dataset (folder or name, e.g. bottles-4) whose episode to replay")
+    parser.add_argument("--version", default=None, help="the dataset version (default: newest)")
+    parser.add_argument("--part", default="base", help="the dataset part holding the episode (default base)")
+    parser.add_argument("--episode", type=whole_number(0), default=0, help="episode index within the part (default 0)")
+    parser.add_argument("--out", default="render.mp4", help="the MP4 to write (default render.mp4)")
+    parser.add_argument("--gif", default=None, help="also write a GIF (every other frame), e.g. for a README")
+    parser.add_argument("--still", default=None, help="also write one frame as a PNG (shortly after the first bottle tips)")
+    parser.add_argument("--width", type=whole_number(16), default=320, help="pixels per panel (default 320)")
+    parser.add_argument("--height", type=whole_number(16), default=240, help="pixels per panel (default 240)")
+    parser.add_argument("--fps", type=float, default=None, help="frames per second (default: real time, one frame per control step)")
+    parser.set_defaults(run=run_render)
+
+
+def run_render(args: argparse.Namespace) -> int:
+    out = _video_out(args.out, "--out")
+    gif = _picture_out(args.gif, "--gif") if args.gif else None
+    still = _picture_out(args.still, "--still") if args.still else None
+    video_module.check_size(args.width, args.height)  # before any episode runs
+    if args.dataset:
+        tracks = [video_module.dataset_track(args.dataset, args.episode, part=args.part, version=args.version)]
+    else:
+        tracks = video_module.task_tracks(SceneConfig(n_objects=args.objects), args.seed, args.barrier, margin=args.margin)
+    for track in tracks:
+        print(f"{track.title}: {track.n_frames - 1} steps, {track.outcome}" + (f", {track.n_rejected} moves rejected" if track.rejected is not None else ""))
+    written = video_module.write_video(tracks, out, gif=gif, still=still, width=args.width, height=args.height, fps=args.fps)
+    print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
+    for path in (written.gif, written.still):
+        if path:
+            print(f"wrote {path}")
     return 0
 
 
@@ -139,7 +205,8 @@ def run_collect(args: argparse.Namespace) -> int:
     info = {"regenerate": paper_scale if request.episodes < 1200 else made_with}
     staged = _folder_out(args.out) / STAGING_DIR
     _on_interrupt(args, f"finished episodes stay staged in {staged}: rerun with --resume to finish")
-    entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info)
+    executor = _executor(args)
+    entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info, executor=executor)
     if _already_written(args.out, entry):
         return 0
     c = entry["counts"]
@@ -195,11 +262,13 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 def add_publish(commands: Subparsers) -> None:
-    parser = commands.add_parser("publish", help="publish a trained checkpoint as cards/NAME (safetensors + model card)")
+    parser = commands.add_parser("publish", help="publish a trained checkpoint into your zoo as NAME (safetensors + model card)")
     parser.add_argument("checkpoint", help="a Lightning checkpoint written by recipes/train.py")
     parser.add_argument("--name", required=True, help="barrier name, e.g. bottles4-initial")
-    cards = default_of(publish, "cards_dir")
-    parser.add_argument("--cards-dir", default=cards, help=f"where published barriers live (default {cards})")
+    parser.add_argument(
+        "--cards-dir", default=None,
+        help=f"the zoo folder to write into (default: your own, {user_cards_dir()}, looked in before the shipped zoo)",
+    )
     # not dest "command": that one names the subcommand (`dcbf publish`) in every message
     parser.add_argument("--command", dest="training_command", default=None, help="the exact training command, recorded in the card")
     parser.add_argument("--summary", default="", help="one paragraph on what the barrier is")
@@ -224,32 +293,37 @@ def add_zoo(commands: Subparsers) -> None:
     zoo = commands.add_parser("zoo", help="the published barriers")
     sub = zoo.add_subparsers(dest="zoo_command", required=True)
     listing = sub.add_parser("list", help="published barriers with their dataset and headline metrics; exit 1 if any does not load")
-    listing.add_argument("--cards-dir", default=None, help="default: the repository's cards/ (or $DCBF_ZOO_CARDS)")
+    listing.add_argument(
+        "--cards-dir", default=None,
+        help="list only this folder (default: the search path, first wins: $DCBF_ZOO_CARDS, your own zoo, the shipped zoo)",
+    )
     listing.set_defaults(run=run_zoo_list)
 
 
 def run_zoo_list(args: argparse.Namespace) -> int:
     records, problems = check_zoo(args.cards_dir)
-    _print_zoo(records)
+    _print_zoo(records, zoo_entries(args.cards_dir), zoo_search_path(args.cards_dir))
     # entries that do not load are left out of the table; say why, so a broken card is not just missing
     for name, why in problems.items():
         print(f"dcbf zoo list: {name} not listed: {why}", file=sys.stderr)
     return 1 if problems else 0
 
 
-def _print_zoo(records: list) -> None:
+def _print_zoo(records: list, folders: dict, search: list[Path]) -> None:
     if not records:
-        print("no published barriers")
+        print(f"no published barriers in {', '.join(map(str, search))}")
         return
-    print("| name | dataset | parameters | sigma | margin | control period | val acc safe | val acc unsafe |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| name | dataset | parameters | sigma | margin | control period | val acc safe | val acc unsafe | zoo |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for record in records:
         e = record.registry_entry()
         period = f"{e['control_period'] * 1e3:g} ms" if e["control_period"] else "not recorded"
+        zoo = search.index(folders[e["name"]].parent) + 1
         print(
             f"| {e['name']} | {e['dataset']} | {e['parameters']} | {e['sigma']} | {e['margin']:g} | {period} | "
-            f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} |"
+            f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} | {zoo} |"
         )
+    print("zoo: " + "; ".join(f"{i} = {folder}" for i, folder in enumerate(search, 1)) + " (a name is taken from the first that holds it)")
 
 
 # -- refine / relabel ------------------------------------------------------------------
@@ -269,7 +343,8 @@ def add_refine(commands: Subparsers) -> None:
 def run_refine(args: argparse.Namespace) -> int:
     staged = Path(args.dataset) / STAGING_DIR
     _on_interrupt(args, f"finished re-simulations stay staged in {staged}: rerun the same command to finish the round")
-    entry = refine(args.dataset, args.barrier, from_args(RefineConfig, args), version=args.version, workers=args.workers, progress=not args.quiet)
+    config, executor = from_args(RefineConfig, args), _executor(args)
+    entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet, executor=executor)
     if _already_written(args.dataset, entry):
         return 0
     c = entry["counts"]
@@ -293,7 +368,7 @@ def run_relabel(args: argparse.Namespace) -> int:
     config = from_args(HoldLabelConfig, args)
     command = f"dcbf relabel --dataset {args.dataset} --hold {config.hold} --workers {args.workers}"
     _on_interrupt(args, f"nothing written: {args.dataset} is as it was")
-    entry = relabel(args.dataset, config, workers=args.workers, progress=not args.quiet, command=command)
+    entry = relabel(args.dataset, config, workers=args.workers, progress=not args.quiet, command=command, executor=_executor(args))
     if entry is None:
         print(f"{args.dataset}: every label already agrees with the {config.hold}-step hold rule; nothing written")
         return 0
@@ -338,7 +413,7 @@ def add_calibrate(commands: Subparsers) -> None:
     parser.add_argument("barrier", help="published barrier name or folder")
     add_fields(parser, CalibrationConfig, flags={"counts": "--objects"}, parsers={"counts": COUNT, "episodes": COUNT})
     parser.add_argument("--write", action="store_true", help="write the chosen margin and the sweep into the card (default: only print them)")
-    parser.add_argument("--cards-dir", default=None, help="where published barriers live (default: the package's cards)")
+    parser.add_argument("--cards-dir", default=None, help="the zoo folder holding the barrier (default: the search path; --write into an installed wheel's zoo goes to your own)")
     _workers(parser, calibrate)
     _quiet(parser)
     parser.set_defaults(run=run_calibrate)
@@ -347,7 +422,7 @@ def add_calibrate(commands: Subparsers) -> None:
 def run_calibrate(args: argparse.Namespace) -> int:
     config = from_args(CalibrationConfig, args)
     _on_interrupt(args, "nothing written")
-    result = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet)
+    result = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet, executor=_executor(args))
     _print_table(result.rows)
     if not args.write:
         print(f"{args.barrier}: best filter margin {result.margin}; card unchanged (--write records it)")
@@ -385,11 +460,12 @@ def _method(text: str) -> str:
 def run_benchmark(args: argparse.Namespace) -> int:
     methods = tuple(args.methods or bench.default_methods(args.initial))
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
+    executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
     print(f"dcbf benchmark: results go to {out}", flush=True)
     _on_interrupt(args, f"finished episodes stay in {out / 'results.jsonl'}: rerun with --out {out} to finish")
     started = time.perf_counter()
-    rows = bench.run_benchmark(config, out, workers=args.workers, progress=not args.quiet)
+    rows = bench.run_benchmark(config, out, workers=args.workers, progress=not args.quiet, executor=executor)
     wall = time.perf_counter() - started
     cells = bench.summarise(rows, methods, config.counts)
     print(bench.markdown_table(cells))
@@ -425,4 +501,4 @@ def _update_cards(cells: list[dict], config) -> None:
             print(f"updated {bench.attach_to_card(name, mine, card_notes(m, cells))}")
 
 
-COMMANDS = (add_demo, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo)
+COMMANDS = (add_demo, add_render, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo)

@@ -5,6 +5,8 @@ temporary name, then renamed), so a run killed at any moment keeps every episode
 `resume=True` reruns only the missing ones; when all are staged, they are assembled into one
 part and committed (see `store.commit_part`). Episode k of a run with seed S is built from
 `episode_seed(S, k)`, so a resumed run collects exactly the episodes an uninterrupted one would.
+A local worker stages its own episode; a Ray task returns it and the driver stages it (see
+`jobs.run_jobs`), so the part's bytes do not depend on the executor.
 """
 
 from __future__ import annotations
@@ -29,8 +31,8 @@ from dcbf_zoo.data.store import (
     run_id,
     writer_lock,
 )
-from dcbf_zoo.jobs import Staging, StagingError, run_jobs
-from dcbf_zoo.rollout.episode import run_episode
+from dcbf_zoo.jobs import Executor, Staging, StagingError, run_jobs
+from dcbf_zoo.rollout.episode import EpisodeRecord, run_episode
 from dcbf_zoo.sim.config import SceneConfig
 
 EPISODE_FILE = "episode_{k:06d}.npz"
@@ -63,11 +65,17 @@ class CollectRequest:
         return SceneConfig.from_dict(self.scene)
 
 
-def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> int:
-    """Worker: run episode `k` and stage it; returns k when it is on disk."""
-    scene, policy, seed, k, staged_path = job
+def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> EpisodeRecord:
+    """Worker: run episode `k`."""
+    scene, policy, seed, _, _ = job
     config = SceneConfig.from_dict(scene)
     _, record = run_episode(config, seed, make_controller(policy, config))
+    return record
+
+
+def _stage_one(job: tuple[dict[str, Any], str, int, int, str], record: EpisodeRecord) -> int:
+    """Stage episode `k` (in a local worker, or in the driver for a Ray task); returns k when it is on disk."""
+    _, _, _, k, staged_path = job
     stage_record(Path(staged_path), record)
     return k
 
@@ -113,12 +121,14 @@ def collect(
     on_episode: Callable[[int], None] | None = None,
     command: str | None = None,
     info: dict[str, Any] | None = None,
+    executor: Executor | None = None,
 ) -> dict[str, Any]:
     """Collect `request.episodes` episodes into dataset `root` as its next part; returns its manifest entry.
 
     The first collection into a folder makes the `base` part; a later one adds an episode delta.
     `command` (the command line that asked for it) is recorded with the producer; `info`
-    updates the dataset-level facts of the card.
+    updates the dataset-level facts of the card. `executor` runs the episodes (default: local
+    worker processes); the part is the same whichever runs them.
     """
     root = Path(root)
     with writer_lock(root):
@@ -135,7 +145,8 @@ def collect(
             for k in range(request.episodes)
             if k not in done
         ]
-        for k in run_jobs(_run_one, jobs, workers, progress, desc=f"collect {part_id}", done=len(done)):
+        episodes = run_jobs(_run_one, jobs, workers, progress, desc=f"collect {part_id}", done=len(done), executor=executor, stage=_stage_one)
+        for k in episodes:
             if on_episode is not None:
                 on_episode(k)
         records = [load_staged(staging.path(k))[0] for k in range(request.episodes)]

@@ -1,6 +1,9 @@
 """Reading datasets: a version is a prefix of the manifest's parts, opened read-only.
 
-`open_dataset(path, version=None)` opens the newest version by default. Opening checks the
+`open_dataset(path, version=None)` opens the newest version by default. `path` is a folder, or
+a dataset's name (`"bottles-4"`, the sample that ships with the package) looked up as barriers
+are (`dcbf_zoo.places`): `$DCBF_ZOO_DATASETS`, the user's own datasets folder, then the shipped
+ones; a string is a name unless it holds a path separator or starts with "." or "~". Opening checks the
 manifest's and every part's format version and refuses, with `FormatVersionError`, a store
 this code does not understand, and verifies the version's lineage and every part's content
 checksum (`verify.py`), so that nothing built on it reads bytes the manifest did not commit.
@@ -19,6 +22,7 @@ import numpy as np
 from dcbf_zoo.data.card import version_counts
 from dcbf_zoo.data.format import (
     FORMAT_NAME,
+    MANIFEST,
     READABLE_VERSIONS,
     DatasetError,
     FormatVersionError,
@@ -26,6 +30,7 @@ from dcbf_zoo.data.format import (
 )
 from dcbf_zoo.data.store import read_manifest, version_checksum
 from dcbf_zoo.data.verify import verify_content, verify_lineage
+from dcbf_zoo.places import DATASETS, describe_search, entries, find, is_path
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import SPEC_FIELDS, SceneSpec
 from dcbf_zoo.sim.tasks import Task
@@ -162,13 +167,30 @@ class DatasetVersion:
         return f"DatasetVersion({self.name!r}, version={self.version!r}, parts={len(self.parts)}, transitions={c['transitions']})"
 
 
+def dataset_folder(reference: str | Path) -> Path:
+    """The folder a dataset reference names: a path as given, or a name from the search path."""
+    if is_path(reference):
+        return Path(reference).expanduser()
+    if not isinstance(reference, str) or not reference or ".." in reference:
+        raise DatasetError(f"dataset reference {reference!r}: expected a folder path or a dataset name without '..'")
+    folder = find(DATASETS, reference, marker=MANIFEST)
+    if folder is None:
+        known = sorted(entries(DATASETS, marker=MANIFEST))
+        raise DatasetError(
+            f"no dataset named {reference!r}: not one of {known} in {describe_search(DATASETS)}; "
+            f"write a folder as a path, e.g. './{reference}'"
+        )
+    return folder
+
+
 def open_dataset(path: str | Path, version: str | None = None, verify: bool = True) -> DatasetVersion:
-    """Open dataset `path` at `version` (a part id such as "base" or "r003"; default: the newest).
+    """Open dataset `path` (a folder, or a name: `dataset_folder`) at `version` (a part id such as
+    "base" or "r003"; default: the newest).
 
     Raises DatasetError naming the file when the version's parts are out of order, outside the
     folder, or their files are not the ones committed. `verify=False` skips the content
     checksums (for a worker process re-opening a version its driver verified)."""
-    root = Path(path)
+    root = dataset_folder(path)
     manifest = read_manifest(root)
     ids = [p["id"] for p in manifest["parts"]]
     if not ids:

@@ -41,7 +41,7 @@ from dcbf_zoo.data.store import (
     writer_lock,
 )
 from dcbf_zoo.data.transitions import label_grid
-from dcbf_zoo.jobs import run_jobs
+from dcbf_zoo.jobs import Executor, run_jobs
 from dcbf_zoo.rollout.hold import hold_labels
 
 
@@ -93,10 +93,13 @@ def relabel(
     workers: int = 1,
     progress: bool = True,
     command: str | None = None,
+    executor: Executor | None = None,
 ) -> dict[str, Any] | None:
     """Hold-label every transition of `root` at `version` and commit the changes as a labels-only
     delta. Returns its manifest entry (with `already_committed` when this very run committed it
-    before), or None when no label changes (nothing is written)."""
+    before), or None when no label changes (nothing is written). `executor` runs the episodes'
+    look-aheads (default: local worker processes); its workers read the dataset at `root`, so on
+    a cluster that folder must be at the same path on every node."""
     root = Path(root)
     ds_version = open_dataset(root, version)
     run = run_id("relabel", {"settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum})
@@ -109,7 +112,7 @@ def relabel(
     _check_newest(root, ds_version.version)
     grids = current_labels(ds_version)
     jobs = [
-        (str(root), ds_version.version, part.index, episode, config.hold)
+        (str(root.absolute()), ds_version.version, part.index, episode, config.hold)
         for part in ds_version.parts
         if part.n_steps > 0
         for episode in range(part.n_episodes)
@@ -118,7 +121,7 @@ def relabel(
         raise DatasetError(f"{root}@{ds_version.version}: no episodes to relabel")
     changed: list[tuple[np.ndarray, ...]] = []
     unsafe = total = 0
-    for part_index, _, steps, labels in run_jobs(_job, jobs, workers, progress, desc=f"hold labels ({config.hold} steps)"):
+    for part_index, _, steps, labels in run_jobs(_job, jobs, workers, progress, desc=f"hold labels ({config.hold} steps)", executor=executor):
         old = grids[part_index][steps]
         diff = np.argwhere(labels != old)
         step_ids, obj_ids = steps[diff[:, 0]], diff[:, 1]
@@ -126,6 +129,9 @@ def relabel(
         unsafe += int(labels.sum())
         total += labels.size
     part, step, obj, label = (np.concatenate(c) for c in zip(*changed))
+    # episodes finish in any order (workers, executors): the delta lists its overrides by key
+    order = np.lexsort((obj, step, part))
+    part, step, obj, label = part[order], step[order], obj[order], label[order]
     if len(label) == 0:
         return None
     producer = {

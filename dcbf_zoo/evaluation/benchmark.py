@@ -25,7 +25,7 @@ import numpy as np
 from dcbf_zoo.control import make_controller
 from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
-from dcbf_zoo.jobs import run_jobs
+from dcbf_zoo.jobs import Executor, run_jobs
 from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.envelope import EnvelopeWarning
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
@@ -162,15 +162,18 @@ def fresh_run_folder(runs_dir: Path = RUNS_DIR, now: datetime | None = None) -> 
     return folder
 
 
-def run_benchmark(config: BenchmarkConfig, out: Path, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
-    """Run every missing episode, appending to out/results.jsonl; return all rows."""
+def run_benchmark(
+    config: BenchmarkConfig, out: Path, workers: int = 2, progress: bool = True, executor: Executor | None = None
+) -> list[dict[str, Any]]:
+    """Run every missing episode, appending to out/results.jsonl; return all rows. `executor` runs
+    the episodes (default: local worker processes); only this process writes the file."""
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
     rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()] if results_path.exists() else []
     done = {row_key(r) for r in rows}
     todo = [job for job in config.jobs() if job_key(job) not in done]
     with open(results_path, "a") as handle:
-        for row in run_jobs(run_job, todo, workers, progress, desc="benchmark", done=len(config.jobs()) - len(todo)):
+        for row in run_jobs(run_job, todo, workers, progress, desc="benchmark", done=len(config.jobs()) - len(todo), executor=executor):
             handle.write(json.dumps(row) + "\n")
             handle.flush()
             rows.append(row)

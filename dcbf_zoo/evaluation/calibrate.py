@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
-from dcbf_zoo.jobs import run_jobs
+from dcbf_zoo.jobs import Executor, run_jobs
 from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.filter import SafetyFilter
 from dcbf_zoo.zoo.load import load_barrier
@@ -56,12 +56,14 @@ def _job(args: tuple[str, str | None, float, int, int]) -> tuple[float, int, boo
     return margin, n, bool(result.safe), bool(result.reached)
 
 
-def sweep(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> list[dict[str, Any]]:
+def sweep(
+    name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True, executor: Executor | None = None
+) -> list[dict[str, Any]]:
     """One row per margin: safe-and-reach and safe counts per bottle count, and the total."""
     where = str(cards_dir) if cards_dir is not None else None
     jobs = [(name, where, m, n, config.seed + k) for m in config.margins for n in config.counts for k in range(config.episodes)]
     tally: dict[tuple[float, int], list[int]] = {}
-    for margin, n, safe, reached in run_jobs(_job, jobs, workers, progress, desc=f"calibrate {name}"):
+    for margin, n, safe, reached in run_jobs(_job, jobs, workers, progress, desc=f"calibrate {name}", executor=executor):
         cell = tally.setdefault((margin, n), [0, 0])
         cell[0] += safe and reached
         cell[1] += safe
@@ -94,9 +96,12 @@ class Calibration:
         return {"settings": settings, "rows": self.rows, "margin": self.margin}
 
 
-def calibrate(name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True) -> Calibration:
-    """Sweep the margins and choose the best; writes nothing (`write_calibration` records it)."""
-    rows = sweep(name, config, cards_dir, workers, progress)
+def calibrate(
+    name: str, config: CalibrationConfig, cards_dir: Path | None = None, workers: int = 2, progress: bool = True, executor: Executor | None = None
+) -> Calibration:
+    """Sweep the margins and choose the best; writes nothing (`write_calibration` records it).
+    `executor` runs the episodes (default: local worker processes)."""
+    rows = sweep(name, config, cards_dir, workers, progress, executor)
     return Calibration(margin=best_margin(rows), rows=rows, config=config)
 
 

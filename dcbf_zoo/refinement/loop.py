@@ -33,6 +33,7 @@ from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
 from dcbf_zoo.evaluation.value_map import scene_window, value_map
 from dcbf_zoo.files import atomic_write_text
+from dcbf_zoo.jobs import Executor
 from dcbf_zoo.refinement.round import RefineConfig, barrier_values, load_refining_barrier, refine
 from dcbf_zoo.zoo.reference import BarrierReference
 
@@ -82,10 +83,13 @@ class LoopConfig:
     evaluation: EvalConfig = field(default_factory=EvalConfig)
     """Each round's measurements."""
     workers: int = 2
-    """Worker processes for the re-simulations."""
+    """Worker processes for the re-simulations (with Ray: how many run at once)."""
     margin: float = 0.0
     """The filter's acceptance margin (B_global >= margin) in the closed-loop measurements, and
     in the published card's filter defaults."""
+    executor: Executor = field(default_factory=Executor)
+    """Where the re-simulations run (`--executor.kind=ray --executor.address=auto`); it changes no
+    result, so a loop may resume on another executor."""
 
 
 
@@ -209,12 +213,18 @@ def _round_source(state: dict[str, Any], state_path: Path, r: int, dataset: str)
     return state["pending"]["source_version"]
 
 
+def _settings(config: dict[str, Any]) -> dict[str, Any]:
+    """What makes two loops the same loop: every setting but where the rollouts run."""
+    return {k: v for k, v in config.items() if k != "executor"}
+
+
 def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
+    config.executor.check()  # before any work: Ray asked for and not installed is refused now
     out = Path(config.out_dir) / config.name
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.json"
     state = json.loads(state_path.read_text()) if state_path.exists() else {}
-    if state and state.get("config") != json.loads(json.dumps(asdict(config))):
+    if state and _settings(state.get("config") or {}) != _settings(json.loads(json.dumps(asdict(config)))):
         raise ValueError(f"{state_path}: a loop with other settings ran here; use another name or out_dir")
     if not state:
         state = {"config": asdict(config), "start_version": BarrierReference(config.start).dataset_version(), "rounds": []}
@@ -229,7 +239,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         round_dir = out / f"round{r:02d}"
         settings = RefineConfig(**{**asdict(config.refine), "seed": config.refine.seed + r})
         source = _round_source(state, state_path, r, config.dataset)
-        entry = refine(config.dataset, previous, settings, version=source, workers=config.workers, progress=True)
+        entry = refine(config.dataset, previous, settings, version=source, workers=config.workers, progress=True, executor=config.executor)
         checkpoint = finetune(previous, config.dataset, entry["id"], config.finetune, round_dir)
         metrics = measure(checkpoint, transitions, boundary, config.evaluation, config.margin)
         record = {

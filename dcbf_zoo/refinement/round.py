@@ -40,7 +40,7 @@ from dcbf_zoo.data.store import (
     writer_lock,
 )
 from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
-from dcbf_zoo.jobs import Staging, StagingError, run_jobs
+from dcbf_zoo.jobs import Executor, Staging, StagingError, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.rollout.hold import hold_labels
 from dcbf_zoo.runtime.filter import candidate_actions, global_barrier, torch_threads
@@ -186,8 +186,9 @@ def resimulate(
 # -- the round as jobs, staged and committed -------------------------------------------
 
 
-def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> int:
-    root, version, barrier_ref, settings, k, part_index, row, obj, staged_path = args
+def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> tuple[EpisodeRecord, dict[str, np.ndarray]]:
+    """Worker: re-simulation k; its record and the extra arrays staged with it."""
+    root, version, barrier_ref, settings, k, part_index, row, obj, _ = args
     barrier, _ = load_refining_barrier(barrier_ref)
     part = open_dataset(root, version, verify=False).parts[part_index]  # the driver verified this version
     config = RefineConfig(**settings)
@@ -200,8 +201,14 @@ def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> in
     if config.hold:
         # the episode's transitions start at rows context .. end - 2; their moves end one row later
         extra["hold_labels"] = hold_labels(record.spec, part.scene_config, record.states[context + 1 :], config.hold)
-    stage_record(Path(staged_path), record, **extra)
-    return k
+    return record, extra
+
+
+def _stage(args: tuple, result: tuple[EpisodeRecord, dict[str, np.ndarray]]) -> int:
+    """Stage re-simulation k (in a local worker, or in the driver for a Ray task); returns k."""
+    record, extra = result
+    stage_record(Path(args[-1]), record, **extra)
+    return args[4]
 
 
 def own_overrides(part_index: int, lengths: list[int], contexts: list[int], labels: list[np.ndarray]) -> dict[str, np.ndarray]:
@@ -225,8 +232,12 @@ def refine(
     version: str | None = None,
     workers: int = 1,
     progress: bool = True,
+    executor: Executor | None = None,
 ) -> dict[str, Any]:
-    """Run one round on dataset `root` (at `version`, default newest) and commit it as a delta."""
+    """Run one round on dataset `root` (at `version`, default newest) and commit it as a delta.
+
+    `executor` runs the re-simulations (default: local worker processes); its workers read the
+    dataset at `root`, so on a cluster that folder must be at the same path on every node."""
     root = Path(root)
     barrier, producer_id = load_refining_barrier(barrier_ref)
     ds_version = open_dataset(root, version)
@@ -249,11 +260,11 @@ def refine(
         # job k re-simulates selected state k // branches, branch k % branches
         total = len(selected) * config.branches
         jobs = [
-            (str(root), ds_version.version, str(barrier_ref), asdict(config), k, *selected[k // config.branches], str(staging.path(k)))
+            (str(root.absolute()), ds_version.version, str(barrier_ref), asdict(config), k, *selected[k // config.branches], str(staging.path(k)))
             for k in range(total)
             if k not in done
         ]
-        for _ in run_jobs(_job, jobs, workers, progress, desc=f"refine {part_id}", done=len(done)):
+        for _ in run_jobs(_job, jobs, workers, progress, desc=f"refine {part_id}", done=len(done), executor=executor, stage=_stage):
             pass
         records, contexts, origins, holds = [], [], [], []
         base = ds_version.parts[0]

@@ -1,8 +1,11 @@
 """`dcbf_zoo.load_barrier(reference)`: a published barrier, checked, ready for inference.
 
-A reference is a zoo name (looked up in `cards/`) unless it is plainly a path: a `Path`, or a
-string that holds a path separator, starts with "." or "~", or is absolute. So a folder in the
-working directory never shadows the zoo, and a name never walks out of it (".." is refused).
+A reference is a zoo name unless it is plainly a path: a `Path`, or a string that holds a path
+separator, starts with "." or "~", or is absolute. So a folder in the working directory never
+shadows the zoo, and a name never walks out of it (".." is refused). A name is looked up in the
+zoo's search path (`dcbf_zoo.places`), first wins: `$DCBF_ZOO_CARDS`, the user's own zoo folder
+(where `dcbf publish` writes), the zoo shipped with the package; a `cards_dir` given by the
+caller replaces that path.
 
 Nothing is unpickled: weights come from safetensors, the record from its JSON metadata. The
 weights' checksum must match the card's; the card and the record must agree on everything the
@@ -13,7 +16,6 @@ the config implies. Whatever is wrong, loading refuses with a `BarrierLoadError`
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -22,6 +24,8 @@ from typing import Any
 import yaml
 
 from dcbf_zoo.files import file_sha256
+from dcbf_zoo.places import CARDS, describe_search, search_path, shipped_dir, user_dir
+from dcbf_zoo.places import is_path as places_is_path
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.zoo.record import CARD, METADATA_KEY, NAME, NAME_RULE, WEIGHTS, BarrierRecord
 
@@ -31,9 +35,19 @@ class BarrierLoadError(ValueError):
 
 
 def default_cards_dir() -> Path:
-    """$DCBF_ZOO_CARDS, else the repository's `cards/` beside the package."""
-    env = os.environ.get("DCBF_ZOO_CARDS")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "cards"
+    """The zoo shipped with the package (a wheel's package data, or a checkout's `cards/`): the
+    last folder of the search path."""
+    return shipped_dir(CARDS)
+
+
+def user_cards_dir() -> Path:
+    """The user's own zoo folder, where `publish` writes by default and that comes before the shipped zoo."""
+    return user_dir(CARDS)
+
+
+def zoo_search_path(cards_dir: str | Path | None = None) -> list[Path]:
+    """The folders a zoo name is looked up in, first wins; only `cards_dir` when it is given."""
+    return search_path(CARDS, cards_dir)
 
 
 # -- which folder a reference names ----------------------------------------------------
@@ -41,10 +55,7 @@ def default_cards_dir() -> Path:
 
 def is_path(reference: str | Path) -> bool:
     """Whether a reference names a folder rather than a zoo entry."""
-    if isinstance(reference, Path):
-        return True
-    separators = [os.sep, "/"] + ([os.altsep] if os.altsep else [])
-    return any(s in reference for s in separators) or reference.startswith((".", "~")) or Path(reference).is_absolute()
+    return places_is_path(reference)
 
 
 def resolve(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
@@ -61,11 +72,11 @@ def resolve(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
         return folder
     if not NAME.match(text):
         raise BarrierLoadError(f"barrier reference {text!r} is not a zoo name ({NAME_RULE}); write a folder as a path, e.g. './{text}'")
-    cards = Path(cards_dir) if cards_dir else default_cards_dir()
-    if not (cards / text).is_dir():
-        known = sorted(p.name for p in cards.glob("*") if (p / WEIGHTS).is_file()) if cards.is_dir() else []
-        raise BarrierLoadError(f"no published barrier {text!r}: not one of {known} in {cards}")
-    return cards / text
+    found = zoo_entries(cards_dir)  # the same entries `dcbf zoo list` shows, so both agree on which folder a name means
+    if text not in found:
+        known = sorted(name for name, folder in found.items() if (folder / WEIGHTS).is_file())
+        raise BarrierLoadError(f"no published barrier {text!r}: not one of {known} in {describe_search(CARDS, cards_dir)}")
+    return found[text]
 
 
 # -- reading and cross-checking the files ----------------------------------------------
@@ -215,7 +226,7 @@ def _build(folder: Path, record: BarrierRecord):
 
 
 def load_barrier(reference: str | Path, cards_dir: str | Path | None = None):
-    """The barrier named in `cards/` (or at a folder path), in eval mode, with `.record` attached."""
+    """The barrier of that zoo name (or at that folder path), in eval mode, with `.record` attached."""
     folder = resolve(reference, cards_dir)
     with refusing(folder):
         record = verified_record(folder)
@@ -231,18 +242,27 @@ def load_barrier(reference: str | Path, cards_dir: str | Path | None = None):
 def check_zoo(cards_dir: str | Path | None = None) -> tuple[list[BarrierRecord], dict[str, str]]:
     """Load every entry of the zoo: the records of those that load, by name, and for each that
     does not, its folder name -> why (one line)."""
-    cards = Path(cards_dir) if cards_dir else default_cards_dir()
-    entries = sorted(p for p in cards.glob("*") if (p / WEIGHTS).exists() or (p / CARD).exists()) if cards.is_dir() else []
     records, problems = [], {}
-    for entry in entries:
-        if not NAME.match(entry.name):  # it could not be loaded by its name, so it is not in the zoo
-            problems[entry.name] = f"{entry}: the folder name is not a zoo name ({NAME_RULE})"
+    for name, entry in zoo_entries(cards_dir).items():
+        if not NAME.match(name):  # it could not be loaded by its name, so it is not in the zoo
+            problems[name] = f"{entry}: the folder name is not a zoo name ({NAME_RULE})"
             continue
         try:
-            records.append(load_barrier(entry.name, cards).record)
+            records.append(load_barrier(name, entry.parent).record)
         except BarrierLoadError as error:
-            problems[entry.name] = str(error)
+            problems[name] = str(error)
     return records, problems
+
+
+def zoo_entries(cards_dir: str | Path | None = None) -> dict[str, Path]:
+    """Every folder of the search path that holds weights or a card, by name, the first of each
+    name (a barrier in the user's zoo hides the shipped one of the same name)."""
+    found: dict[str, Path] = {}
+    for cards in zoo_search_path(cards_dir):
+        for entry in sorted(cards.glob("*")) if cards.is_dir() else []:
+            if entry.name not in found and ((entry / WEIGHTS).exists() or (entry / CARD).exists()):
+                found[entry.name] = entry
+    return dict(sorted(found.items()))
 
 
 def list_barriers(cards_dir: str | Path | None = None) -> list[BarrierRecord]:

@@ -2,13 +2,16 @@
 
 The checkpoint is read with `torch.load(weights_only=True)` (no arbitrary objects) and must come
 from a whole fit (no fast_dev_run, every batch of every epoch), the barrier is re-measured on
-its validation split, and `cards/NAME/model.safetensors` and `cards/NAME/README.md` are written
-from one `BarrierRecord`, each to a temporary file first. Every refusal is a `PublishError` of
+its validation split, and `NAME/model.safetensors` and `NAME/README.md` are written from one
+`BarrierRecord`, each to a temporary file first, into the user's own zoo folder unless another
+`cards_dir` is given (`dcbf_zoo.places`: that folder comes before the shipped zoo, so the new
+barrier loads by its name at once). Every refusal is a `PublishError` of
 one line that says what was wrong and what was expected.
 """
 
 from __future__ import annotations
 
+import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -17,10 +20,11 @@ from dcbf_zoo._version import __version__
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.files import atomic_write_text, file_sha256
+from dcbf_zoo.places import SHIPPED
 from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
-from dcbf_zoo.zoo.load import load_barrier, resolve
+from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
 from dcbf_zoo.zoo.record import CARD, NAME, NAME_RULE, WEIGHTS, BarrierRecord
 
 FULL = 1.0
@@ -120,7 +124,7 @@ def _filter_defaults(margin: Any) -> dict[str, Any]:
 def publish(
     checkpoint_path: str | Path,
     name: str,
-    cards_dir: str | Path = "cards",
+    cards_dir: str | Path | None = None,
     command: str | None = None,
     summary: str = "",
     limitations: list[str] | None = None,
@@ -129,7 +133,7 @@ def publish(
     figures: list[dict[str, str]] | None = None,
     margin: float = 0.0,
 ) -> Path:
-    """Write `cards_dir/name/` from a checkpoint and return the folder."""
+    """Write `cards_dir/name/` (default: the user's own zoo folder) from a checkpoint and return the folder."""
     if not (isinstance(name, str) and NAME.match(name)):
         raise PublishError(f"barrier name {name!r} is not a zoo name; expected {NAME_RULE}")
     filter_defaults = _filter_defaults(margin)  # before the checkpoint: a bad setting costs no re-measuring
@@ -166,7 +170,7 @@ def publish(
         filter_defaults=filter_defaults,
         envelope=training_envelope(checkpoint),
     )
-    return write_published(barrier, record, Path(cards_dir) / name)
+    return write_published(barrier, record, Path(cards_dir or user_cards_dir()) / name)
 
 
 def _throughput(values: dict[str, Any]) -> dict[str, Any]:
@@ -180,7 +184,14 @@ def _throughput(values: dict[str, Any]) -> dict[str, Any]:
 def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: Any) -> Path:
     """Rewrite a published barrier's card and metadata with some record fields changed (weights unchanged)."""
     barrier = load_barrier(name, cards_dir)
-    return write_published(barrier, replace(barrier.record, **changes), resolve(name, cards_dir))
+    folder = resolve(name, cards_dir)
+    if cards_dir is None and folder.is_relative_to(SHIPPED):
+        # an installed wheel's zoo is package data: the changed card goes into the user's own zoo,
+        # which comes first, and the wheel stays as it was installed
+        copy = user_cards_dir() / folder.name
+        shutil.copytree(folder, copy, dirs_exist_ok=True)
+        folder = copy
+    return write_published(barrier, replace(barrier.record, **changes), folder)
 
 
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:

@@ -21,7 +21,7 @@ WEIGHTS = "model.safetensors"
 CARD = "README.md"
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
-"""A zoo name: what `publish` accepts and `load_barrier` looks up in `cards/`."""
+"""A zoo name: what `publish` accepts and `load_barrier` looks up in the zoo's search path (`dcbf_zoo.places`)."""
 NAME_RULE = "2 to 81 lower-case letters, digits, '.', '-' or '_', starting with a letter or digit"
 
 METRIC_NAMES = {
@@ -258,7 +258,13 @@ class BarrierRecord:
         }
 
 
+def _natural(key: str) -> list[tuple[int, int, str]]:
+    """A column's place: by its words, and by the value of the numbers in it ("@4" before "@10")."""
+    return [(0, int(piece), "") if piece.isdigit() else (1, 0, piece) for piece in re.split(r"(\d+)", str(key)) if piece]
+
+
 def _table(rows: list[dict[str, Any]]) -> list[str]:
-    """A markdown table of rows that share the first row's keys, in its order."""
-    keys = list(rows[0].keys())
+    """A markdown table of rows that share the first row's keys, its columns in natural order: a
+    record's rows come back from JSON with their keys sorted as text, which puts "@10" before "@4"."""
+    keys = sorted(rows[0].keys(), key=_natural)
     return ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)] + ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in rows]

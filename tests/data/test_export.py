@@ -34,4 +34,4 @@ def test_export_as_parquet_and_the_cli(dataset, tmp_path, capsys):
 def test_info_lists_versions_counts_and_balance(dataset, capsys):
     assert main(["dataset", "info", str(dataset)]) == 0
     out = capsys.readouterr().out
-    assert "| base | base | backstep | 4 | 8 |" in out and "unsafe share" in out
+    assert "| base | base | backstep policy, seed 0 | 4 | 8 |" in out and "unsafe share" in out

@@ -63,6 +63,25 @@ def test_relabel_writes_only_the_changed_labels_and_they_match_a_hand_simulation
     assert build_transitions(open_dataset(dataset, "base"), TransitionConfig(free_space_keep=1.0)).balance == before.balance
 
 
+def test_the_delta_does_not_depend_on_the_order_episodes_finish_in(dataset, tmp_path, monkeypatch):
+    """Workers (local or Ray) finish episodes in any order: the overrides come out sorted by key."""
+    import shutil
+
+    from dcbf_zoo.data import relabel as module
+
+    twin = tmp_path / "twin"
+    shutil.copytree(dataset, twin)
+    relabel(dataset, HoldLabelConfig(hold=6), progress=False)
+    in_order = module.run_jobs
+    monkeypatch.setattr(module, "run_jobs", lambda *a, **k: reversed(list(in_order(*a, **k))))
+    relabel(twin, HoldLabelConfig(hold=6), progress=False)
+    for name in ("part", "step", "object", "label"):
+        a, b = open_dataset(dataset).overrides()[name], open_dataset(twin).overrides()[name]
+        np.testing.assert_array_equal(a, b)
+    keys = open_dataset(dataset).overrides()
+    assert np.all(np.diff(keys["step"]) >= 0) and len(keys["step"]) > 1
+
+
 def test_relabelling_again_with_the_same_rule_writes_nothing(dataset):
     relabel(dataset, HoldLabelConfig(hold=6), progress=False)
     parts = len(read_manifest(dataset)["parts"])

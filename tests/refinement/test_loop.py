@@ -1,10 +1,13 @@
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import pytest
 import yaml
 from huggingface_hub import ModelCard
 
 from dcbf_zoo.data import open_dataset
+from dcbf_zoo.jobs import Executor
 from dcbf_zoo.refinement.loop import LoopConfig, run_loop
 from dcbf_zoo.refinement.publishing import publish_best
 from dcbf_zoo.refinement.recipe import parse
@@ -47,7 +50,8 @@ def test_the_loop_refines_finetunes_measures_resumes_and_publishes(dataset, tmp_
     # a second run with one more round keeps round 1 and adds round 2
     with pytest.raises(ValueError, match="a loop with other settings ran here"):
         run_loop(tiny_loop(dataset, tmp_path, rounds=2), log=lambda *_: None)
-    again = run_loop(tiny_loop(dataset, tmp_path), log=lambda *_: None)
+    # where the rollouts run is no part of a loop's identity: it resumes on another executor
+    again = run_loop(replace(tiny_loop(dataset, tmp_path), executor=Executor(retries=0)), log=lambda *_: None)
     assert json.dumps(again["rounds"]) == json.dumps(state["rounds"]) and open_dataset(dataset).versions == ["base", "r001"]
 
     folder = publish_best(tiny_loop(dataset, tmp_path), again, cards_dir=tmp_path / "cards", command="python recipes/refine.py --config x.yaml")
@@ -57,6 +61,15 @@ def test_the_loop_refines_finetunes_measures_resumes_and_publishes(dataset, tmp_
     card = ModelCard.load(folder / "README.md")
     assert "false-safe" in card.text and "value-map.png" in card.text
     assert (folder / "value-map.png").is_file() and (folder / "rounds.png").is_file()
+
+
+def test_the_recipe_takes_the_executor_like_any_other_setting():
+    config = str(Path(__file__).resolve().parents[2] / "recipes" / "configs" / "bottles4_hold10_refine_s0.01.yaml")
+    assert parse(["--config", config])[0].executor == Executor()
+    loop, _, _ = parse(["--config", config, "--executor.kind=ray", "--executor.address=auto", "--executor.retries=1"])
+    assert loop.executor == Executor("ray", "auto", 1)
+    with pytest.raises(ValueError, match="is for the ray executor"):
+        parse(["--config", config, "--executor.address=auto"])
 
 
 def test_the_best_round_is_the_best_in_closed_loop_then_on_the_boundary_then_the_later():

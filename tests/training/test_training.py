@@ -1,4 +1,6 @@
 import csv
+import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -66,15 +68,18 @@ def test_a_tiny_training_run_lowers_the_loss_and_beats_chance(dataset):
     assert module.throughput["train_samples"] > 0 and module.throughput["train_seconds"] > 0
 
 
-def run_recipe(tmp_path, dataset, *extra):
+def recipe_args(tmp_path, dataset, *extra) -> list[str]:
     config = REPO / "recipes" / "configs" / "bottles4_initial.yaml"
-    args = [
+    return [
         sys.executable, str(REPO / "recipes" / "train.py"), "fit", "--config", str(config),
         f"--data.dataset={dataset}", "--data.batch_size=256", "--model.lstm_hidden=8",
         f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path / 'runs'}",
         "--trainer.enable_progress_bar=false", *extra,
     ]
-    return subprocess.run(args, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+
+
+def run_recipe(tmp_path, dataset, *extra):
+    return subprocess.run(recipe_args(tmp_path, dataset, *extra), capture_output=True, text=True, cwd=tmp_path, timeout=300)
 
 
 def test_recipe_runs_end_to_end_with_fast_dev_run(tmp_path, dataset):
@@ -105,3 +110,37 @@ def test_two_process_data_parallel_training_on_the_cpu(tmp_path, dataset):
     assert result.returncode == 0, result.stderr[-3000:]
     assert "Initializing distributed: GLOBAL_RANK: 1, MEMBER: 2/2" in result.stderr
     assert "Starting with 2 processes" in result.stderr
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_node_data_parallel_training_as_the_readme_runs_it(tmp_path, dataset):
+    """Two "nodes" on this machine, one CPU process each: the README's multi-node command with the
+    environment Lightning reads (MASTER_ADDR, MASTER_PORT, NODE_RANK), each node in its own folder."""
+    port, nodes = free_port(), []
+    for rank in (0, 1):
+        folder = tmp_path / f"node{rank}"
+        folder.mkdir()
+        env = {**os.environ, "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port), "NODE_RANK": str(rank)}
+        args = recipe_args(
+            folder, dataset, "--trainer.num_nodes=2", "--trainer.devices=1", "--trainer.strategy=ddp", "--trainer.accelerator=cpu",
+            "--trainer.max_epochs=1", "--trainer.limit_train_batches=4", "--trainer.limit_val_batches=2",
+        )
+        nodes.append(subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=folder, env=env))
+    try:
+        outputs = [node.communicate(timeout=300) for node in nodes]
+    finally:
+        for node in nodes:
+            if node.poll() is None:
+                node.kill()
+    for node, (_, err) in zip(nodes, outputs):
+        assert node.returncode == 0, err[-3000:]
+    assert "Initializing distributed: GLOBAL_RANK: 0, MEMBER: 1/2" in outputs[0][1]
+    assert "Initializing distributed: GLOBAL_RANK: 1, MEMBER: 2/2" in outputs[1][1]
+    assert "Starting with 2 processes" in outputs[0][1]
+    assert (tmp_path / "node0" / "runs" / "bottles4-initial").is_dir()  # rank 0 logs; the other node does not
+    assert not (tmp_path / "node1" / "runs").exists()

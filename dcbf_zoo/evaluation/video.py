@@ -1,0 +1,352 @@
+"""`dcbf render`: videos of pushing through clutter, from a benchmark task or a stored episode.
+
+A video is a row of panels, one per `Track` (an episode's MuJoCo states, replayed exactly with
+`ClutterWorld.set_state`), drawn by `dcbf_zoo.sim.render` and labelled with the time, the largest
+tilt so far (red once a bottle passed 15 deg) and, behind a filter, how many moves it rejected:
+on a step where it rejected the nominal move, that move is drawn as a magenta arrow and the move
+it chose instead as a green one (both 20x their length). A benchmark task gives two panels, Do
+Nothing and Do Nothing behind a published barrier, on the same seeded scene; a dataset episode
+gives one. A panel whose episode ended holds its last frame.
+
+Encoding is imageio's: MP4 (H.264) through the ffmpeg that the `imageio-ffmpeg` wheel carries,
+GIF through Pillow (every other frame, for a README).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.control import DoNothing
+from dcbf_zoo.data.dataset import open_dataset
+from dcbf_zoo.evaluation.closed_loop import scene_filter
+from dcbf_zoo.rollout.episode import EpisodeResult, run_episode
+from dcbf_zoo.runtime.wrappers import FilteredController
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.render import Arrow, WorldRenderer
+from dcbf_zoo.sim.scene import SceneSpec
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
+from dcbf_zoo.sim.world import ClutterWorld
+from dcbf_zoo.zoo.load import load_barrier
+
+REJECTED = (1.0, 0.1, 0.6, 1.0)
+CHOSEN = (0.1, 0.8, 0.2, 1.0)
+GIF_EVERY = 2
+"""A GIF keeps every other frame: half the size, still smooth at 12.5 frames/s."""
+MARK_FRAMES = 6
+"""A rejection stays marked this many frames (0.24 s at 25 frames/s): one frame would flash unseen."""
+
+
+@dataclass
+class Track:
+    """One panel: an episode's states and, behind a filter, its verdicts."""
+
+    title: str
+    config: SceneConfig
+    spec: SceneSpec
+    task: Task | None
+    states: np.ndarray
+    """(T + 1, S) MuJoCo integration states, one per control step."""
+    proposed: np.ndarray | None = None
+    """(T, 2) the nominal moves the filter was asked about."""
+    chosen: np.ndarray | None = None
+    """(T, 2) the moves applied."""
+    rejected: np.ndarray | None = None
+    """(T,) whether the filter replaced the nominal move."""
+    robot: np.ndarray | None = None
+    """(T + 1, 2) end-effector positions (else read from the states when needed)."""
+    outcome: str = ""
+    """One line shown once the episode is over (reached, safe, ...)."""
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.states = np.asarray(self.states, dtype=np.float64)
+        if self.states.ndim != 2 or len(self.states) < 1:
+            raise ValueError(f"Track {self.title!r}: states of shape {self.states.shape}; expected (T + 1, S) with T >= 0")
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.states)
+
+    def robot_at(self, t: int) -> np.ndarray:
+        """(2,) the end effector's position at step t, from the stored positions or the state."""
+        if self.robot is not None:
+            return self.robot[t]
+        world = ClutterWorld(self.spec, self.config)
+        world.set_state(self.states[t])
+        return world.robot_xy
+
+    @property
+    def n_rejected(self) -> int:
+        return int(np.sum(self.rejected)) if self.rejected is not None else 0
+
+
+# -- where tracks come from ---------------------------------------------------------------
+
+
+class _Proposing:
+    """A nominal controller that remembers what it proposed at every step."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.name, self.proposed = inner, inner.name, []
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self.proposed = []
+
+    def act(self, observation) -> np.ndarray:
+        u = np.asarray(self.inner.act(observation), dtype=np.float64)
+        self.proposed.append(u)
+        return u
+
+
+class _Judged(FilteredController):
+    """A FilteredController that keeps the filter's verdict of every step."""
+
+    def reset(self) -> None:
+        super().reset()
+        self.kept: list[bool] = []
+
+    def act(self, observation) -> np.ndarray:
+        u = super().act(observation)
+        self.kept.append(bool(self.last_info.get("nominal_kept", True)))
+        return u
+
+
+def outcome(result: EpisodeResult) -> str:
+    tipped = int(np.sum(result.max_tilt_deg >= SAFETY_THRESHOLD_DEG))
+    verdict = "safe" if result.safe else f"UNSAFE: {tipped} tipped"
+    return f"{'reached' if result.reached else 'not reached'}, {verdict}"
+
+
+def task_tracks(config: SceneConfig, seed: int, barrier: str, margin: float | None = None) -> list[Track]:
+    """Do Nothing, and Do Nothing behind the published `barrier` (at its card's margin unless
+    `margin` is given), on the task of `seed`."""
+    result, record = run_episode(config, seed, DoNothing(config.max_step))
+    plain = Track("Do Nothing", config, record.spec, record.task, record.states, outcome=outcome(result), info={"result": result})
+    settings = {} if margin is None else {"margin": margin}
+    nominal = _Proposing(DoNothing(config.max_step))
+    filtered = _Judged(nominal, scene_filter(load_barrier(barrier), config, **settings), name="dcbf")
+    result, record = run_episode(config, seed, filtered)
+    behind = Track(
+        f"filtered: {barrier}", config, record.spec, record.task, record.states,
+        proposed=np.array(nominal.proposed).reshape(-1, 2), chosen=record.actions,
+        rejected=~np.array(filtered.kept, dtype=bool), robot=record.robot, outcome=outcome(result), info={"result": result},
+    )
+    return [plain, behind]
+
+
+def dataset_track(dataset: str | Path, episode: int, part: str = "base", version: str | None = None) -> Track:
+    """Episode `episode` of part `part` of a stored dataset, replayed from its saved MuJoCo states
+    (its context rows, history only and stored without a state, left out)."""
+    opened = open_dataset(dataset, version)
+    stored = opened.part(part)
+    if not 0 <= episode < stored.n_episodes:
+        raise ValueError(f"episode {episode}: part {part} of {opened.root} has episodes 0 to {stored.n_episodes - 1}")
+    rows = stored.episode_rows(episode)
+    context = int(stored.read("episodes/context")[episode])
+    states = stored.group["steps/sim_state"][rows.start + context : rows.stop]
+    producer = stored.entry.get("producer", {})
+    made_by = producer.get("name") or producer.get("type") or "?"
+    tilt = np.degrees(stored.group["steps/objects"][rows.start + context : rows.stop][:, :, 3])
+    tipped = int(np.sum(tilt.max(axis=0, initial=0.0) >= SAFETY_THRESHOLD_DEG))
+    return Track(
+        f"{opened.name}@{part} episode {episode} ({made_by})", stored.scene_config, stored.scene_spec(episode), stored.task(episode),
+        states, outcome=f"UNSAFE: {tipped} tipped" if tipped else "safe",
+    )
+
+
+# -- pictures -----------------------------------------------------------------------------
+
+
+class _Panel:
+    """Draws one track's frames: the world restored to each state, then its labels."""
+
+    def __init__(self, track: Track, width: int, height: int) -> None:
+        self.track = track
+        self.world = ClutterWorld(track.spec, track.config)
+        self.renderer = WorldRenderer(self.world, width, height, task=track.task)
+        self.largest = 0.0
+        self.rejected_so_far = 0
+
+    def frame(self, t: int) -> np.ndarray:
+        track = self.track
+        last = t >= track.n_frames - 1
+        t = min(t, track.n_frames - 1)
+        self.world.set_state(track.states[t])
+        tilt = float(np.degrees(self.world.tilts()).max(initial=0.0))
+        self.largest = max(self.largest, tilt)
+        arrows, rejected_now = [], False
+        if track.rejected is not None:
+            recent = np.flatnonzero(track.rejected[max(0, t - MARK_FRAMES + 1) : t + 1])
+            if len(recent):  # the latest rejection within the last MARK_FRAMES steps, drawn where it happened
+                k = max(0, t - MARK_FRAMES + 1) + int(recent[-1])
+                rejected_now = True
+                at = track.robot_at(k)
+                arrows = [Arrow(at, track.proposed[k], REJECTED), Arrow(at, track.chosen[k], CHOSEN)]
+            self.rejected_so_far = int(np.sum(track.rejected[: t + 1]))
+        picture = self.renderer.render(arrows)
+        if rejected_now:
+            picture = picture.copy()
+            _border(picture, REJECTED)
+        return self._label(picture, float(self.world.data.time), rejected_now, last)
+
+    def _label(self, picture: np.ndarray, time: float, rejected_now: bool, last: bool) -> np.ndarray:
+        from PIL import Image, ImageDraw  # Pillow comes with matplotlib and imageio
+
+        size, line = header_size(picture.shape[0])
+        image = Image.new("RGB", (picture.shape[1], picture.shape[0] + 2 * line), (0, 0, 0))
+        image.paste(Image.fromarray(picture), (0, 2 * line))  # the labels sit above the table, hiding none of it
+        draw = ImageDraw.Draw(image)
+        font = _font(size)
+        white, red = (255, 255, 255), (255, 70, 70)
+        draw.text((4, 1), self.track.title, font=font, fill=white)
+        tipped = self.largest >= SAFETY_THRESHOLD_DEG
+        draw.text((4, 1 + line), f"t = {time:5.2f} s", font=font, fill=white)
+        draw.text((picture.shape[1] // 3, 1 + line), f"largest tilt {self.largest:5.1f}°", font=font, fill=red if tipped else white)
+        bottom = image.height - line - 2
+        if self.track.rejected is not None:
+            text = f"filter rejected {self.rejected_so_far} move{'s' if self.rejected_so_far != 1 else ''}"
+            draw.text((4, bottom), text, font=font, fill=(255, 120, 200) if rejected_now else white, stroke_width=1, stroke_fill=(0, 0, 0))
+        if last and self.track.outcome:
+            width = draw.textlength(self.track.outcome, font=font)
+            draw.text((picture.shape[1] - width - 4, bottom), self.track.outcome, font=font, fill=white, stroke_width=1, stroke_fill=(0, 0, 0))
+        return np.asarray(image)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _border(picture: np.ndarray, rgba, width: int = 3) -> None:
+    colour = (np.asarray(rgba[:3]) * 255).astype(np.uint8)
+    picture[:width], picture[-width:], picture[:, :width], picture[:, -width:] = colour, colour, colour, colour
+
+
+def header_size(height: int) -> tuple[int, int]:
+    """Font size and line height (even, so that a frame's height stays even) for a picture this tall."""
+    size = max(10, height // 18)
+    return size, size + 4 - (size % 2)
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)  # Pillow >= 10.1 with FreeType: a scalable font
+    except TypeError:
+        return ImageFont.load_default()
+
+
+def frames(tracks: list[Track], width: int = 320, height: int = 240) -> Iterator[np.ndarray]:
+    """Frames of the tracks side by side, (height + two label lines, width * len(tracks), 3) uint8,
+    as many as the longest track has states."""
+    if not tracks:
+        raise ValueError("no tracks to render")
+    panels = [_Panel(track, width, height) for track in tracks]
+    try:
+        for t in range(max(track.n_frames for track in tracks)):
+            yield np.concatenate([panel.frame(t) for panel in panels], axis=1)
+    finally:
+        for panel in panels:
+            panel.close()
+
+
+# -- files --------------------------------------------------------------------------------
+
+
+@dataclass
+class Written:
+    """What `write_video` wrote."""
+
+    mp4: Path
+    frames: int
+    fps: float
+    gif: Path | None = None
+    still: Path | None = None
+    still_frame: int | None = None
+
+
+def check_size(width: int, height: int) -> None:
+    """Panels must have an even number of pixels each way (H.264 halves the colour resolution)."""
+    for what, size in (("width", width), ("height", height)):
+        if size % 2 or size < 16:
+            raise ValueError(f"{what}={size}: expected an even number of pixels, at least 16 (H.264 halves the colour resolution)")
+
+
+def still_index(tracks: list[Track]) -> int:
+    """The frame a still picture shows: a few steps after the first bottle of any panel tips past
+    15 deg (when the filter's panel shows why it matters), else the middle."""
+    threshold = math.radians(SAFETY_THRESHOLD_DEG)
+    longest = max(track.n_frames for track in tracks)
+    for t in range(longest):
+        for track in tracks:
+            world = _tilt_reader(track)
+            if t < track.n_frames and world(track.states[t]) >= threshold:
+                return min(t + 25, longest - 1)
+    return longest // 2
+
+
+def _tilt_reader(track: Track):
+    world = track.info.get("_world")
+    if world is None:
+        world = track.info["_world"] = ClutterWorld(track.spec, track.config)
+
+    def largest(state: np.ndarray) -> float:
+        world.set_state(state)
+        return float(world.tilts().max(initial=0.0))
+
+    return largest
+
+
+def write_video(
+    tracks: list[Track],
+    out: str | Path,
+    gif: str | Path | None = None,
+    still: str | Path | None = None,
+    width: int = 320,
+    height: int = 240,
+    fps: float | None = None,
+) -> Written:
+    """Write the tracks as an MP4 at `out` (and a GIF, and one still PNG, when asked); frames are
+    one control step apart, played at real time unless `fps` is given."""
+    import imageio.v2 as imageio
+
+    check_size(width, height)
+    out = Path(out)
+    fps = float(fps or round(1.0 / tracks[0].config.control_period))
+    pick = still_index(tracks) if still else None
+    gif_frames, kept_still = [], None
+    for path in (out, gif, still):
+        if path:
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+    count = 0
+    with imageio.get_writer(out, format="FFMPEG", mode="I", fps=fps, codec="libx264", quality=7, macro_block_size=2, ffmpeg_log_level="error") as writer:
+        for count, frame in enumerate(frames(tracks, width, height), start=1):
+            writer.append_data(frame)
+            if gif and (count - 1) % GIF_EVERY == 0:
+                gif_frames.append(frame)
+            if pick is not None and count - 1 == pick:
+                kept_still = frame
+    written = Written(mp4=out, frames=count, fps=fps)
+    if gif:
+        written.gif = _write_gif(gif_frames, Path(gif), fps / GIF_EVERY)
+    if still:
+        imageio.imwrite(Path(still), kept_still)
+        written.still, written.still_frame = Path(still), pick
+    return written
+
+
+def _write_gif(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    from PIL import Image
+
+    # one palette for the whole clip (from a frame late in it, where every colour has appeared):
+    # no flicker between frames, and a much smaller file than one palette per frame
+    palette = Image.fromarray(frames[-1]).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=round(1000 / fps), loop=0, optimize=False)
+    return path

@@ -1,0 +1,52 @@
+"""Every script under benchmarks/ runs end to end with tiny arguments (the numbers they print are
+measured by running them in full; here only that they still run, and print what they promise)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py"))
+
+TINY = {
+    "baseline_rates.py": (["--seeds", "1", "--objects", "4"], "| apf | 4 |"),
+    "behaviour_fingerprint.py": (
+        ["{tmp}/fingerprint", "--episodes", "1", "--objects", "4", "--oracle-episodes", "0", "--small"],
+        '"benchmark_rows_differing_from_committed": []',
+    ),
+    "compare_datasets.py": (["{dataset}", "{twin}"], "parts identical"),
+    "control_periods.py": (["--periods", "0.04", "--episodes", "1", "--objects", "4", "--modes", "adapted", "--workers", "1"], "| 40 ms | adapted |"),
+    "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
+    "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
+    "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
+    "label_sensitivity.py": (["--states", "2", "--substeps", "20", "--hold", "2"], "control period 0.04 s"),
+    "ray_throughput.py": (
+        ["--bench-episodes", "1", "--collect-episodes", "2", "--resims", "2", "--repeats", "1", "--workers", "1"],
+        "| 1,200 trajectories (4 bottles) |",
+    ),  # ~50 s: it starts a fresh Ray instance for each of its Ray runs, as a command does
+    "read_verification.py": (["--repeats", "1"], "verified, cold cache"),
+    "render_speed.py": (["--rounds", "1", "--frames", "3", "--no-video"], "| WorldRenderer.render"),
+    "sim_throughput.py": (["--repeats", "1", "--steps", "5"], "40"),
+    "tipping_table.py": ([], "agreement: 36/36"),
+}
+"""Each script's tiny arguments and a piece of what it must print."""
+
+
+def test_every_benchmark_script_has_tiny_arguments_here():
+    assert SCRIPTS == sorted(TINY)
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_the_script_runs_with_tiny_arguments(script, tmp_path, dataset):
+    twin = tmp_path / "twin"
+    shutil.copytree(dataset, twin)
+    arguments, expected = TINY[script]
+    args = [a.format(tmp=tmp_path, dataset=dataset, twin=twin) for a in arguments]
+    done = subprocess.run([sys.executable, f"benchmarks/{script}", *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert expected in done.stdout, done.stdout[-2000:]
