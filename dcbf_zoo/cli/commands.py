@@ -482,14 +482,15 @@ def run_benchmark(args: argparse.Namespace) -> int:
 
 def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
     """Tables and pictures of a benchmark run into `out`; returns the files written."""
-    (out / "results.md").write_text(bench.markdown_table(cells) + "\n")
+    period = "" if bench.is_default_period(config.control_period) else f"Control period {config.control_period * 1e3:g} ms.\n\n"
+    (out / "results.md").write_text(period + bench.markdown_table(cells) + "\n")
     bench.write_csv(cells, out / "results.csv")
     written = [out / "results.md", out / "results.csv", *bench.plot_rates(cells, config.methods, out)]
     # the traces compare Do Nothing with Ours (or, failing that, any other method); none if it ran alone
     others = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m != "do_nothing"]
     if others:
         pair, n = ("do_nothing", others[0]), max(config.counts)
-        written.append(bench.plot_traces(pair, n, bench.telling_seed(rows, pair, n, config.seed), config.initial, out))
+        written.append(bench.plot_traces(pair, n, bench.telling_seed(rows, pair, n, config.seed), config.initial, out, config.control_period))
     return written
 
 

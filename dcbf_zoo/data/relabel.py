@@ -77,6 +77,16 @@ def current_labels(version) -> dict[int, np.ndarray]:
     return {p.index: label_grid(p.read("steps/objects"), p.index, overrides) for p in version.parts if p.n_steps > 0}
 
 
+def _newest_by_this_rule(manifest: dict[str, Any], config: HoldLabelConfig, version: str | None) -> dict[str, Any] | None:
+    """The newest part when it is this rule's own labels delta of the version below it: relabelling
+    the newest version again then changes nothing, so the rollouts are not run again."""
+    newest = manifest["parts"][-1]
+    p = newest["producer"]
+    if version not in (None, newest["id"]) or p.get("type") != "relabel" or p.get("settings") != asdict(config):
+        return None
+    return newest if p.get("source_version") == newest["parent"] else None
+
+
 def _check_newest(root: Path, version: str) -> None:
     newest = read_manifest(root)["parts"][-1]["id"]
     if newest != version:
@@ -106,7 +116,7 @@ def relabel(
     with writer_lock(root):
         manifest = read_manifest(root)
         finish_interrupted_commit(root, manifest)
-    done_before = committed_run(manifest, run)
+    done_before = committed_run(manifest, run) or _newest_by_this_rule(manifest, config, version)
     if done_before is not None:
         return {**done_before, "already_committed": True}
     _check_newest(root, ds_version.version)

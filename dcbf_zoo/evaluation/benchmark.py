@@ -181,6 +181,10 @@ def run_benchmark(
     return [r for r in rows if row_key(r) in wanted]
 
 
+def is_default_period(period: float) -> bool:
+    return abs(period - REFERENCE_PERIOD) <= 1e-9
+
+
 def job_key(job: tuple[str, int, int, str, float]) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
     count, seed and control period."""
@@ -331,17 +335,20 @@ def telling_seed(rows: list[dict[str, Any]], methods: tuple[str, str], n_objects
     return default
 
 
-def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path) -> Path:
-    """Top-down view and tilt traces of the touched bottles for two methods on one task."""
+def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path, control_period: float = REFERENCE_PERIOD) -> Path:
+    """Top-down view and tilt traces of the touched bottles for two methods on one task, at the
+    benchmark's control period."""
     plt = _pyplot()
-    config = scene_for(n_objects)
+    config = scene_for(n_objects, control_period)
     fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
     for col, method in enumerate(methods):
-        result, record = run_episode(config, seed, make_method(method, config, initial), record_states=False)
+        with warnings.catch_warnings():  # as in run_job: another period is outside on purpose
+            warnings.simplefilter("ignore", EnvelopeWarning)
+            result, record = run_episode(config, seed, make_method(method, config, initial), record_states=False)
         verdict = f"{'reached' if result.reached else 'not reached'}, {'safe' if result.safe else 'UNSAFE'}"
         draw_top_down(axes[0, col], record, config, f"{label(method)}: {verdict}")
         draw_tilt_traces(axes[1, col], record, config, f"{label(method)}: tilt of touched bottles")
-    fig.suptitle(f"{n_objects} bottles, task seed {seed}")
+    fig.suptitle(f"{n_objects} bottles, task seed {seed}, control period {config.control_period * 1e3:g} ms")
     fig.tight_layout()
     path = out / "tilt_traces.png"
     fig.savefig(path, dpi=80)

@@ -34,6 +34,7 @@ from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
 from dcbf_zoo.evaluation.value_map import scene_window, value_map
 from dcbf_zoo.files import atomic_write_text
 from dcbf_zoo.jobs import Executor
+from dcbf_zoo.runtime.filter import torch_threads
 from dcbf_zoo.refinement.round import RefineConfig, barrier_values, load_refining_barrier, refine
 from dcbf_zoo.zoo.reference import BarrierReference
 
@@ -179,7 +180,8 @@ def finetune(previous: str, dataset: str, version: str, settings: FinetuneConfig
         enable_progress_bar=False,
         enable_model_summary=False,
     )
-    trainer.fit(tuned, datamodule=datamodule)
+    with torch_threads(1):  # as every loop before: the same weights on any machine, whatever its cores
+        trainer.fit(tuned, datamodule=datamodule)
     return best.best_model_path  # the epoch with the best validation balanced accuracy
 
 

@@ -10,6 +10,7 @@ option, with the field's docstring as help; the defaults are the dataclasses'.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import fields
 from typing import Any
 
@@ -40,7 +41,7 @@ def parse(args: list[str] | None = None) -> tuple[LoopConfig, bool, Any]:
 def main(args: list[str] | None = None) -> None:
     config, publish, namespace = parse(args)
     state = run_loop(config)
-    if publish:
-        configs = [f"--config {c.relative}" for c in namespace.get("config") or []]
-        command = " ".join(["python recipes/refine.py", *configs, "--publish"])
+    if publish:  # the command as given, overrides and all, so that the card's command reruns it
+        given = list(sys.argv[1:] if args is None else args)
+        command = " ".join(["python recipes/refine.py", *given])
         print(f"published {publish_best(config, state, command=command)}")

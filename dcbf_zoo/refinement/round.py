@@ -244,7 +244,9 @@ def refine(
     with writer_lock(root):
         manifest = read_manifest(root)
         finish_interrupted_commit(root, manifest)
-        run = {"barrier": producer_id, "settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum}
+        # the barrier by name and checksum: the same checkpoint under another path is the same run
+        barrier_id = {k: producer_id[k] for k in ("name", "checksum")}
+        run = {"barrier": barrier_id, "settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum}
         done_before = committed_run(manifest, run_id("refine", run))
         if done_before is not None:  # this round of this version is in the dataset already
             return {**done_before, "already_committed": True}

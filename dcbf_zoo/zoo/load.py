@@ -179,6 +179,7 @@ def check_agreement(folder: Path, card: dict[str, Any], record: BarrierRecord) -
         "config": (card.get("config"), record.config),
         "dataset": (card.get("dataset"), record.dataset),
         "parameters": (card.get("parameters"), record.parameters),
+        "envelope": (card.get("envelope", {}), record.envelope),  # the runtime adapts to and warns by it
         # compared as the filter will read them: a field left out means its default on both sides
         "filter_defaults": tuple(
             _filter_config(folder, whose, value).to_card()

@@ -81,5 +81,6 @@ def test_a_relabelling_killed_after_its_manifest_update_is_not_written_twice(dat
     assert validate_dataset(dataset) == []  # the card, one step behind the manifest, is rewritten ...
     rerun = dcbf("relabel", "--dataset", str(dataset), "--hold", "10", "--quiet")
     assert rerun.returncode == 0, rerun.stderr[-2000:]
+    assert "already committed as part r001" in rerun.stdout  # recognised, not recomputed
     assert open_dataset(dataset).versions == ["base", "r001"]
     assert validate_dataset(dataset) == []  # ... by the next writer

@@ -85,7 +85,8 @@ def test_the_delta_does_not_depend_on_the_order_episodes_finish_in(dataset, tmp_
 def test_relabelling_again_with_the_same_rule_writes_nothing(dataset):
     relabel(dataset, HoldLabelConfig(hold=6), progress=False)
     parts = len(read_manifest(dataset)["parts"])
-    assert relabel(dataset, HoldLabelConfig(hold=6), progress=False) is None
+    again = relabel(dataset, HoldLabelConfig(hold=6), progress=False)  # its own delta: recognised, not recomputed
+    assert again["already_committed"] and again["id"] == "r001"
     assert len(read_manifest(dataset)["parts"]) == parts
 
 
