@@ -231,10 +231,10 @@ def test_a_ray_worker_lost_for_good_stops_the_run_and_resume_completes_it_withou
     no_retries = Executor("ray", retries=0)
     with pytest.raises(ExecutorError, match="did not finish in 1 tries"):
         collect(root, request, workers=2, progress=False, executor=no_retries, on_episode=kill_a_running_worker(killed))
-    staged = sorted((root / STAGING_DIR / "base").glob("episode_*.npz"))
+    staged = sorted((root / STAGING_DIR).glob("*/episode_*.npz"))
     assert 1 <= len(staged) < request.episodes  # what finished is kept
     collect(root, request, workers=2, progress=False, executor=RAY, resume=True)
-    assert not (root / STAGING_DIR / "base").exists()
+    assert not list((root / STAGING_DIR).glob("*/episode_*.npz"))
     assert open_dataset(root).part("base").read("episodes/seed").tolist() == [episode_seed(3, k) for k in range(6)]
     assert part_files(root) == local
 

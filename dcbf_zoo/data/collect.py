@@ -1,6 +1,6 @@
 """Collecting episodes into a dataset with worker processes, resumably.
 
-Each finished episode is staged at once as `.staging/<part>/episode_<k>.npz` (written to a
+Each finished episode is staged at once as `.staging/<run>/episode_<k>.npz` (written to a
 temporary name, then renamed), so a run killed at any moment keeps every episode it finished.
 `resume=True` reruns only the missing ones; when all are staged, they are assembled into one
 part and committed (see `store.commit_part`). Episode k of a run with seed S is built from
@@ -11,6 +11,7 @@ A local worker stages its own episode; a Ray task returns it and the driver stag
 
 from __future__ import annotations
 
+import json
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,9 +30,10 @@ from dcbf_zoo.data.store import (
     next_part_id,
     read_manifest,
     run_id,
+    staging_folder,
     writer_lock,
 )
-from dcbf_zoo.jobs import Executor, Staging, StagingError, run_jobs
+from dcbf_zoo.jobs import RUN_FILE, Executor, Staging, StagingError, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord, run_episode
 from dcbf_zoo.sim.config import SceneConfig
 
@@ -106,10 +108,28 @@ def _already_collected(manifest: dict[str, Any], request: CollectRequest) -> dic
 
 
 def _open_staging(staging: Staging, resume: bool) -> set[int]:
+    if resume and not staging.folder.exists():
+        _refuse_resume_of_another(staging)
     try:
         return staging.open(resume)
     except StagingError as error:
         raise DatasetError(str(error)) from None
+
+
+def _refuse_resume_of_another(staging: Staging) -> None:
+    """`--resume` of settings no interrupted collection had, while one with other settings is staged:
+    say which settings differ rather than start a new run beside it."""
+    for run_file in sorted(staging.folder.parent.glob(f"*/{RUN_FILE}")):
+        try:
+            found = json.loads(run_file.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(found, dict) and "policy" in found:  # a collection's settings
+            differ = sorted(k for k in set(found) | set(staging.settings) if found.get(k) != staging.settings.get(k))
+            raise DatasetError(
+                f"{run_file.parent}: the interrupted collection staged here had other settings ({', '.join(differ)}); "
+                "rerun it with the same settings to finish it, or delete that folder to start over"
+            )
 
 
 def collect(
@@ -138,7 +158,7 @@ def collect(
         if done_before is not None:  # a rerun, or a resume of a run killed after its commit
             return {**done_before, "already_committed": True}
         part_id = next_part_id(manifest)
-        staging = Staging(root / STAGING_DIR / part_id, request.__dict__, EPISODE_FILE, what="collection")
+        staging = Staging(staging_folder(root, collection_run(request)), request.__dict__, EPISODE_FILE, what="collection")
         done = _open_staging(staging, resume)
         jobs = [
             (request.scene, request.policy, episode_seed(request.seed, k), k, str(staging.path(k)))

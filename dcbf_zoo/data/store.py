@@ -312,15 +312,25 @@ def committed_run(manifest: dict[str, Any], run: str) -> dict[str, Any] | None:
     return next((entry for entry in manifest["parts"] if entry["producer"].get("run") == run), None)
 
 
+def staging_folder(root: Path, run: str) -> Path:
+    """Where a writing run keeps its finished jobs until it commits: named by the run, so that
+    another writer's commit in between never takes its place."""
+    return Path(root) / STAGING_DIR / run
+
+
 def finish_interrupted_commit(root: Path, manifest: dict[str, Any]) -> None:
-    """What a writer killed after its manifest update left undone: the card (generated from the
-    manifest alone) is rewritten, and staging folders of parts the manifest already names (they
-    hold nothing the dataset lacks) are removed. The caller holds `writer_lock`."""
+    """What a writer killed mid-commit left behind: a part it had not yet named in the manifest
+    (under `.tmp/`), the staging folders of runs the manifest already names (they hold nothing
+    the dataset lacks), and the card, generated from the manifest alone. Staging of runs not yet
+    committed is kept for their resume. The caller holds `writer_lock`, so no writer is active."""
+    shutil.rmtree(Path(root) / TMP_DIR, ignore_errors=True)
     if not manifest["parts"]:
         return
     write_card(root, manifest)
     for part in manifest["parts"]:
-        shutil.rmtree(Path(root) / STAGING_DIR / part["id"], ignore_errors=True)
+        run = part["producer"].get("run")
+        if run:
+            shutil.rmtree(staging_folder(root, run), ignore_errors=True)
 
 
 def next_part_id(manifest: dict[str, Any]) -> str:

@@ -37,6 +37,7 @@ from dcbf_zoo.data.store import (
     next_part_id,
     read_manifest,
     run_id,
+    staging_folder,
     writer_lock,
 )
 from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
@@ -251,14 +252,14 @@ def refine(
         if done_before is not None:  # this round of this version is in the dataset already
             return {**done_before, "already_committed": True}
         part_id = next_part_id(manifest)
-        staging = Staging(root / STAGING_DIR / part_id, run, RESIM_FILE, what="refinement round")
+        selected = select_samples(ds_version, barrier, config)
+        if not selected:  # before any staging: a refused round leaves nothing behind
+            raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
+        staging = Staging(staging_folder(root, run_id("refine", run)), run, RESIM_FILE, what="refinement round")
         try:
             done = staging.open(resume=True)  # a rerun of the same round finishes it
         except StagingError as error:
             raise DatasetError(str(error)) from None
-        selected = select_samples(ds_version, barrier, config)
-        if not selected:
-            raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
         # job k re-simulates selected state k // branches, branch k % branches
         total = len(selected) * config.branches
         jobs = [

@@ -17,7 +17,7 @@ DCBF = Path(sys.executable).parent / "dcbf"
 
 def _wait_for_staged(run: subprocess.Popen, staged: Path, count: int, limit_s: float = 60.0) -> None:
     deadline = time.monotonic() + limit_s
-    while len(list(staged.glob("episode_*.npz"))) < count:
+    while len(list(staged.glob("*/episode_*.npz"))) < count:
         assert run.poll() is None, "the collection ended before it could be interrupted"
         assert time.monotonic() < deadline, f"fewer than {count} episodes staged after {limit_s} s"
         time.sleep(0.01)
@@ -29,7 +29,7 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     # a session of its own, so that the signal can go to the whole group as a terminal's Ctrl-C does
     run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        _wait_for_staged(run, out / ".staging" / "base", 2)
+        _wait_for_staged(run, out / ".staging", 2)
         os.killpg(run.pid, signal.SIGINT)
         _, err = run.communicate(timeout=60)
     finally:
@@ -47,4 +47,4 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     assert finished.returncode == 0, finished.stderr
     assert main(["dataset", "validate", str(out)]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["parts"][0]["counts"]["episodes"] == 40 and not (out / ".staging" / "base").exists()
+    assert manifest["parts"][0]["counts"]["episodes"] == 40 and not list((out / ".staging").glob("*/episode_*.npz"))

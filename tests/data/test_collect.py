@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from dcbf_zoo.data import DatasetError, open_dataset
-from dcbf_zoo.data.collect import collect, episode_seed
+from dcbf_zoo.data.collect import collect, collection_run, episode_seed
+from dcbf_zoo.data.store import staging_folder
 from dcbf_zoo.data.format import STAGING_DIR
 from dcbf_zoo.data.validate import validate_dataset
 
@@ -33,13 +34,13 @@ def test_killed_collection_leaves_the_last_version_and_resumes_without_loss_or_d
     checksum = before.checksum
     episodes = 24
     proc = subprocess.Popen(CLI + ["collect", "--out", str(dataset), "--episodes", str(episodes)] + ARGS)
-    staging = dataset / STAGING_DIR / "r001"
+    staging = dataset / STAGING_DIR  # one folder per run, named by it
     deadline = time.time() + 60
-    while len(list(staging.glob("episode_*.npz"))) < 3 and time.time() < deadline:
+    while len(list(staging.glob("*/episode_*.npz"))) < 3 and time.time() < deadline:
         time.sleep(0.02)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    staged = len(list(staging.glob("episode_*.npz")))
+    staged = len(list(staging.glob("*/episode_*.npz")))
     assert 3 <= staged < episodes, "the run finished before it could be killed; make it longer"
 
     after = open_dataset(dataset)  # readable at its last complete version
@@ -54,12 +55,12 @@ def test_killed_collection_leaves_the_last_version_and_resumes_without_loss_or_d
     assert result.returncode == 0, result.stderr
     part = open_dataset(dataset).part("r001")
     assert part.read("episodes/seed").tolist() == [episode_seed(5, k) for k in range(episodes)]
-    assert not staging.exists()
+    assert not list(staging.glob("*/episode_*.npz"))
     assert validate_dataset(dataset) == []
 
 
 def test_resume_with_other_settings_is_refused(dataset):
-    staging = dataset / STAGING_DIR / "r001"
+    staging = staging_folder(dataset, collection_run(tiny_request(episodes=6, seed=1)))
 
     def stop_after_two(k, seen=[]):
         seen.append(k)

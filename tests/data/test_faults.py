@@ -60,7 +60,7 @@ def test_a_collection_killed_at_each_commit_point_leaves_a_valid_dataset_and_res
     seeds = episode_seeds(root)
     assert len(seeds) == len(before) + 3 and len(set(seeds)) == len(seeds)
     assert validate_dataset(root) == []
-    assert not (root / ".staging" / "r001").exists()
+    assert not list((root / ".staging").glob("*/episode_*.npz")) and not list((root / ".tmp").glob("*"))
     manifest = json.loads((root / "manifest.json").read_text())
     assert manifest["parts"][1]["producer"]["run"].startswith("collect-")
 
@@ -84,3 +84,27 @@ def test_a_relabelling_killed_after_its_manifest_update_is_not_written_twice(dat
     assert "already committed as part r001" in rerun.stdout  # recognised, not recomputed
     assert open_dataset(dataset).versions == ["base", "r001"]
     assert validate_dataset(dataset) == []  # ... by the next writer
+
+
+def test_an_interrupted_collection_survives_another_writers_commit(dataset):
+    """Staging is named by the run: a relabelling committed in between does not take its place."""
+    from factories import tiny_request
+
+    from dcbf_zoo.data.collect import collect as collect_into
+    from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
+
+    def stop_after_two(k, seen=[]):
+        seen.append(k)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        collect_into(dataset, tiny_request(episodes=5, seed=3), progress=False, on_episode=stop_after_two)
+    assert relabel(dataset, HoldLabelConfig(hold=3), progress=False) is not None  # r001, meanwhile
+    staged = list((dataset / ".staging").glob("*/episode_*.npz"))
+    assert len(staged) == 2
+    ran = []
+    entry = collect_into(dataset, tiny_request(episodes=5, seed=3), resume=True, progress=False, on_episode=ran.append)
+    assert len(ran) == 3  # the two staged before the relabelling were kept, not collected again
+    assert entry["id"] == "r002" and entry["counts"]["episodes"] == 5
+    assert validate_dataset(dataset) == []
