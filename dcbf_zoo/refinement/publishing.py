@@ -8,6 +8,7 @@ from typing import Any
 
 from dcbf_zoo.evaluation.value_map import plot_value_maps
 from dcbf_zoo.refinement.loop import LoopConfig
+from dcbf_zoo.zoo.load import user_cards_dir
 from dcbf_zoo.zoo.publish import publish
 
 ROUND_COLUMNS = (
@@ -50,7 +51,10 @@ def loop_summary(config: LoopConfig, state: dict[str, Any], best: dict[str, Any]
     )
 
 
-def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Path = "cards", command: str = "") -> Path:
+def publish_best(config: LoopConfig, state: dict[str, Any], cards_dir: str | Path | None = None, command: str = "") -> Path:
+    """Publish the loop's best round as `<cards_dir>/<name>`; by default into the user's own zoo,
+    where `dcbf publish` writes (`dcbf_zoo.places`)."""
+    cards_dir = Path(cards_dir) if cards_dir is not None else user_cards_dir()
     best = next(r for r in state["rounds"] if r["round"] == state["best_round"])
     folder = Path(cards_dir) / config.name
     folder.mkdir(parents=True, exist_ok=True)
