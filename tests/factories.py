@@ -10,3 +10,15 @@ TINY_SCENE = SceneConfig(n_objects=4, area=(0.4, 0.4)).to_dict()
 
 def tiny_request(episodes: int = 8, seed: int = 0, policy: str = "backstep") -> CollectRequest:
     return CollectRequest(scene=TINY_SCENE, policy=policy, episodes=episodes, seed=seed)
+
+
+def interrupt_after(count: int):
+    """An `on_episode` callback that raises KeyboardInterrupt once `count` episodes have finished, as Ctrl-C would."""
+    seen: list[int] = []
+
+    def on_episode(k: int) -> None:
+        seen.append(k)
+        if len(seen) == count:
+            raise KeyboardInterrupt
+
+    return on_episode

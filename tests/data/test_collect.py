@@ -13,7 +13,7 @@ from dcbf_zoo.data.store import staging_folder
 from dcbf_zoo.data.format import STAGING_DIR
 from dcbf_zoo.data.validate import validate_dataset
 
-from factories import tiny_request
+from factories import interrupt_after, tiny_request
 
 CLI = [sys.executable, "-m", "dcbf_zoo.cli"]
 ARGS = ["--objects", "3", "--area", "0.4", "0.4", "--policy", "backstep", "--seed", "5", "--quiet"]
@@ -62,13 +62,8 @@ def test_killed_collection_leaves_the_last_version_and_resumes_without_loss_or_d
 def test_resume_with_other_settings_is_refused(dataset):
     staging = staging_folder(dataset, collection_run(tiny_request(episodes=6, seed=1)))
 
-    def stop_after_two(k, seen=[]):
-        seen.append(k)
-        if len(seen) == 2:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
-        collect(dataset, tiny_request(episodes=6, seed=1), progress=False, on_episode=stop_after_two)
+        collect(dataset, tiny_request(episodes=6, seed=1), progress=False, on_episode=interrupt_after(2))
     assert len(list(staging.glob("episode_*.npz"))) == 2
     with pytest.raises(DatasetError, match=r"had other settings \(episodes, seed\)"):
         collect(dataset, tiny_request(episodes=8, seed=2), resume=True, progress=False)

@@ -88,18 +88,13 @@ def test_a_relabelling_killed_after_its_manifest_update_is_not_written_twice(dat
 
 def test_an_interrupted_collection_survives_another_writers_commit(dataset):
     """Staging is named by the run: a relabelling committed in between does not take its place."""
-    from factories import tiny_request
+    from factories import interrupt_after, tiny_request
 
     from dcbf_zoo.data.collect import collect as collect_into
     from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
 
-    def stop_after_two(k, seen=[]):
-        seen.append(k)
-        if len(seen) == 2:
-            raise KeyboardInterrupt
-
     with pytest.raises(KeyboardInterrupt):
-        collect_into(dataset, tiny_request(episodes=5, seed=3), progress=False, on_episode=stop_after_two)
+        collect_into(dataset, tiny_request(episodes=5, seed=3), progress=False, on_episode=interrupt_after(2))
     assert relabel(dataset, HoldLabelConfig(hold=3), progress=False) is not None  # r001, meanwhile
     staged = list((dataset / ".staging").glob("*/episode_*.npz"))
     assert len(staged) == 2
