@@ -206,13 +206,18 @@ def test_a_job_whose_worker_is_killed_is_retried_once_and_counted_once(ray_insta
 
 
 def kill_a_running_worker(killed: list[int]):
-    """on_episode: after the first staged episode, SIGKILL the Ray workers then running episodes."""
+    """on_episode: after the first staged episode, SIGKILL the Ray workers then running episodes.
+    The driver has already submitted the next task, but its worker may take a moment to start
+    it (and the other one may have just finished), so it waits up to 60 s for one to be running."""
 
     def on_episode(k: int) -> None:
-        if not killed:
+        deadline = time.monotonic() + 60.0
+        while not killed and time.monotonic() < deadline:
             for pid in running_tasks():
                 os.kill(pid, signal.SIGKILL)
                 killed.append(pid)
+            if not killed:
+                time.sleep(0.01)
 
     return on_episode
 
