@@ -56,14 +56,51 @@ class Part:
     def attrs(self) -> dict[str, Any]:
         return dict(self.group.attrs)
 
+    @property
+    def restorable(self) -> bool:
+        """Whether each step keeps a MuJoCo state of our scene (false for an imported part)."""
+        return bool(self.attrs.get("restorable", True))
+
+    @property
+    def source(self) -> dict[str, Any]:
+        """Where an imported part's steps came from (empty for a part we simulated)."""
+        return dict(self.attrs.get("source") or {})
+
+    def require_states(self, why: str) -> None:
+        """Refuse, in one line, work that needs re-simulation on a part without states."""
+        if not self.restorable:
+            origin = self.source.get("source") or "outside dcbf_zoo"
+            raise DatasetError(
+                f"part {self.id} was imported from {origin}: its steps carry no simulator state, so {why} "
+                "(that needs re-simulation from saved states)"
+            )
+
     @cached_property
     def scene_config(self) -> SceneConfig:
+        self.require_states("it has no scene of ours to rebuild")
         return SceneConfig.from_dict(self.attrs["scene_config"])
+
+    @property
+    def control_period(self) -> float:
+        """Seconds per control step of this part's episodes."""
+        if "control_period" in self.attrs:
+            return float(self.attrs["control_period"])
+        return self.scene_config.control_period
+
+    @property
+    def max_step(self) -> float:
+        """The longest move per control step the part's episodes could make, m."""
+        if self.restorable:
+            return self.scene_config.max_step
+        actions = self.read("steps/action")
+        return float(np.max(np.hypot(actions[:, 0], actions[:, 1]))) if len(actions) else 0.0
 
     def read(self, name: str) -> np.ndarray:
         """The whole array `name` (e.g. "steps/objects") as numpy."""
         if name == "episodes/context" and self.attrs["format_version"] < 2:
             return np.zeros(len(self.ends), np.int64)
+        if name == "steps/push_height" and self.attrs["format_version"] < 3:
+            return np.full(self.n_steps, self.scene_config.ee_height if self.n_steps else np.nan)
         try:
             return self.group[name][...]
         except KeyError:
@@ -91,6 +128,7 @@ class Part:
 
     def scene_spec(self, episode: int) -> SceneSpec:
         """The per-object parameters that rebuild `episode`'s MuJoCo scene."""
+        self.require_states("its episodes cannot be rebuilt in our scene")
         return SceneSpec(**{name: self.group[f"episodes/{name}"][episode] for name in SPEC_FIELDS})
 
     def task(self, episode: int) -> Task:
@@ -98,6 +136,7 @@ class Part:
 
     def sim_state(self, row: int) -> np.ndarray:
         """The full MuJoCo integration state saved at step `row`."""
+        self.require_states("no state can be restored")
         return self.group["steps/sim_state"][row]
 
 

@@ -12,7 +12,10 @@ Each part's group carries its metadata in its attributes and holds these arrays
     steps/robot        (S, 2)     float64  end-effector x, y at each step
     steps/action       (S, 2)     float64  action applied at that step (0 at an episode's last step)
     steps/objects      (S, N, 4)  float64  x, y, z, tilt (rad) of each object
-    steps/sim_state    (S, K)     float64  MuJoCo integration state (mjSTATE_INTEGRATION)
+    steps/sim_state    (S, K)     float64  MuJoCo integration state (mjSTATE_INTEGRATION); K = 0 in a
+                                           part imported from elsewhere (`restorable` false)
+    steps/push_height  (S,)       float64  the pusher's height above the table, m; NaN where the source
+                                           did not record it (format 3)
     episodes/ends      (E,)       int64    exclusive end row of each episode in steps/*
     episodes/seed      (E,)       int64    seed of `make_episode` that built the scene and task
     episodes/n_objects (E,)       int64
@@ -27,14 +30,38 @@ Each part's group carries its metadata in its attributes and holds these arrays
     overrides/{part,step,object}  (M,) int64  sample keyed by part index in the manifest,
                                               step row in that part, object index
     overrides/label               (M,) int8   1 unsafe, 0 safe
+
+A part *imported* from a steps table (`dcbf dataset import`, `dcbf_zoo.data.importing`) has no
+state of our scene: its attribute `restorable` is false, `steps/sim_state` has no columns, its
+`scene_config` is empty, `episodes/seed` is -1 and the unseen properties (mass, friction) are
+NaN. Its `control_period` and `source` (provenance and licence) are attributes. Everything a
+transition needs (robot, objects, labels from tilt) it has; what needs re-simulation (hold
+labels, refinement, replays) refuses it.
+
+The steps table (`STEPS_COLUMNS`), the exchange format of `import` and `export-hf --steps`:
+one row per control step, an episode's rows together and in step order, Parquet or a Hugging
+Face `datasets` folder (`save_to_disk`)::
+
+    episode_index   int       episode id (any integers; each episode's rows together)
+    step            int       0, 1, 2, ... within the episode
+    robot           2 floats  end-effector x, y, m
+    action          2 floats  the move applied at this step, m (ignored at an episode's last step)
+    objects         N x 4     x, y, z (m), tilt (rad) of each object; N fixed within an episode
+    object_sizes    N x 2     radius, height of each object, m (fixed within an episode)
+    push_height     float     optional: the pusher's height above the table, m
+    control_period  float     optional (default 0.04): seconds per step, one value for the dataset
+    labels          N ints    optional: 1 where the sample at this step is unsafe (default: from tilt)
+    history_only    bool      optional: leading rows that only give history (no transition starts there)
 """
 
 from __future__ import annotations
 
 FORMAT_NAME = "dcbf_zoo.dataset"
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
-"""Version 2 added `episodes/context`; a version-1 part reads as if every context were 0."""
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+"""Version 2 added `episodes/context` (a version-1 part reads as if every context were 0);
+version 3 added `steps/push_height` and imported parts (an older part reads its scene's
+end-effector height there)."""
 STATE_SPEC = "mjSTATE_INTEGRATION"
 MANIFEST = "manifest.json"
 CARD = "README.md"
@@ -52,6 +79,7 @@ SCHEMA: dict[str, tuple[str, tuple[str | int, ...]]] = {
     "steps/action": ("float64", ("S", 2)),
     "steps/objects": ("float64", ("S", "N", 4)),
     "steps/sim_state": ("float64", ("S", "K")),
+    "steps/push_height": ("float64", ("S",)),
     "episodes/ends": ("int64", ("E",)),
     "episodes/seed": ("int64", ("E",)),
     "episodes/n_objects": ("int64", ("E",)),
@@ -68,7 +96,7 @@ SCHEMA: dict[str, tuple[str, tuple[str | int, ...]]] = {
     "overrides/label": ("int8", ("M",)),
 }
 
-ADDED_IN = {"episodes/context": 2}
+ADDED_IN = {"episodes/context": 2, "steps/push_height": 3}
 """Arrays a part of an older format version does not have."""
 
 
@@ -89,6 +117,27 @@ REQUIRED_CARD_FIELDS = (
     "collection_policy",
     "lineage",
 )
+
+
+UNRECORDED = ("episodes/mass", "episodes/friction", "episodes/static_friction", "episodes/dynamic_friction", "steps/push_height")
+"""Arrays whose NaN means "not recorded": an imported part may not know its objects' unseen
+properties, nor the push height; a part we collected records all of them."""
+
+STEPS_COLUMNS: dict[str, tuple[str, str]] = {
+    "episode_index": ("int", "required"),
+    "step": ("int", "required"),
+    "robot": ("2 floats", "required"),
+    "action": ("2 floats", "required"),
+    "objects": ("N x 4 floats", "required"),
+    "object_sizes": ("N x 2 floats", "required"),
+    "push_height": ("float", "optional"),
+    "control_period": ("float", "optional"),
+    "labels": ("N ints", "optional"),
+    "history_only": ("bool", "optional"),
+}
+"""The steps table's columns: (what each row holds, required or optional)."""
+DEFAULT_CONTROL_PERIOD = 0.04
+"""The control period of a steps table without that column, s (the package's scenes' period)."""
 
 
 class DatasetError(Exception):

@@ -278,10 +278,18 @@ def part_attrs(
     kind: str,
     parent: str | None,
     producer: dict[str, Any],
-    config: SceneConfig,
+    config: SceneConfig | None,
     part: PartArrays,
     state_size: int,
+    imported: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
+    """A part's attributes. `config` is the scene the steps were simulated in; an imported part
+    has none, and `imported` gives its `control_period` and `source` instead."""
+    origin = (
+        {"restorable": True, "control_period": config.control_period}
+        if imported is None
+        else {"restorable": False, "control_period": float(imported["control_period"]), "source": imported["source"]}
+    )
     return {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -289,9 +297,10 @@ def part_attrs(
         "kind": kind,
         "parent": parent,
         "producer": producer,
-        "scene_config": config.to_dict(),
+        "scene_config": config.to_dict() if config is not None else {},
+        **origin,
         "n_objects": part.n_objects,
-        "state_spec": STATE_SPEC,
+        "state_spec": STATE_SPEC if imported is None else None,
         "state_size": state_size,
         "safety_threshold_deg": SAFETY_THRESHOLD_DEG,
         "mujoco_version": mujoco.__version__,
@@ -345,11 +354,18 @@ def commit_part(
     *,
     kind: str,
     producer: dict[str, Any],
-    config: SceneConfig,
+    config: SceneConfig | None,
     part_id: str | None = None,
     info: dict[str, Any] | None = None,
+    imported: dict[str, Any] | None = None,
+    name: str | None = None,
 ) -> dict[str, Any]:
     """Write `part` as the dataset's next part and publish it. The caller holds `writer_lock`.
+
+    `config` is the scene its steps were simulated in (their push height is its end effector's
+    unless the part brings its own); an imported part passes None and `imported` instead (its
+    `control_period` and `source`, `part_attrs`). `name` names a dataset this part begins
+    (default: the folder's name).
 
     The part is complete on disk and hashed before the manifest names it; a crash before the
     final `os.replace` of the manifest leaves the previous version as it was. `info` updates
@@ -357,7 +373,7 @@ def commit_part(
     Returns the manifest entry of the new part.
     """
     root = Path(root)
-    manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(root.name)
+    manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name or root.name)
     expected_id = next_part_id(manifest)
     part_id = part_id or expected_id
     if part_id != expected_id:
@@ -365,8 +381,12 @@ def commit_part(
     if (kind == "base") != (part_id == BASE_ID):
         raise DatasetError(f"{root}: part {part_id!r} cannot be of kind {kind!r}")
     parent = manifest["parts"][-1]["id"] if manifest["parts"] else None
+    if (config is None) == (imported is None):
+        raise DatasetError(f"{root}: a part is either simulated in a scene (config) or imported (imported), not both or neither")
+    if "steps/push_height" not in part.arrays:
+        part.arrays["steps/push_height"] = np.full(part.n_steps, config.ee_height if config is not None else np.nan)
     state_size = part.arrays["steps/sim_state"].shape[1]
-    attrs = part_attrs(part_id, kind, parent, producer, config, part, state_size)
+    attrs = part_attrs(part_id, kind, parent, producer, config, part, state_size, imported)
 
     tmp_root = root / TMP_DIR
     tmp_root.mkdir(parents=True, exist_ok=True)

@@ -27,6 +27,7 @@ from dcbf_zoo.data.format import (
     REQUIRED_CARD_FIELDS,
     REQUIRED_PART_ATTRS,
     READABLE_VERSIONS,
+    UNRECORDED,
     schema_for,
     DatasetError,
 )
@@ -37,7 +38,7 @@ FLOAT32_MAX = float(np.finfo(np.float32).max)
 """Training cuts windows into float32: a finite float64 beyond this becomes inf there."""
 BOUND_M = 1e4
 """Positions, actions and sizes beyond this many metres are no table's."""
-METRIC_ARRAYS = ("steps/robot", "steps/action", "steps/objects", "episodes/start", "episodes/goal", "episodes/positions", "episodes/radius", "episodes/height")
+METRIC_ARRAYS = ("steps/robot", "steps/action", "steps/objects", "steps/push_height", "episodes/start", "episodes/goal", "episodes/positions", "episodes/radius", "episodes/height")
 
 
 def validate_dataset(path: str | Path) -> list[str]:
@@ -130,7 +131,8 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[tuple
     sizes.append((symbols["S"], symbols["N"]))
     if shape_problems:
         return problems + shape_problems
-    problems += _check_values(where, arrays, symbols, index, sizes)
+    problems += _check_origin(where, attrs, symbols)
+    problems += _check_values(where, arrays, symbols, index, sizes, unrecorded=UNRECORDED if attrs.get("restorable") is False else ())
     counts = count_part(PartArrays(arrays))
     if counts != entry["counts"]:
         differ = {k: (entry["counts"].get(k), v) for k, v in counts.items() if entry["counts"].get(k) != v}
@@ -159,11 +161,36 @@ def _read_arrays(group, where: str, schema: dict) -> tuple[dict[str, np.ndarray]
     return arrays, problems
 
 
-def _check_values(where: str, arrays: dict[str, np.ndarray], symbols: dict, index: int, sizes: list[tuple[int, int]]) -> list[str]:
+def _check_origin(where: str, attrs: dict[str, Any], symbols: dict) -> list[str]:
+    """A part is simulated (restorable, with its scene) or imported (no states, a source and licence)."""
+    problems = []
+    period = attrs.get("control_period")
+    if period is not None and not (isinstance(period, (int, float)) and math.isfinite(period) and 0 < period <= 10):
+        problems.append(f"{where}: attribute control_period is {period!r}, expected seconds in (0, 10]")
+    if attrs.get("restorable", True):
+        if "scene_config" in attrs and not attrs["scene_config"]:
+            problems.append(f"{where}: attribute scene_config is empty, expected the scene its states restore (or restorable: false)")
+        return problems
+    if symbols["K"] != 0:
+        problems.append(f"{where}: attribute state_size is {symbols['K']}, expected 0 in a part that is not restorable")
+    source = attrs.get("source")
+    if not isinstance(source, dict) or not source.get("source") or not source.get("license"):
+        problems.append(f"{where}: attribute source is {source!r}, expected the provenance ('source') and licence ('license') of the imported steps")
+    if period is None:
+        problems.append(f"{where}: attribute control_period is missing, expected the imported steps' period in seconds")
+    return problems
+
+
+def _check_values(
+    where: str, arrays: dict[str, np.ndarray], symbols: dict, index: int, sizes: list[tuple[int, int]], unrecorded: tuple[str, ...] = ()
+) -> list[str]:
+    """`unrecorded`: arrays whose NaN means "not recorded" (an imported part's unseen properties)."""
     problems = []
     for name, value in arrays.items():
         if value.dtype.kind != "f":
             continue
+        if name in unrecorded:
+            value = value[~np.isnan(value)]
         if not np.all(np.isfinite(value)):
             bad = int(np.sum(~np.isfinite(value)))
             problems.append(f"{where}, array {name}: {bad} non-finite values, expected all finite")

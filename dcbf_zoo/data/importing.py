@@ -1,0 +1,114 @@
+"""`dcbf dataset import`: a steps table from outside our simulator becomes a dataset, or a delta.
+
+Other MuJoCo scenes, other simulators and real robots with motion capture record what a barrier
+needs (robot positions, actions, object states and sizes) but no state of our scene. Such steps
+are imported as parts that are not *restorable* (`dcbf_zoo.data.format`): labels come from tilt
+as in every part (unsafe iff the object's tilt one step later is at least 15 deg), or from the
+table's own `labels` column, kept as overrides of that part; hold labels, refinement and replays
+need re-simulation from saved states and refuse such parts, saying why.
+
+The whole table is checked before anything is written (`steps.read_steps`: the first bad row
+is named with its column). A part holds one object count, so a table whose episodes have
+several becomes one part per count, in the order they first appear; each part commits as every
+part does (`store.commit_part`), and an import run again writes nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo.data.format import BASE_ID, MANIFEST, DatasetError
+from dcbf_zoo.data.steps import StepsTable, parse_steps, read_steps
+from dcbf_zoo.data.store import (
+    PartArrays,
+    commit_part,
+    committed_run,
+    finish_interrupted_commit,
+    new_manifest,
+    next_part_id,
+    read_manifest,
+    writer_lock,
+)
+
+HOLD_LABELS_NOTE = (
+    "hold labels not computed: they re-simulate from each step's saved state, which imported steps lack; "
+    "labels are by tilt one step ahead (or the table's own labels column)"
+)
+
+
+def import_steps(
+    src: str | Path,
+    out: str | Path,
+    *,
+    license: str,
+    source: str,
+    name: str | None = None,
+    append: bool = False,
+    command: str | None = None,
+    table: StepsTable | None = None,
+) -> list[dict[str, Any]]:
+    """Import the steps table at `src` into dataset `out`: its base (a new dataset) or, with
+    `append`, new deltas of an existing one. `license` and `source` (where the steps came from)
+    are recorded in each part and the card. Returns the manifest entries written (an entry with
+    `already_committed` where this very import was committed before). `table`: `src` already read."""
+    if not (isinstance(license, str) and license.strip()):
+        raise DatasetError("license: expected the licence of the imported steps, e.g. cc-by-4.0")
+    if not (isinstance(source, str) and source.strip()):
+        raise DatasetError("source: expected a few words on where the steps came from (simulator, robot, lab, paper)")
+    root = Path(out)
+    exists = (root / MANIFEST).exists()
+    if append and not exists:
+        raise DatasetError(f"{root}: --append adds deltas to an existing dataset, and there is none here; drop --append to make one")
+    if not append and exists:
+        raise DatasetError(f"{root}: a dataset is already here; pass --append to add the steps as deltas, or choose another --out")
+    table = table if table is not None else read_steps(src)  # every row checked before the lock is taken
+    with writer_lock(root):
+        manifest = read_manifest(root) if exists else new_manifest(name or root.name)
+        if name and exists and name != manifest["name"]:
+            raise DatasetError(f"{root}: the dataset is named {manifest['name']!r}, not {name!r}; drop --name to append to it")
+        finish_interrupted_commit(root, manifest)
+        parts = parse_steps(table, first_part=len(manifest["parts"]))
+        entries = []
+        for part in parts:
+            entries.append(_commit_one(root, manifest["name"], part, src, license, source, table.control_period, command))
+        return entries
+
+
+def _commit_one(root: Path, name: str, part: PartArrays, src, license: str, source: str, period: float, command: str | None) -> dict[str, Any]:
+    manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name)
+    run = f"import-{content_hash(part)}"
+    done = committed_run(manifest, run)
+    if done is not None:
+        return {**done, "already_committed": True}
+    part.arrays["overrides/part"][:] = len(manifest["parts"])  # the table's labels override this part's own samples
+    provenance = {"source": source.strip(), "license": license.strip(), "file": Path(src).name}
+    producer = {"type": "import", "name": f"imported: {source.strip()}", "source": provenance, "run": run}
+    if command:
+        producer["command"] = command
+    part_id = next_part_id(manifest)
+    info = {"license": license.strip()} if part_id == BASE_ID else None
+    return commit_part(
+        root,
+        part,
+        kind="base" if part_id == BASE_ID else "import",
+        producer=producer,
+        config=None,
+        info=info,
+        imported={"control_period": period, "source": provenance},
+        name=name,
+    )
+
+
+def content_hash(part: PartArrays) -> str:
+    """A hash of a part's arrays: the same steps imported again are the same run (wherever in
+    the manifest its part lands: the overrides' part index is left out)."""
+    digest = hashlib.sha256()
+    for key in sorted(set(part.arrays) - {"overrides/part"}):
+        value = np.ascontiguousarray(part.arrays[key])
+        digest.update(f"{key}:{value.dtype}:{value.shape}\n".encode())
+        digest.update(value.tobytes())
+    return digest.hexdigest()[:16]
