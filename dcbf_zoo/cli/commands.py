@@ -10,6 +10,7 @@ it into one line. A command that leaves something worth keeping when interrupted
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -18,7 +19,10 @@ from dcbf_zoo.cli.options import add_fields, default_of, from_args, whole_number
 from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.data.collect import CollectRequest, collect
 from dcbf_zoo.data.export import export_hf
-from dcbf_zoo.data.format import STAGING_DIR
+from dcbf_zoo.data.dataset import open_dataset
+from dcbf_zoo.data.format import STAGING_DIR, STEPS_COLUMNS
+from dcbf_zoo.data.importing import HOLD_LABELS_NOTE, import_steps
+from dcbf_zoo.data.steps import read_steps, write_steps
 from dcbf_zoo.data.info import format_info
 from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
 from dcbf_zoo.data.transitions import TransitionConfig
@@ -234,8 +238,21 @@ def add_dataset(commands: Subparsers) -> None:
     export.add_argument("--out", required=True)
     export.add_argument("--version", default=None, help="dataset version (default: newest)")
     add_fields(export, TransitionConfig, only=("history", "free_space_keep"))
-    export.add_argument("--parquet", action="store_true", help="write transitions.parquet instead")
+    export.add_argument("--parquet", action="store_true", help="write transitions.parquet (with --steps: steps.parquet) instead")
+    export.add_argument("--steps", action="store_true", help="write the steps table (one row per step, what `dcbf dataset import` reads) instead of transitions")
     export.set_defaults(run=run_export)
+    imports = sub.add_parser(
+        "import",
+        help="make a dataset (or, with --append, deltas) from a steps table recorded outside dcbf_zoo",
+        description="Columns: " + "; ".join(f"{k} ({what}, {need})" for k, (what, need) in STEPS_COLUMNS.items()) + ". See the README.",
+    )
+    imports.add_argument("src", help="the steps table: a .parquet file, a folder of them, or a Hugging Face datasets folder (save_to_disk)")
+    imports.add_argument("--out", required=True, help="the dataset folder to write (new, or existing with --append)")
+    imports.add_argument("--name", default=None, help="the new dataset's name (default: the folder's name)")
+    imports.add_argument("--license", required=True, help="licence of the steps, e.g. cc-by-4.0")
+    imports.add_argument("--source", required=True, help="where the steps came from: simulator or robot, lab, paper")
+    imports.add_argument("--append", action="store_true", help="add the steps to an existing dataset as new parts (deltas)")
+    imports.set_defaults(run=run_import)
 
 
 def run_validate(args: argparse.Namespace) -> int:
@@ -253,8 +270,37 @@ def run_validate(args: argparse.Namespace) -> int:
 
 def run_export(args: argparse.Namespace) -> int:
     _folder_out(args.out)
+    if args.steps:
+        written, rows = write_steps(open_dataset(args.path, args.version), args.out, parquet=args.parquet)
+        print(f"{written}: {rows} steps ({'parquet' if args.parquet else 'datasets.load_from_disk'}); `dcbf dataset import {written} ...` reads it back")
+        return 0
     dataset = export_hf(args.path, args.out, version=args.version, config=from_args(TransitionConfig, args), parquet=args.parquet)
     print(f"{args.out}: {len(dataset)} transitions ({'parquet' if args.parquet else 'datasets.load_from_disk'})")
+    return 0
+
+
+def run_import(args: argparse.Namespace) -> int:
+    out = _folder_out(args.out)
+    command = f"dcbf dataset import {args.src} --out {args.out} --license {args.license} --source {shlex.quote(args.source)}"
+    command += (f" --name {args.name}" if args.name else "") + (" --append" if args.append else "")
+    started = time.perf_counter()
+    table = read_steps(args.src)
+    print(f"{args.src}: {len(table.step)} steps in {len(table.starts)} episodes checked")
+    _on_interrupt(args, f"{args.out} holds the parts committed before the interruption, each complete")
+    entries = import_steps(
+        args.src, out, license=args.license, source=args.source, name=args.name, append=args.append, command=command, table=table
+    )
+    for entry in entries:
+        if _already_written(args.out, entry):
+            continue
+        c = entry["counts"]
+        print(
+            f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "
+            f"{entry['n_objects']} objects each, {c['transitions']} transitions, {c['unsafe']} unsafe by tilt, "
+            f"{c['overrides']} labels from the table's own column"
+        )
+    print(f"{args.out}: {HOLD_LABELS_NOTE}")
+    print(f"{args.out}: imported in {time.perf_counter() - started:.1f} s; check it with `dcbf dataset validate {args.out}`")
     return 0
 
 

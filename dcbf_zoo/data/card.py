@@ -40,7 +40,17 @@ def card_fields(manifest: dict[str, Any], version: str | None = None) -> dict[st
         ],
         "regenerate": info.get("regenerate", ""),
         "tags": ["robotics", "mujoco", "safety", "control-barrier-function", "clutter"],
+        **({"imported": imported} if (imported := imported_parts(prefix)) else {}),
     }
+
+
+def imported_parts(parts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Provenance of the parts imported from a steps table: their steps cannot be restored."""
+    return [
+        {"id": p["id"], **p["producer"]["source"], "restorable": False}
+        for p in parts
+        if p["producer"].get("type") == "import"
+    ]
 
 
 def producer_name(producer: dict[str, Any]) -> str | None:
@@ -92,13 +102,26 @@ def render_card(manifest: dict[str, Any]) -> str:
     made = [(p["id"], p["producer"]["command"]) for p in manifest["parts"] if p["producer"].get("command")]
     if made:
         lines += ["", "Made with:", "", "```bash"] + [f"{command}   # {pid}" for pid, command in made] + ["```"]
+    if fields.get("imported"):
+        lines += ["", "## Imported steps", ""]
+        lines += [
+            f"- part `{p['id']}`: {p['source']} (licence {p['license']}, from `{p.get('file', '?')}`)" for p in fields["imported"]
+        ]
+        lines += [
+            "",
+            "These steps were recorded outside dcbf_zoo's simulator: they carry no MuJoCo state of our scene, so they "
+            "cannot be restored or re-simulated. They train barriers as every part does (labels by tilt one step ahead, "
+            "or the source's own labels kept as overrides), but hold labels (`dcbf relabel --hold`), refinement rounds "
+            "and replays refuse them. Their unseen properties (mass, friction) are not recorded (NaN).",
+        ]
     if fields["regenerate"]:
         lines += ["", "A paper-scale version (the paper's 1,200 episodes; its episodes were longer, 9.6 M pairs in all) comes from:", "", "```bash", fields["regenerate"], "```"]
     lines += [
         "",
         "## Contributing a dataset",
         "",
-        "Collect it with `dcbf collect` (or write parts in this format yourself), run `dcbf dataset validate PATH` "
+        "Collect it with `dcbf collect`, or import steps recorded elsewhere with `dcbf dataset import` "
+        "(`datasets/README.md` in the repository says how), run `dcbf dataset validate PATH` "
         "until it prints `valid`, and send the folder with its card. Every contributed dataset goes through the "
         "same validator.",
     ]

@@ -195,6 +195,12 @@ class DatasetVersion:
     def counts(self) -> dict[str, int]:
         return version_counts([p.entry for p in self.parts])
 
+    def require_states(self, work: str) -> None:
+        """Refuse `work` (e.g. "refinement") in one line when a part of this version has no states."""
+        for part in self.parts:
+            if part.n_steps > 0:
+                part.require_states(f"{work} cannot run on {self.name}@{self.version}")
+
     def overrides(self) -> dict[str, np.ndarray]:
         """Every label override of this version's parts, in part order (a later one wins)."""
         names = ("part", "step", "object", "label")

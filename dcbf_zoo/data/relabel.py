@@ -112,6 +112,7 @@ def relabel(
     a cluster that folder must be at the same path on every node."""
     root = Path(root)
     ds_version = open_dataset(root, version)
+    ds_version.require_states("relabelling by hold")
     run = run_id("relabel", {"settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum})
     with writer_lock(root):
         manifest = read_manifest(root)

@@ -146,6 +146,7 @@ def dataset_track(dataset: str | Path, episode: int, part: str = "base", version
     (its context rows, history only and stored without a state, left out)."""
     opened = open_dataset(dataset, version)
     stored = opened.part(part)
+    stored.require_states("it cannot be replayed")
     if not 0 <= episode < stored.n_episodes:
         raise ValueError(f"episode {episode}: part {part} of {opened.root} has episodes 0 to {stored.n_episodes - 1}")
     rows = stored.episode_rows(episode)

@@ -222,6 +222,7 @@ def _settings(config: dict[str, Any]) -> dict[str, Any]:
 
 def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
     config.executor.check()  # before any work: Ray asked for and not installed is refused now
+    open_dataset(config.dataset).require_states("the refinement loop")  # it re-simulates every round
     out = Path(config.out_dir) / config.name
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.json"

@@ -240,8 +240,9 @@ def refine(
     `executor` runs the re-simulations (default: local worker processes); its workers read the
     dataset at `root`, so on a cluster that folder must be at the same path on every node."""
     root = Path(root)
-    barrier, producer_id = load_refining_barrier(barrier_ref)
     ds_version = open_dataset(root, version)
+    ds_version.require_states("a refinement round")
+    barrier, producer_id = load_refining_barrier(barrier_ref)
     with writer_lock(root):
         manifest = read_manifest(root)
         finish_interrupted_commit(root, manifest)
