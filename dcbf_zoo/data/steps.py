@@ -388,12 +388,12 @@ def _history_only(table, starts: np.ndarray, lengths: np.ndarray, where: str) ->
     _null_row(array, "history_only", where)
     flags = array.to_numpy(zero_copy_only=False).astype(bool)
     context = np.add.reduceat(flags.astype(np.int64), starts)
-    numbered = np.repeat(np.arange(len(starts)), lengths)
-    leading = (np.arange(len(flags)) - starts[numbered]) < context[numbered]
-    bad = np.flatnonzero(flags != leading)
+    first_row = np.zeros(len(flags), bool)
+    first_row[starts] = True
+    bad = np.flatnonzero(flags & ~first_row & ~np.r_[True, flags[:-1]])  # history after a row that was not
     if len(bad):
         r = int(bad[0])
-        raise StepsTableError(f"{where}: row {r}, column history_only: {bool(flags[r])} after rows of the other kind; expected history-only rows only at an episode's start")
+        raise StepsTableError(f"{where}: row {r}, column history_only: true after a row that was not; expected history-only rows only at an episode's start")
     full = np.flatnonzero(context >= lengths - 1)
     if len(full):
         r = int(starts[full[0]])

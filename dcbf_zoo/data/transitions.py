@@ -15,8 +15,9 @@ samples.
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Iterator
 
 import numpy as np
@@ -263,4 +264,26 @@ def build_transitions(version: DatasetVersion, config: TransitionConfig | None =
     stats = {"free_space": total_free, "free_space_kept": kept_free, "config": config.to_dict(), "version": version.version}
     return TransitionSet(
         np.concatenate(tracks_list), np.concatenate(robot_list), SampleIndex.concat(indices), config, stats
+    )
+
+
+def concat_transitions(sets: list[TransitionSet]) -> TransitionSet:
+    """Several versions' samples as one set (one config): tracks and robot rows stacked, each
+    set's index shifted to its rows. The index's `part` stays the part within its own version."""
+    if len({json.dumps(t.config.to_dict(), sort_keys=True) for t in sets}) != 1:
+        raise ValueError("transition sets cut with different configs cannot be trained on together")
+    indices, track_base, robot_base = [], 0, 0
+    for t in sets:
+        ix = t.index
+        indices.append(replace(ix, track_row=ix.track_row + track_base, start_row=ix.start_row + track_base, robot_row=ix.robot_row + robot_base))
+        track_base += len(t.tracks)
+        robot_base += len(t.robot)
+    stats = {
+        "free_space": sum(t.stats["free_space"] for t in sets),
+        "free_space_kept": sum(t.stats["free_space_kept"] for t in sets),
+        "config": sets[0].config.to_dict(),
+        "version": [t.stats["version"] for t in sets],
+    }
+    return TransitionSet(
+        np.concatenate([t.tracks for t in sets]), np.concatenate([t.robot for t in sets]), SampleIndex.concat(indices), sets[0].config, stats
     )

@@ -70,24 +70,42 @@ class Envelope:
 
     @classmethod
     def of_dataset(cls, version) -> Envelope:
-        """The envelope of a dataset version: every episode part's scene and the sizes stored per object."""
-        parts = [p for p in version.parts if p.n_steps > 0]
-        configs = [p.scene_config for p in parts]
-        periods = {round(c.control_period, 9) for c in configs}
+        """The envelope of a dataset version: every episode part's period, largest step, and the
+        sizes, push heights and masses stored with its steps (an imported part may not know its
+        masses or push heights: NaN there is left out, and a range nothing recorded is None)."""
+        return cls.of_datasets([version])
+
+    @classmethod
+    def of_datasets(cls, versions) -> Envelope:
+        """The envelope of several dataset versions trained on together (one control period)."""
+        parts = [(v, p) for v in versions for p in v.parts if p.n_steps > 0]
+        periods = {round(p.control_period, 9) for _, p in parts}
         if len(periods) != 1:
-            raise ValueError(f"{version.root}@{version.version}: parts of control periods {sorted(periods)} s; an envelope needs one")
-        radius = np.concatenate([p.read("episodes/radius").ravel() for p in parts])
-        height = np.concatenate([p.read("episodes/height").ravel() for p in parts])
-        span = lambda values: (float(np.min(values)), float(np.max(values)))
+            where = ", ".join(sorted({f"{v.root}@{v.version}" for v in versions}))
+            raise ValueError(f"{where}: parts of control periods {sorted(periods)} s; an envelope needs one")
+        values = lambda name: np.concatenate([p.read(name).ravel() for _, p in parts])  # noqa: E731
         return cls(
-            control_period=configs[0].control_period,
-            max_step=max(c.max_step for c in configs),
-            radius=span(radius),
-            height=span(height),
-            push_height=span([c.ee_height for c in configs]),
-            objects=(min(p.n_objects for p in parts), max(p.n_objects for p in parts)),
-            mass=(min(c.mass_range[0] for c in configs), max(c.mass_range[1] for c in configs)),
+            control_period=parts[0][1].control_period,
+            max_step=max(p.max_step for _, p in parts),
+            radius=_span(values("episodes/radius")),
+            height=_span(values("episodes/height")),
+            push_height=_span(values("steps/push_height")),
+            objects=(min(p.n_objects for _, p in parts), max(p.n_objects for _, p in parts)),
+            mass=_mass(parts),
         )
+
+
+def _span(values: np.ndarray) -> Range | None:
+    """(min, max) of the recorded values; None when none was recorded."""
+    known = values[~np.isnan(values)]
+    return (float(known.min()), float(known.max())) if len(known) else None
+
+
+def _mass(parts) -> Range | None:
+    """The mass range drawn in our scenes, or the masses an imported part recorded."""
+    ranges = [p.scene_config.mass_range if p.restorable else _span(p.read("episodes/mass")) for _, p in parts]
+    ranges = [r for r in ranges if r is not None]
+    return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
 
 
 def _outside(value: float, bounds: Range) -> bool:

@@ -15,7 +15,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from dcbf_zoo.data.dataset import open_dataset
-from dcbf_zoo.data.transitions import TransitionConfig, TransitionSet, build_transitions
+from dcbf_zoo.data.transitions import TransitionConfig, TransitionSet, build_transitions, concat_transitions
 
 
 def episode_keys(transitions: TransitionSet, version) -> np.ndarray:
@@ -105,11 +105,26 @@ class TransitionBatches(Dataset):
         return {k: torch.from_numpy(v) for k, v in self.transitions.windows(rows).items()}
 
 
+def dataset_sources(dataset: str | list[str], version: str | list[str | None] | None) -> list[tuple[str, str | None]]:
+    """(dataset, version) pairs of a data config: one dataset, or a list trained on together, with
+    one version for all (None: each one's newest) or a list of one version per dataset."""
+    datasets = [dataset] if isinstance(dataset, str) else list(dataset)
+    if not datasets or not all(isinstance(d, str) and d for d in datasets):
+        raise ValueError(f"dataset={dataset!r}: expected a dataset folder or name, or a non-empty list of them")
+    if isinstance(version, list):
+        if len(version) != len(datasets):
+            raise ValueError(f"version={version!r}: {len(version)} versions for {len(datasets)} datasets; expected one per dataset (null: the newest)")
+        return list(zip(datasets, version))
+    if version is not None and len(datasets) > 1:
+        raise ValueError(f"version={version!r} with {len(datasets)} datasets: expected a list of one version per dataset (null: the newest)")
+    return [(d, version) for d in datasets]
+
+
 class BarrierDataModule(L.LightningDataModule):
     def __init__(
         self,
-        dataset: str = "datasets/bottles-4",
-        version: str | None = None,
+        dataset: str | list[str] = "datasets/bottles-4",
+        version: str | list[str | None] | None = None,
         history: int = 10,
         free_space_keep: float = 0.1,
         val_fraction: float = 0.15,
@@ -119,8 +134,8 @@ class BarrierDataModule(L.LightningDataModule):
     ) -> None:
         """
         Args:
-            dataset: dataset folder.
-            version: dataset version (a part id); default the newest.
+            dataset: dataset folder (or name), or a list of them trained on together (ours and imported ones).
+            version: dataset version (a part id); default the newest; with several datasets, a list of one per dataset.
             history: T, shared with the model (linked in the recipe).
             free_space_keep: fraction of free-space samples kept.
             val_fraction: fraction of episodes held out for validation.
@@ -136,11 +151,18 @@ class BarrierDataModule(L.LightningDataModule):
         if self.transitions is not None:
             return
         hp = self.hparams
-        version = open_dataset(hp.dataset, hp.version)
+        sources = dataset_sources(hp.dataset, hp.version)
         config = TransitionConfig(history=hp.history, free_space_keep=hp.free_space_keep, seed=hp.seed)
-        self.transitions = build_transitions(version, config)
-        self.train_idx, self.val_idx = split_by_episode(episode_keys(self.transitions, version), hp.val_fraction, hp.seed)
-        self.dataset_ref = {"name": version.name, "path": str(hp.dataset), "version": version.version, "checksum": version.checksum}
+        self.versions = [open_dataset(dataset, version) for dataset, version in sources]
+        sets = [build_transitions(version, config) for version in self.versions]
+        self.transitions = sets[0] if len(sets) == 1 else concat_transitions(sets)
+        # each dataset's episodes keep their own ids, apart from the others' (their split never depends on the mix)
+        keys = np.concatenate([episode_keys(t, v) + (np.int64(k) << 48) for k, (t, v) in enumerate(zip(sets, self.versions))])
+        self.train_idx, self.val_idx = split_by_episode(keys, hp.val_fraction, hp.seed)
+        self.dataset_refs = [
+            {"name": v.name, "path": str(path), "version": v.version, "checksum": v.checksum} for v, (path, _) in zip(self.versions, sources)
+        ]
+        self.dataset_ref = self.dataset_refs[0]
         self.train_batches = TransitionBatches(self.transitions, self.train_idx, hp.batch_size, hp.balance, True, hp.seed)
 
     def record(self) -> dict:
@@ -148,6 +170,7 @@ class BarrierDataModule(L.LightningDataModule):
         labels = self.transitions.index.label
         return {
             "dataset": self.dataset_ref,
+            **({"datasets": self.dataset_refs} if len(self.dataset_refs) > 1 else {}),
             "transitions": self.transitions.config.to_dict(),
             "free_space": self.transitions.stats["free_space"],
             "free_space_kept": self.transitions.stats["free_space_kept"],

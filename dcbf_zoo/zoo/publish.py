@@ -78,16 +78,17 @@ def validate_checkpoint(checkpoint: dict[str, Any]) -> dict[str, float]:
     from dcbf_zoo.training.datamodule import BarrierDataModule  # lightning: loaded when publishing
 
     module, data_hp = module_from_checkpoint(checkpoint)
-    recorded = checkpoint["dcbf"]["data"]["dataset"]
-    data_hp["version"] = recorded["version"]
+    sources = trained_on(checkpoint)
+    data_hp["version"] = sources[0]["version"] if len(sources) == 1 else [r["version"] for r in sources]
     datamodule = BarrierDataModule(**data_hp)
     trainer = L.Trainer(accelerator="cpu", devices=1, logger=False, enable_progress_bar=False, enable_model_summary=False)
     datamodule.setup("validate")
-    if datamodule.dataset_ref["checksum"] != recorded["checksum"]:
-        raise PublishError(
-            f"dataset {recorded['path']} version {recorded['version']} now has checksum {datamodule.dataset_ref['checksum']}; "
-            f"expected {recorded['checksum']}, the data the barrier was trained on"
-        )
+    for recorded, found in zip(sources, datamodule.dataset_refs):
+        if found["checksum"] != recorded["checksum"]:
+            raise PublishError(
+                f"dataset {recorded['path']} version {recorded['version']} now has checksum {found['checksum']}; "
+                f"expected {recorded['checksum']}, the data the barrier was trained on"
+            )
     (metrics,) = trainer.validate(module, datamodule=datamodule, verbose=False)
     return {k.removeprefix("val/"): float(v) for k, v in metrics.items()}
 
@@ -107,11 +108,18 @@ def remeasure(checkpoint: dict[str, Any], path: str | Path) -> dict[str, float]:
         ) from error
 
 
+def trained_on(checkpoint: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every dataset (name, path, version, checksum) a checkpoint was trained on, in order."""
+    data = checkpoint["dcbf"]["data"]
+    return list(data.get("datasets") or [data["dataset"]])
+
+
 def training_envelope(checkpoint: dict[str, Any]) -> dict[str, Any]:
-    """The envelope of the data a checkpoint was trained on (the version it records)."""
+    """The envelope of the data a checkpoint was trained on (the versions it records)."""
     where = checkpoint["datamodule_hyper_parameters"]["dataset"]
-    version = checkpoint["dcbf"]["data"]["dataset"]["version"]
-    return Envelope.of_dataset(open_dataset(where, version)).to_dict()
+    paths = [where] if isinstance(where, str) else list(where)
+    versions = [open_dataset(path, r["version"]) for path, r in zip(paths, trained_on(checkpoint))]
+    return Envelope.of_datasets(versions).to_dict()
 
 
 def _filter_defaults(margin: Any) -> dict[str, Any]:
@@ -159,6 +167,7 @@ def publish(
         name=name,
         config=config.to_dict(),
         dataset={k: data["dataset"][k] for k in ("name", "path", "version", "checksum")},
+        datasets=[{k: r[k] for k in ("name", "path", "version", "checksum")} for r in data.get("datasets", [])],
         training=training,
         metrics=metrics,
         parameters=barrier.num_parameters(),

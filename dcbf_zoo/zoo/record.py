@@ -39,7 +39,7 @@ class BarrierRecord:
     config: dict[str, Any]
     """BarrierConfig as a dict."""
     dataset: dict[str, Any]
-    """name, path, version and checksum of the training data."""
+    """name, path, version and checksum of the training data (the first, when there were several)."""
     training: dict[str, Any]
     """The recipe command, the module's hyperparameters and how samples were cut."""
     metrics: dict[str, float]
@@ -62,9 +62,16 @@ class BarrierRecord:
     """What the benchmark says about the targets, from the measurements."""
     calibration: dict[str, Any] = field(default_factory=dict)
     """The filter-margin sweep on validation tasks (`dcbf calibrate`): settings, rows, chosen margin."""
+    datasets: list[dict[str, Any]] = field(default_factory=list)
+    """Every dataset trained on (name, path, version, checksum) when there were several; empty for one."""
     envelope: dict[str, Any] = field(default_factory=dict)
     """The conditions the training data covered (`runtime.envelope.Envelope`): control period,
     largest step, object sizes, push heights. Empty in records written before it was kept."""
+
+    @property
+    def training_data(self) -> list[dict[str, Any]]:
+        """Every dataset the barrier saw, in order."""
+        return self.datasets or [self.dataset]
 
     @property
     def barrier_config(self) -> BarrierConfig:
@@ -75,7 +82,10 @@ class BarrierRecord:
         return FilterConfig.from_card(self.filter_defaults)
 
     def to_json(self) -> str:
-        return json.dumps({"record_format": RECORD_FORMAT, **asdict(self)}, sort_keys=True)
+        values = asdict(self)
+        if not values["datasets"]:  # one dataset: the record reads as records written before mixes did
+            del values["datasets"]
+        return json.dumps({"record_format": RECORD_FORMAT, **values}, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> BarrierRecord:
@@ -113,7 +123,7 @@ class BarrierRecord:
             "license": self.license,
             "library_name": "dcbf_zoo",
             "tags": ["robotics", "safety", "control-barrier-function", "mujoco", "dense-clutter"],
-            "datasets": [self.dataset["name"]],
+            "datasets": [d["name"] for d in self.training_data],
             "model-index": [
                 {
                     "name": self.name,
@@ -146,6 +156,7 @@ class BarrierRecord:
                 "config": self.config,
                 "weights_sha256": weights_sha256,
                 "dataset": self.dataset,
+                **({"datasets": self.datasets} if self.datasets else {}),
                 "parameters": self.parameters,
                 "code_version": self.code_version,
                 "filter_defaults": self.filter_defaults,
@@ -193,7 +204,7 @@ class BarrierRecord:
         lines = [
             "## Training",
             "",
-            f"Data: `{self.dataset['name']}` version `{self.dataset['version']}` ({self.dataset['checksum']}).",
+            "Data: " + "; ".join(f"`{d['name']}` version `{d['version']}` ({d['checksum']})" for d in self.training_data) + ".",
             "",
             "```bash",
             t.get("command", "python recipes/train.py fit --config <config>"),
@@ -249,7 +260,7 @@ class BarrierRecord:
         """What `dcbf zoo list` shows."""
         return {
             "name": self.name,
-            "dataset": f"{self.dataset['name']}@{self.dataset['version']}",
+            "dataset": " + ".join(f"{d['name']}@{d['version']}" for d in self.training_data),
             "parameters": self.parameters,
             "sigma": self.training.get("hyperparameters", {}).get("sigma"),
             "margin": self.filter_config.margin,

@@ -5,7 +5,7 @@ import pytest
 import zarr
 
 import dcbf_zoo
-from dcbf_zoo.data import DatasetError, DatasetLockedError, FormatVersionError, VersionNotFoundError, open_dataset
+from dcbf_zoo.data import FORMAT_VERSION, DatasetError, DatasetLockedError, FormatVersionError, VersionNotFoundError, open_dataset
 from dcbf_zoo.data.collect import collect
 from dcbf_zoo.data.store import commit_part, label_overrides, labels_only, writer_lock
 from dcbf_zoo.sim import ClutterWorld, SceneConfig
@@ -27,7 +27,7 @@ def test_plain_zarr_reads_every_part_without_dcbf_zoo(dataset):
     import sys
 
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.startswith("base dcbf_zoo.dataset 2 (")
+    assert out.startswith(f"base dcbf_zoo.dataset {FORMAT_VERSION} (")
 
 
 def test_episode_layout_and_scene_rebuild(dataset):
@@ -90,12 +90,12 @@ def test_label_override_delta(dataset):
 def test_unknown_format_version_is_refused_naming_both(dataset):
     group = zarr.open_group(str(dataset / "parts" / "base.zarr"), mode="r+")
     group.attrs["format_version"] = 99
-    with pytest.raises(FormatVersionError, match="has format_version 99; this dcbf_zoo reads format_version 1, 2"):
+    with pytest.raises(FormatVersionError, match="has format_version 99; this dcbf_zoo reads format_version 1, 2, 3"):
         open_dataset(dataset)
     manifest = json.loads((dataset / "manifest.json").read_text())
     manifest["format_version"] = 7
     (dataset / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(FormatVersionError, match="format_version 7; this dcbf_zoo reads format_version 1, 2"):
+    with pytest.raises(FormatVersionError, match="format_version 7; this dcbf_zoo reads format_version 1, 2, 3"):
         open_dataset(dataset)
 
 
