@@ -24,6 +24,11 @@ TINY = {
     "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
     "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
     "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
+    "import_example.py": (
+        ["--episodes", "3", "--tasks", "1", "--epochs", "1", "--alone", "--out", "{tmp}/example"],
+        "| pantry-finetuned | ",
+    ),
+    "import_speed.py": (["--steps", "2000", "--episode-steps", "50", "--repeats", "1"], "x the target of 200,000 steps/s"),
     "label_sensitivity.py": (["--states", "2", "--substeps", "20", "--hold", "2"], "control period 0.04 s"),
     "ray_throughput.py": (
         ["--bench-episodes", "1", "--collect-episodes", "2", "--resims", "2", "--repeats", "1", "--workers", "1"],

@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import torch
 
+from factories import recipe_args
+
 from dcbf_zoo.data import open_dataset
 from dcbf_zoo.training import BarrierDataModule, BarrierModule
 from dcbf_zoo.training.datamodule import balanced_order, episode_keys, split_by_episode
@@ -66,16 +68,6 @@ def test_a_tiny_training_run_lowers_the_loss_and_beats_chance(dataset):
     assert last["val/loss"] < 0.5 * first["val/loss"]
     assert last["val/balanced_acc"] > 0.75
     assert module.throughput["train_samples"] > 0 and module.throughput["train_seconds"] > 0
-
-
-def recipe_args(tmp_path, dataset, *extra) -> list[str]:
-    config = REPO / "recipes" / "configs" / "bottles4_initial.yaml"
-    return [
-        sys.executable, str(REPO / "recipes" / "train.py"), "fit", "--config", str(config),
-        f"--data.dataset={dataset}", "--data.batch_size=256", "--model.lstm_hidden=8",
-        f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path / 'runs'}",
-        "--trainer.enable_progress_bar=false", *extra,
-    ]
 
 
 def run_recipe(tmp_path, dataset, *extra):
