@@ -1,6 +1,6 @@
 """Worked example: episodes recorded in a MuJoCo scene of our own, imported, validated, trained on.
 
-    python benchmarks/import_example.py [--episodes 60] [--tasks 16] [--epochs 3] [--out runs/import-example]
+    python benchmarks/import_example.py [--episodes 120] [--hold 10] [--tasks 16] [--epochs 3] [--out runs/import-example]
 
 Nothing here uses dcbf_zoo's simulator. The scene (`PANTRY`, written below) is a counter with two
 rows of jars, 4.5 cm in radius and 18 cm tall, 1 to 3 cm apart, pushed by a kinematic box (a
@@ -10,9 +10,13 @@ script plays the part of a contributor:
 1. records episodes with its own policy (straight across the rows, backing off along its last
    move when a jar leans past a threshold drawn per episode), reading robot, actions, jar states
    and sizes from MuJoCo, and writes them as a steps table (Parquet, `pyarrow` only);
-2. imports it (`dcbf dataset import`), validates it (`dcbf dataset validate`);
-3. fine-tunes `bottles4-hold10-refined-s0.01` on bottles-4 plus the import (a list of datasets
-   in the data config), publishes the result into the run folder;
+   Its own hold labels too: from the MuJoCo state after each move, the wand stands still for
+   10 steps; the sample is unsafe when a jar reaches 15 deg (dcbf_zoo cannot compute these for
+   imported steps, which carry no state of its scene; the table's `labels` column carries them);
+2. imports the table twice, with labels by tilt and with its hold labels (`dcbf dataset
+   import`), and validates both (`dcbf dataset validate`);
+3. fine-tunes `bottles4-hold10-refined-s0.01` on bottles-4 plus each import (a list of
+   datasets in the data config) and publishes each into the run folder;
 4. measures, on validation tasks of the pantry (seeds 1000+, apart from the recording seeds),
    going straight, and straight behind `MujocoSafetyFilter` with each barrier.
 
@@ -107,30 +111,57 @@ def toward(robot: np.ndarray, goal: np.ndarray) -> np.ndarray:
 # -- 1. recording -----------------------------------------------------------------------
 
 
-def record(seed: int, max_steps: int = 150) -> dict[str, list]:
+def record(seed: int, hold: int, max_steps: int = 150) -> dict[str, list]:
     """One episode of the contributor's policy: straight to the goal; when a jar leans past the
-    episode's threshold, step back along the last move (no threshold: never back off)."""
+    episode's threshold, step back along the last move (no threshold: never back off). With
+    `hold` > 0 each step also gets the contributor's own hold labels (`hold_labels`)."""
     scene = Pantry(seed)
     threshold = math.radians([8.0, 11.0, 90.0][seed % 3])
-    rows = {k: [] for k in ("robot", "action", "objects")}
+    rows = {k: [] for k in ("robot", "action", "objects", "states")}
     last = np.zeros(2)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
     for _ in range(max_steps):
         objects = scene.objects()
         u = -last if objects[:, 3].max() > threshold and last.any() else toward(scene.robot(), scene.goal)
+        state = np.empty(mujoco.mj_stateSize(scene.model, spec))
+        mujoco.mj_getState(scene.model, scene.data, state, spec)
         rows["robot"].append(scene.robot())
         rows["objects"].append(objects)
         rows["action"].append(u)
+        rows["states"].append(state)
         if np.linalg.norm(scene.goal - scene.robot()) < 0.01:
             break
         scene.step(u)
         last = u
     rows["sizes"] = [[JAR_RADIUS, JAR_HEIGHT]] * len(scene.jars)
+    if hold:
+        rows["labels"] = hold_labels(scene, rows, hold)
+    del rows["states"]
     return rows
 
 
-def write_table(episodes: list[dict[str, list]], path: Path) -> int:
-    """The steps table (README: "Datasets from elsewhere"), one row per control step."""
+def hold_labels(scene: Pantry, rows: dict[str, list], hold: int) -> list[list[int]]:
+    """The contributor's labels, computed in its own simulator (dcbf_zoo cannot: it has no state of
+    this scene): the sample at step t is unsafe for a jar when, from the state after t's move, the
+    wand standing still for `hold` steps leaves it at 15 deg or more at some step."""
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    labels = []
+    for t in range(len(rows["states"]) - 1):
+        mujoco.mj_setState(scene.model, scene.data, rows["states"][t + 1], spec)
+        worst = scene.objects()[:, 3]
+        for _ in range(hold):
+            scene.step(np.zeros(2))
+            worst = np.maximum(worst, scene.objects()[:, 3])
+        labels.append((worst >= TIP).astype(int).tolist())
+    return labels + [[0] * len(scene.jars)]  # an episode's last step is no sample
+
+
+def write_table(episodes: list[dict[str, list]], path: Path, labels: bool) -> int:
+    """The steps table (README: "Datasets from elsewhere"), one row per control step; `labels`
+    adds the contributor's own labels column."""
     columns = {k: [] for k in ("episode_index", "step", "robot", "action", "objects", "object_sizes", "push_height", "control_period")}
+    if labels:
+        columns["labels"] = [row for episode in episodes for row in episode["labels"]]
     for e, episode in enumerate(episodes):
         for t in range(len(episode["robot"])):
             columns["episode_index"].append(e)
@@ -182,9 +213,18 @@ def dcbf(*args: str) -> str:
     return result.stdout
 
 
+def import_and_check(table: Path, dataset: Path, name: str, source: str) -> None:
+    if (dataset / "manifest.json").exists():
+        print(f"{dataset}: already imported; reused")
+    else:
+        dcbf("dataset", "import", str(table), "--out", str(dataset), "--name", name, "--license", "cc-by-4.0", "--source", source)
+    dcbf("dataset", "validate", str(dataset))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--episodes", type=int, default=60, help="recorded episodes (seeds 0, 1, ...)")
+    parser.add_argument("--episodes", type=int, default=120, help="recorded episodes (seeds 0, 1, ...)")
+    parser.add_argument("--hold", type=int, default=10, help="control steps of the contributor's own hold labels")
     parser.add_argument("--tasks", type=int, default=16, help="closed-loop validation tasks (seeds 1000+)")
     parser.add_argument("--epochs", type=int, default=3, help="fine-tuning epochs")
     parser.add_argument("--alone", action="store_true", help="fine-tune on the imported dataset alone (not bottles-4 plus it)")
@@ -201,34 +241,36 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    episodes = [record(seed) for seed in range(args.episodes)]
-    steps = write_table(episodes, out / "pantry-steps.parquet")
-    print(f"recorded {len(episodes)} episodes, {steps} steps in {time.perf_counter() - started:.1f} s -> {out / 'pantry-steps.parquet'}\n")
+    episodes = [record(seed, args.hold) for seed in range(args.episodes)]
+    steps = write_table(episodes, out / "pantry-tilt.parquet", labels=False)
+    write_table(episodes, out / "pantry-hold.parquet", labels=True)
+    print(f"recorded {len(episodes)} episodes, {steps} steps, with {args.hold}-step hold labels, in {time.perf_counter() - started:.1f} s\n")
 
-    dataset = out / "pantry"
-    if (dataset / "manifest.json").exists():
-        print(f"{dataset}: already imported; reused")
-    else:
-        dcbf("dataset", "import", str(out / "pantry-steps.parquet"), "--out", str(dataset), "--name", "pantry-jars",
-             "--license", "cc-by-4.0", "--source", "benchmarks/import_example.py: a pantry of jars, kinematic wand")
-    dcbf("dataset", "validate", str(dataset))
-    dcbf("dataset", "info", str(dataset))
+    source = "benchmarks/import_example.py: a pantry of jars pushed by a kinematic wand"
+    datasets = {"tilt": out / "pantry-tilt", "hold": out / "pantry-hold"}
+    import_and_check(out / "pantry-tilt.parquet", datasets["tilt"], "pantry-tilt", source + " (labels by tilt)")
+    import_and_check(out / "pantry-hold.parquet", datasets["hold"], "pantry-hold", source + f" (its own {args.hold}-step hold labels)")
+    dcbf("dataset", "info", str(datasets["hold"]))
 
-    mix = [str(dataset)] if args.alone else ["bottles-4", str(dataset)]
-    versions = [None] if args.alone else [BarrierReference(BARRIER).dataset_version(), None]
-    print(f"\nfine-tuning {BARRIER} on {' + '.join(mix)} ({args.epochs} epochs); a barrier trained from scratch on the same mix:")
-    print(
-        "  python recipes/train.py fit --config recipes/configs/bottles4_hold10_initial.yaml "
-        f"--data.dataset=[{', '.join(mix)}] --data.version=[{', '.join(v or 'null' for v in versions)}]"
-    )
-    started = time.perf_counter()
-    checkpoint = finetune(BARRIER, mix if len(mix) > 1 else mix[0], versions if len(mix) > 1 else None, FinetuneConfig(epochs=args.epochs), out / "finetune")
-    tuned_name = "pantry-finetuned"
-    folder = publish(checkpoint, tuned_name, cards_dir=out / "cards", summary="bottles4-hold10-refined-s0.01 fine-tuned on bottles-4 plus imported pantry episodes")
-    print(f"fine-tuned and published in {time.perf_counter() - started:.0f} s -> {folder}\n")
+    barriers = {"straight, no filter": None, BARRIER: load_barrier(BARRIER)}
+    for labels, dataset in datasets.items():
+        mix = [str(dataset)] if args.alone else ["bottles-4", str(dataset)]
+        versions = [None] if args.alone else [BarrierReference(BARRIER).dataset_version(), None]
+        print(f"\nfine-tuning {BARRIER} on {' + '.join(mix)} ({args.epochs} epochs); a barrier trained from scratch on the same mix:")
+        print(
+            "  python recipes/train.py fit --config recipes/configs/bottles4_hold10_initial.yaml "
+            f"--data.dataset=[{', '.join(mix)}] --data.version=[{', '.join(v or 'null' for v in versions)}]"
+        )
+        started = time.perf_counter()
+        checkpoint = finetune(
+            BARRIER, mix if len(mix) > 1 else mix[0], versions if len(mix) > 1 else None, FinetuneConfig(epochs=args.epochs), out / f"finetune-{labels}"
+        )
+        name = f"pantry-{labels}-finetuned"
+        folder = publish(checkpoint, name, cards_dir=out / "cards", summary=f"{BARRIER} fine-tuned on {' + '.join(mix)}")
+        print(f"fine-tuned and published in {time.perf_counter() - started:.0f} s -> {folder}")
+        barriers[f"{name} ({labels} labels)"] = load_barrier(folder)
 
-    barriers = {"straight, no filter": None, BARRIER: load_barrier(BARRIER), tuned_name: load_barrier(folder)}
-    print(f"| pantry tasks (seeds 1000-{999 + args.tasks}) | safe | reached | safe & reach | mean final distance (m) | val. balanced acc. |")
+    print(f"\n| pantry tasks (seeds 1000-{999 + args.tasks}), 10 jars | safe | reached | safe & reach | mean final distance (m) | val. balanced acc. |")
     print("|---|---|---|---|---|---|")
     for name, barrier in barriers.items():
         results = [closed_loop(barrier, 1000 + k) for k in range(args.tasks)]
@@ -238,8 +280,8 @@ def main() -> None:
         acc = "–" if barrier is None else f"{barrier.record.metrics.get('balanced_acc', float('nan')):.3f}"
         print(f"| {name} | {safe}/{args.tasks} | {reached}/{args.tasks} | {both}/{args.tasks} | {np.mean([r[2] for r in results]):.3f} | {acc} |")
     print(
-        f"\nval. balanced acc.: each card's, on the validation episodes of the data it was trained on "
-        f"({BARRIER}: bottles-4; {tuned_name}: {' + '.join(mix)})."
+        "\nval. balanced acc.: each card's, on the validation episodes of the data it was trained on "
+        f"({BARRIER}: bottles-4; the fine-tuned ones: {'the import' if args.alone else 'bottles-4 plus the import'})."
     )
 
 

@@ -25,8 +25,8 @@ TINY = {
     "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
     "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
     "import_example.py": (
-        ["--episodes", "3", "--tasks", "1", "--epochs", "1", "--alone", "--out", "{tmp}/example"],
-        "| pantry-finetuned | ",
+        ["--episodes", "3", "--hold", "2", "--tasks", "1", "--epochs", "1", "--alone", "--out", "{tmp}/example"],
+        "| pantry-hold-finetuned (hold labels) | ",
     ),
     "import_speed.py": (["--steps", "2000", "--episode-steps", "50", "--repeats", "1"], "x the target of 200,000 steps/s"),
     "label_sensitivity.py": (["--states", "2", "--substeps", "20", "--hold", "2"], "control period 0.04 s"),
