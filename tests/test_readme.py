@@ -85,7 +85,7 @@ def test_every_python_block_runs(workdir):
         [sys.executable, "-c", RUNNER.format(blocks=python)], cwd=folder, env=environment, capture_output=True, text=True, timeout=400
     )
     assert done.returncode == 0, done.stderr[-4000:]
-    assert done.stdout.count("ran") == len(python)
+    assert len(re.findall(r"^block \d+ ran$", done.stdout, re.M)) == len(python)  # a block's own output may say "ran" too
 
 
 def quick_lines() -> list[str]:
