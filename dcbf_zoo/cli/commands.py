@@ -36,6 +36,7 @@ from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
 from dcbf_zoo.jobs import EXECUTORS, Executor
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.families import FAMILIES
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
 from dcbf_zoo.zoo.publish import publish
 
@@ -189,6 +190,10 @@ def add_collect(commands: Subparsers) -> None:
     parser = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")
     parser.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
     add_fields(parser, SceneConfig, only=("n_objects", "area"), flags={"n_objects": "--objects"}, parsers={"n_objects": COUNT})
+    parser.add_argument(
+        "--family", choices=tuple(FAMILIES), default="bottles",
+        help="the scene family: its object kinds (sizes, masses), layout and push height (dcbf_zoo.sim.families; default bottles, the paper's)",
+    )
     add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
     _workers(parser, collect)
     parser.add_argument("--resume", action="store_true", help="continue an interrupted run with the same settings")
@@ -197,10 +202,11 @@ def add_collect(commands: Subparsers) -> None:
 
 
 def run_collect(args: argparse.Namespace) -> int:
-    config = from_args(SceneConfig, args)
+    config = from_args(SceneConfig, args, **FAMILIES[args.family])
     request = from_args(CollectRequest, args, scene=config.to_dict())
+    family = f"--family {args.family} " if args.family != "bottles" else ""
     made_with = (
-        f"dcbf collect --out {args.out} --objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} "
+        f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} "
         f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
     )
     paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(

@@ -102,10 +102,17 @@ def _span(values: np.ndarray) -> Range | None:
 
 
 def _mass(parts) -> Range | None:
-    """The mass range drawn in our scenes, or the masses an imported part recorded."""
-    ranges = [p.scene_config.mass_range if p.restorable else _span(p.read("episodes/mass")) for _, p in parts]
+    """The mass ranges our scenes drew from (their object kinds', or the bottle's), or the masses
+    an imported part recorded."""
+    ranges = [_drawn_masses(p.scene_config) if p.restorable else _span(p.read("episodes/mass")) for _, p in parts]
     ranges = [r for r in ranges if r is not None]
     return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
+
+
+def _drawn_masses(config) -> Range:
+    if not config.kinds:
+        return config.mass_range
+    return (min(kind.mass[0] for kind in config.kinds), max(kind.mass[1] for kind in config.kinds))
 
 
 def _outside(value: float, bounds: Range) -> bool:

@@ -22,18 +22,56 @@ class SceneConfigError(ValueError):
     """A scene setting is out of its allowed range."""
 
 
-def _check_range(name: str, value: float, low: float, high: float) -> None:
+def _check_range(name: str, value: float, low: float, high: float, owner: str = "SceneConfig") -> None:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
-        raise SceneConfigError(f"SceneConfig.{name}={value!r} is out of range: expected a number in [{low}, {high}]")
+        raise SceneConfigError(f"{owner}.{name}={value!r} is out of range: expected a number in [{low}, {high}]")
 
 
-def _check_interval(name: str, value: tuple[float, float], low: float, high: float) -> None:
+def _check_interval(name: str, value: tuple[float, float], low: float, high: float, owner: str = "SceneConfig") -> None:
     if len(value) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value):
-        raise SceneConfigError(f"SceneConfig.{name}={value!r}: expected a pair (low, high) of finite numbers")
+        raise SceneConfigError(f"{owner}.{name}={value!r}: expected a pair (low, high) of finite numbers")
     if not (low <= value[0] <= value[1] <= high):
         raise SceneConfigError(
-            f"SceneConfig.{name}={value!r} is out of range: expected low <= high, both in [{low}, {high}]"
+            f"{owner}.{name}={value!r} is out of range: expected low <= high, both in [{low}, {high}]"
         )
+
+
+LAYOUTS = ("uniform", "rows", "clusters")
+"""How objects stand: uniformly at random (the paper's), in rows with small gaps (a pantry
+shelf), or in clusters."""
+
+
+@dataclass(frozen=True)
+class ObjectKind:
+    """One kind of object in a scene family: each object is of a kind drawn by `share`, its
+    radius, height and mass drawn uniformly from the kind's ranges, per object per episode."""
+
+    radius: tuple[float, float] = (0.05, 0.05)
+    """Range of radii, m."""
+    height: tuple[float, float] = (0.20, 0.20)
+    """Range of heights, m."""
+    mass: tuple[float, float] = (1.3, 2.0)
+    """Range of masses, kg."""
+    share: float = 1.0
+    """Relative frequency of this kind among a scene's objects."""
+
+    def __post_init__(self) -> None:
+        for name in ("radius", "height", "mass"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        _check_interval("radius", self.radius, 0.005, 0.5, owner="ObjectKind")
+        _check_interval("height", self.height, 0.01, 2.0, owner="ObjectKind")
+        _check_interval("mass", self.mass, 1e-3, 100.0, owner="ObjectKind")
+        _check_range("share", self.share, 1e-9, 1e9, owner="ObjectKind")
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> ObjectKind:
+        return from_known_fields(cls, values, SceneConfigError)
+
+
+FAMILY_DEFAULTS: dict[str, Any] = {"kinds": (), "layout": "uniform", "row_gap": (0.005, 0.03), "row_spacing": (0.02, 0.04), "clusters": 3, "cluster_spread": 0.08}
+"""The scene-family fields and their defaults. A config at these defaults is the paper's scene,
+and its dict leaves them out, so that every config written before they existed reads, hashes
+and collects as it did."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +111,24 @@ class SceneConfig:
     sleep: bool = False
     """Let MuJoCo put resting bottles to sleep: about 10x faster in large scenes, but a state
     restored with `set_state` then no longer replays bit for bit, so data collection keeps it off."""
+    kinds: tuple[ObjectKind, ...] = ()
+    """Kinds of objects drawn per object (sizes and masses from each kind's ranges); none: every
+    object is a bottle of `bottle_radius`, `bottle_height` and a mass from `mass_range`."""
+    layout: str = "uniform"
+    """uniform, rows or clusters (`LAYOUTS`)."""
+    row_gap: tuple[float, float] = (0.005, 0.03)
+    """rows: range of the gap between neighbours in a row, drawn per gap, m."""
+    row_spacing: tuple[float, float] = (0.02, 0.04)
+    """rows: range of the gap between one row and the next, drawn per row, m."""
+    clusters: int = 3
+    """clusters: how many cluster centres, drawn uniformly in the area."""
+    cluster_spread: float = 0.08
+    """clusters: standard deviation of an object's position about its cluster's centre, m."""
 
     def __post_init__(self) -> None:
         if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int):
             raise SceneConfigError(f"SceneConfig.n_objects={self.n_objects!r}: expected an integer")
+        self._check_family()
         object.__setattr__(self, "area", tuple(float(v) for v in self.area))
         for name in ("mass_range", "static_friction_range", "dynamic_friction_range"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
@@ -107,12 +159,41 @@ class SceneConfig:
             needed = math.sqrt(self.n_objects * self._footprint() / MAX_COVERAGE)
             raise SceneConfigError(
                 f"SceneConfig.n_objects={self.n_objects} is out of range: an area of {self.area[0]} x {self.area[1]} m "
-                f"holds 1 to {min(capacity, MAX_OBJECTS)} bottles of radius {self.bottle_radius} m; "
+                f"holds 1 to {min(capacity, MAX_OBJECTS)} bottles of radius {self.largest_radius} m; "
                 f"for {self.n_objects} bottles use an area of at least {needed:.2f} x {needed:.2f} m"
             )
 
+    def _check_family(self) -> None:
+        kinds = []
+        for k, kind in enumerate(self.kinds if isinstance(self.kinds, (tuple, list)) else [self.kinds]):
+            try:
+                kinds.append(kind if isinstance(kind, ObjectKind) else ObjectKind.from_dict(dict(kind)))
+            except (SceneConfigError, TypeError, ValueError) as error:
+                text = str(error)
+                named = text.replace("ObjectKind.", f"SceneConfig.kinds[{k}].")
+                raise SceneConfigError(named if named != text else f"SceneConfig.kinds[{k}]: {text}") from None
+        object.__setattr__(self, "kinds", tuple(kinds))
+        if self.layout not in LAYOUTS:
+            raise SceneConfigError(f"SceneConfig.layout={self.layout!r}: expected one of {', '.join(LAYOUTS)}")
+        for name in ("row_gap", "row_spacing"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+            _check_interval(name, getattr(self, name), 0.0, 1.0)
+        if isinstance(self.clusters, bool) or not isinstance(self.clusters, int) or not 1 <= self.clusters <= 100:
+            raise SceneConfigError(f"SceneConfig.clusters={self.clusters!r} is out of range: expected an integer in [1, 100]")
+        _check_range("cluster_spread", self.cluster_spread, 0.001, 10.0)
+
+    @property
+    def largest_radius(self) -> float:
+        """The largest radius an object of this family can have, m."""
+        return max((kind.radius[1] for kind in self.kinds), default=self.bottle_radius)
+
+    @property
+    def tallest(self) -> float:
+        """The largest height an object of this family can have, m."""
+        return max((kind.height[1] for kind in self.kinds), default=self.bottle_height)
+
     def _footprint(self) -> float:
-        return math.pi * (self.bottle_radius + self.placement_gap / 2) ** 2
+        return math.pi * (self.largest_radius + self.placement_gap / 2) ** 2
 
     def capacity(self) -> int:
         """The most bottles this config's area holds (placement keeps coverage <= MAX_COVERAGE)."""
@@ -133,7 +214,12 @@ class SceneConfig:
         return replace(self, n_objects=n_objects)
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        """Every field, but the scene-family fields at their defaults (`FAMILY_DEFAULTS`)."""
+        values = asdict(self)
+        for name, default in FAMILY_DEFAULTS.items():
+            if getattr(self, name) == default:
+                del values[name]
+        return values
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> SceneConfig:

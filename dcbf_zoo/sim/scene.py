@@ -107,6 +107,8 @@ def place_discs(n: int, radius: float, gap: float, area: tuple[float, float], rn
 
 def sample_scene(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
     """Draw bottle positions, masses and frictions for one episode."""
+    if config.kinds or config.layout != "uniform":
+        return _sample_family(config, rng)
     n = config.n_objects
     positions = place_discs(n, config.bottle_radius, config.placement_gap, config.area, rng)
     return SceneSpec(
@@ -117,6 +119,116 @@ def sample_scene(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
         static_friction=rng.uniform(*config.static_friction_range, size=n),
         dynamic_friction=rng.uniform(*config.dynamic_friction_range, size=n),
     )
+
+
+# -- scene families: object kinds and layouts -------------------------------------------
+
+
+def _sample_family(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
+    """A scene of a family: each object's kind, size and mass, its frictions, then the layout."""
+    n = config.n_objects
+    radius, height, mass = draw_objects(config, rng)
+    static = rng.uniform(*config.static_friction_range, size=n)
+    dynamic = rng.uniform(*config.dynamic_friction_range, size=n)
+    if config.layout == "rows":
+        positions = place_rows(radius, config, rng)
+    elif config.layout == "clusters":
+        positions = place_clusters(radius, config, rng)
+    else:
+        positions = place_sized_discs(radius, config.placement_gap, config.area, rng)
+    return SceneSpec(positions=positions, radius=radius, height=height, mass=mass, static_friction=static, dynamic_friction=dynamic)
+
+
+def draw_objects(config: SceneConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(N,) radius, height and mass of each object: its kind drawn by share, then uniformly in the
+    kind's ranges (no kinds: the config's bottle)."""
+    n = config.n_objects
+    if not config.kinds:
+        return np.full(n, config.bottle_radius), np.full(n, config.bottle_height), rng.uniform(*config.mass_range, size=n)
+    shares = np.array([kind.share for kind in config.kinds])
+    which = rng.choice(len(config.kinds), size=n, p=shares / shares.sum())
+    ranges = lambda name: np.array([getattr(config.kinds[k], name) for k in which])  # noqa: E731 - (N, 2) low, high
+    draw = lambda name: rng.uniform(ranges(name)[:, 0], ranges(name)[:, 1])  # noqa: E731
+    return draw("radius"), draw("height"), draw("mass")
+
+
+def place_sized_discs(radius: np.ndarray, gap: float, area: tuple[float, float], rng: np.random.Generator, centres=None, spread=None) -> np.ndarray:
+    """Random sequential placement of discs of radii `radius` (N,), none overlapping, each whole
+    disc in `area`: uniformly, or (with `centres` (N, 2) and `spread`) normally about each
+    disc's own centre. Larger discs are placed first (they are the hardest to fit); raises
+    SceneConfigError when the area fills up."""
+    n = len(radius)
+    half = np.array(area, dtype=np.float64) / 2
+    placed = np.full((n, 2), np.nan)
+    for i in np.argsort(-radius, kind="stable"):
+        bound = half - radius[i]
+        if np.any(bound < 0):
+            raise SceneConfigError(f"SceneConfig.area={area} is smaller than one object of radius {radius[i]:.3f} m")
+        done = ~np.isnan(placed[:, 0])
+        for _ in range(PLACEMENT_TRIES_PER_OBJECT // 16 + 1):
+            if centres is None:
+                candidates = rng.uniform(-bound, bound, size=(_BATCH, 2))
+            else:
+                candidates = np.clip(centres[i] + rng.normal(0.0, spread, size=(_BATCH, 2)), -bound, bound)
+            if not done.any():
+                placed[i] = candidates[0]
+                break
+            clear = np.hypot(*(candidates[:, None, :] - placed[done][None, :, :]).transpose(2, 0, 1)) >= radius[i] + radius[done] + gap
+            fits = np.flatnonzero(clear.all(axis=1))
+            if len(fits):
+                placed[i] = candidates[fits[0]]
+                break
+        else:
+            raise SceneConfigError(
+                f"could not place {n} objects (radii {radius.min():.3f}-{radius.max():.3f} m) in an area of {area[0]} x {area[1]} m "
+                f"({int(done.sum())} placed): enlarge SceneConfig.area or lower n_objects"
+            )
+    return placed
+
+
+def place_rows(radius: np.ndarray, config: SceneConfig, rng: np.random.Generator) -> np.ndarray:
+    """A shelf: rows along y, across the tasks (which run along x, `sample_task`), so a task
+    pushes through them. Objects stand one after another with a gap drawn from `row_gap`; rows
+    are a gap drawn from `row_spacing` apart (from the widest object in each); the block of rows
+    is centred in x and each row shifted by a random share of its free length."""
+    n, (depth, width) = len(radius), config.area
+    positions = np.zeros((n, 2))
+    rows: list[list[int]] = [[]]
+    used = 0.0
+    for i in range(n):
+        gap = rng.uniform(*config.row_gap) if rows[-1] else 0.0
+        if rows[-1] and used + gap + 2 * radius[i] > width:
+            rows.append([])
+            gap, used = 0.0, 0.0
+        if 2 * radius[i] > width:
+            raise SceneConfigError(f"SceneConfig.area={config.area}: a row ({width} m along y) is shorter than one object of radius {radius[i]:.3f} m")
+        positions[i, 0] = used + gap + radius[i]
+        used += gap + 2 * radius[i]
+        rows[-1].append(i)
+    y = 0.0
+    for r, members in enumerate(rows):
+        widest = float(radius[members].max())
+        y += (rng.uniform(*config.row_spacing) if r else 0.0) + widest
+        positions[members, 1] = y
+        y += widest
+        row_end = float(positions[members[-1], 0] + radius[members[-1]])
+        positions[members, 0] += rng.uniform(0.0, width - row_end) - width / 2
+    if y > depth:
+        raise SceneConfigError(
+            f"SceneConfig.area={config.area}: {n} objects need {len(rows)} rows, {y:.2f} m deep along x; the area is {depth} m: "
+            "enlarge the area's x size or lower n_objects"
+        )
+    positions[:, 1] -= y / 2
+    return positions[:, ::-1].copy()  # (along the row, across rows) -> (x, y)
+
+
+def place_clusters(radius: np.ndarray, config: SceneConfig, rng: np.random.Generator) -> np.ndarray:
+    """Clusters: `clusters` centres drawn uniformly in the area, each object assigned one at
+    random and placed about it (normal, `cluster_spread`), none overlapping."""
+    half = np.array(config.area) / 2 - config.largest_radius
+    centres = rng.uniform(-half, half, size=(config.clusters, 2))
+    assigned = centres[rng.integers(config.clusters, size=len(radius))]
+    return place_sized_discs(radius, config.placement_gap, config.area, rng, centres=assigned, spread=config.cluster_spread)
 
 
 # Low table friction so that MuJoCo's max-combination of the two geoms' coefficients picks the

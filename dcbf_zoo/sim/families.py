@@ -1,0 +1,44 @@
+"""Named scene families: the objects and layouts the package's scenes come in.
+
+Each is a `SceneConfig` template (`family(name, n_objects=..., area=...)` makes the scene): its
+object kinds, layout and the end effector's height, chosen so that the pusher meets every
+object between 0.3 and 0.8 of its height. `bottles` is the paper's scene; the others cover the
+envelope that geometry-aware barriers are to be trained and tested on: radius 3-6 cm, height
+12-30 cm, mass 0.5-2 kg.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from dcbf_zoo.sim.config import ObjectKind, SceneConfig, SceneConfigError
+
+THIN_TALL = ObjectKind(radius=(0.03, 0.035), height=(0.25, 0.30), mass=(0.5, 1.0))
+BOTTLE = ObjectKind(radius=(0.05, 0.05), height=(0.20, 0.20), mass=(1.3, 2.0))
+SHORT_JAR = ObjectKind(radius=(0.04, 0.05), height=(0.12, 0.16), mass=(0.8, 1.5))
+WIDE = ObjectKind(radius=(0.055, 0.06), height=(0.18, 0.24), mass=(1.5, 2.0))
+
+FAMILIES: dict[str, dict[str, Any]] = {
+    "bottles": {},
+    "thin-tall": {"kinds": (THIN_TALL,), "ee_height": 0.12},
+    "short-jars": {"kinds": (SHORT_JAR,), "ee_height": 0.08},
+    "mixed": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09},
+    "shelf": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09, "layout": "rows"},
+    "clusters": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09, "layout": "clusters"},
+}
+"""Each family's fields that differ from `SceneConfig`'s defaults."""
+
+
+def family(name: str, **overrides: Any) -> SceneConfig:
+    """The scene config of family `name`, with `overrides` (e.g. n_objects, area) applied."""
+    if name not in FAMILIES:
+        raise SceneConfigError(f"scene family {name!r}: expected one of {', '.join(FAMILIES)}")
+    return replace(SceneConfig(), **{**FAMILIES[name], **overrides})
+
+
+def push_fraction(config: SceneConfig) -> tuple[float, float]:
+    """The range of heights, as a fraction of an object's height, at which the pusher meets the
+    objects of `config`: (ee_height / tallest, ee_height / shortest)."""
+    shortest = min((kind.height[0] for kind in config.kinds), default=config.bottle_height)
+    return config.ee_height / config.tallest, config.ee_height / shortest
