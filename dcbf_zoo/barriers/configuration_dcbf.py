@@ -6,9 +6,10 @@ import json
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from dcbf_zoo.barriers.features import LEGACY, check_features, uses_geometry
 from dcbf_zoo.configs import from_known_fields
 
-OBJECT_FEATURES = ("x", "y", "z", "tilt")
+OBJECT_FEATURES = LEGACY
 ROBOT_FEATURES = ("x", "y")
 
 
@@ -20,7 +21,8 @@ class BarrierConfig:
     history: int = 10
     """T, object states per history window (oldest first)."""
     object_features: tuple[str, ...] = OBJECT_FEATURES
-    """Layout of one object state in the history."""
+    """What the history encoder reads of each object at each step (`barriers.features`): the
+    paper's state (x, y, z, tilt), or with geometry `GEOMETRY` (x, y, dz, tilt, radius, height, push)."""
     robot_features: tuple[str, ...] = ROBOT_FEATURES
     """Layout of the robot state."""
     lstm_hidden: int = 64
@@ -38,8 +40,7 @@ class BarrierConfig:
         object.__setattr__(self, "head_hidden", tuple(int(v) for v in self.head_hidden))
         if not (isinstance(self.history, int) and 1 <= self.history <= 1000):
             raise ValueError(f"BarrierConfig.history={self.history!r}: expected an integer in [1, 1000]")
-        if self.object_features != OBJECT_FEATURES:
-            raise ValueError(f"BarrierConfig.object_features={self.object_features}: this version reads {OBJECT_FEATURES}")
+        check_features(self.object_features)
         if self.robot_features != ROBOT_FEATURES:
             raise ValueError(f"BarrierConfig.robot_features={self.robot_features}: this version reads {ROBOT_FEATURES}")
         for name in ("lstm_hidden", "lstm_layers"):
@@ -50,6 +51,11 @@ class BarrierConfig:
             value = getattr(self, name)
             if not value or any(v < 1 or v > 4096 for v in value):
                 raise ValueError(f"BarrierConfig.{name}={value!r}: expected one or more widths in [1, 4096]")
+
+    @property
+    def uses_geometry(self) -> bool:
+        """Whether the barrier needs each object's radius, height and the push height."""
+        return uses_geometry(self.object_features)
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}

@@ -13,6 +13,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.barriers.features import object_features
 
 
 def mlp(sizes: list[int], final_activation: bool) -> nn.Sequential:
@@ -37,18 +38,25 @@ class DenseContactBarrier(nn.Module):
         self.robot_encoder = mlp([n_rob, *config.robot_hidden], final_activation=True)
         self.head = mlp([config.lstm_hidden + config.robot_hidden[-1], *config.head_hidden, 1], final_activation=False)
 
+    def features(self, history: torch.Tensor, geometry: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, T, 4) states and (B, 3) radius, height, push height -> (B, T, F) the features the
+        config names (`barriers.features`); the paper's features need no geometry."""
+        return object_features(history, geometry, self.config.object_features)
+
     @torch.no_grad()
-    def fit_normalisation(self, history: torch.Tensor, robot: torch.Tensor) -> None:
-        """Set the input statistics from training samples: history (B, T, F), robot (B, 2)."""
+    def fit_normalisation(self, history: torch.Tensor, robot: torch.Tensor, geometry: torch.Tensor | None = None) -> None:
+        """Set the input statistics from training samples: history (B, T, 4), robot (B, 2), geometry (B, 3)."""
+        history = self.features(history, geometry)
         flat = history.reshape(-1, history.shape[-1]).double()
         self.object_mean.copy_(flat.mean(0).float())
         self.object_std.copy_(flat.std(0).clamp_min(1e-6).float())
         self.robot_mean.copy_(robot.double().mean(0).float())
         self.robot_std.copy_(robot.double().std(0).clamp_min(1e-6).float())
 
-    def encode(self, history: torch.Tensor) -> torch.Tensor:
-        """(B, T, F) object-centric histories -> (B, lstm_hidden) encodings."""
-        x = (history - self.object_mean) / self.object_std
+    def encode(self, history: torch.Tensor, geometry: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, T, 4) object-centric histories (and (B, 3) geometry, for a barrier that uses it) ->
+        (B, lstm_hidden) encodings."""
+        x = (self.features(history, geometry) - self.object_mean) / self.object_std
         _, (h, _) = self.history_encoder(x)
         return h[-1]
 
@@ -69,9 +77,9 @@ class DenseContactBarrier(nn.Module):
         hidden = F.linear(r, first.weight[:, width:], first.bias) + from_history
         return self.head[1:](hidden).squeeze(-1)
 
-    def forward(self, robot: torch.Tensor, history: torch.Tensor) -> torch.Tensor:
-        """B(r, O): robot (B, 2), history (B, T, F) -> (B,)."""
-        return self.score(self.encode(history), robot)
+    def forward(self, robot: torch.Tensor, history: torch.Tensor, geometry: torch.Tensor | None = None) -> torch.Tensor:
+        """B(r, O): robot (B, 2), history (B, T, 4), geometry (B, 3) or None -> (B,)."""
+        return self.score(self.encode(history, geometry), robot)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

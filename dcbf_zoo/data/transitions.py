@@ -126,12 +126,25 @@ def _moving_cumsum(tracks: np.ndarray, motion: float, tilt: float) -> np.ndarray
 class TransitionSet:
     """Every sample of a dataset version, held in memory as tracks plus index arrays."""
 
-    def __init__(self, tracks: np.ndarray, robot: np.ndarray, index: SampleIndex, config: TransitionConfig, stats: dict) -> None:
+    def __init__(
+        self,
+        tracks: np.ndarray,
+        robot: np.ndarray,
+        index: SampleIndex,
+        config: TransitionConfig,
+        stats: dict,
+        sizes: np.ndarray | None = None,
+        push: np.ndarray | None = None,
+    ) -> None:
+        """tracks (R, 4) and sizes (R, 2) radius, height per track row; robot (S, 2) and push (S,)
+        the push height per robot row (NaN where not recorded)."""
         self.tracks = tracks
         self.robot = robot
         self.index = index
         self.config = config
         self.stats = stats
+        self.sizes = sizes if sizes is not None else np.full((len(tracks), 2), np.nan, np.float32)
+        self.push = push if push is not None else np.full(len(robot), np.nan, np.float32)
 
     def __len__(self) -> int:
         return len(self.index)
@@ -139,7 +152,8 @@ class TransitionSet:
     def windows(self, which: np.ndarray) -> dict[str, np.ndarray]:
         """Samples `which` (indices into this set) and their successors, as float32 / int arrays.
 
-        robot (B, 2), history (B, T, 4), mask (B, T), next_robot, next_history, next_mask,
+        robot (B, 2), history (B, T, 4), mask (B, T), geometry (B, 3) radius, height and the push
+        height at the robot's next position, next_robot, next_history, next_mask, next_geometry,
         label (B,) int8, has_next (B,) bool.
         """
         ix = self.index
@@ -155,12 +169,18 @@ class TransitionSet:
             "robot": robot,
             "history": hist,
             "mask": mask,
+            "geometry": self._geometry(t, r),
             "next_robot": next_robot,
             "next_history": next_hist,
             "next_mask": next_mask,
+            "next_geometry": self._geometry(t1, r1),
             "label": ix.label[which],
             "has_next": has_next,
         }
+
+    def _geometry(self, track_row: np.ndarray, robot_row: np.ndarray) -> np.ndarray:
+        """(B, 3) float32: the object's radius and height and the push height at the robot's next step."""
+        return np.concatenate([self.sizes[track_row], self.push[robot_row + 1, None]], axis=1)
 
     def batches(self, batch_size: int, shuffle: bool = True, seed: int = 0, as_torch: bool = True) -> Iterator[dict]:
         """One epoch of batches (the last may be smaller)."""
@@ -234,7 +254,7 @@ def build_transitions(version: DatasetVersion, config: TransitionConfig | None =
     """Cut every sample of `version`, apply label overrides, subsample free space."""
     config = config or TransitionConfig()
     overrides = version.overrides()
-    tracks_list, robot_list, indices = [], [], []
+    tracks_list, robot_list, indices, sizes_list, push_list = [], [], [], [], []
     track_base = robot_base = 0
     kept_free = total_free = 0
     for part in version.parts:
@@ -259,12 +279,22 @@ def build_transitions(version: DatasetVersion, config: TransitionConfig | None =
         indices.append(index.take(keep))
         tracks_list.append(tracks.astype(np.float32))
         robot_list.append(robot.astype(np.float32))
+        sizes_list.append(_track_sizes(part, len(robot)))
+        push_list.append(part.read("steps/push_height").astype(np.float32))
         track_base += len(tracks)
         robot_base += len(robot)
     stats = {"free_space": total_free, "free_space_kept": kept_free, "config": config.to_dict(), "version": version.version}
     return TransitionSet(
-        np.concatenate(tracks_list), np.concatenate(robot_list), SampleIndex.concat(indices), config, stats
+        np.concatenate(tracks_list), np.concatenate(robot_list), SampleIndex.concat(indices), config, stats,
+        sizes=np.concatenate(sizes_list), push=np.concatenate(push_list),
     )
+
+
+def _track_sizes(part, n_steps: int) -> np.ndarray:
+    """(R, 2) float32 radius and height of each track row (object-major, as the tracks)."""
+    episode = np.searchsorted(part.ends, np.arange(n_steps), side="right")
+    sizes = np.stack([part.read("episodes/radius"), part.read("episodes/height")], axis=-1)[episode]  # (S, N, 2)
+    return sizes.transpose(1, 0, 2).reshape(-1, 2).astype(np.float32)
 
 
 def concat_transitions(sets: list[TransitionSet]) -> TransitionSet:
@@ -285,5 +315,6 @@ def concat_transitions(sets: list[TransitionSet]) -> TransitionSet:
         "version": [t.stats["version"] for t in sets],
     }
     return TransitionSet(
-        np.concatenate([t.tracks for t in sets]), np.concatenate([t.robot for t in sets]), SampleIndex.concat(indices), sets[0].config, stats
+        np.concatenate([t.tracks for t in sets]), np.concatenate([t.robot for t in sets]), SampleIndex.concat(indices), sets[0].config, stats,
+        sizes=np.concatenate([t.sizes for t in sets]), push=np.concatenate([t.push for t in sets]),
     )

@@ -2,7 +2,8 @@
 
 Observation (dict, float64): ``robot`` (2,) end-effector x, y; ``goal`` (2,); ``objects``
 (N, 4) x, y, z, tilt (rad) per bottle; ``object_sizes`` (N, 2) radius and height (m). Info
-carries ``time``, the simulated seconds since the episode began. Action: a planar waypoint displacement in
+carries ``time``, the simulated seconds since the episode began, and ``push_height``, the end
+effector's height above the table (m). Action: a planar waypoint displacement in
 Box(-0.01, 0.01, (2,)); one longer than 1 cm (a diagonal corner of the box) is scaled down to
 1 cm, keeping its direction. Reward: progress towards the goal in metres, minus 1 on the step
 a bottle first tips past the threshold. The episode terminates when the goal is reached and
@@ -106,6 +107,7 @@ class ClutterEnv(gym.Env):
             "distance": distance,
             "episode_seed": self.episode_seed,
             "time": float(world.data.time),
+            "push_height": self.config.ee_height,
         }
         sizes = np.stack([world.spec.radius, world.spec.height], axis=1)
         return {"robot": robot, "goal": goal.copy(), "objects": objects, "object_sizes": sizes}, info

@@ -10,6 +10,7 @@ from dcbf_zoo.control import DoNothing
 from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.runtime.filter import encode_window, score_actions
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.scene import scene_geometry
 from dcbf_zoo.sim.tasks import make_episode
 from dcbf_zoo.sim.world import ClutterWorld
 from dcbf_zoo.zoo.load import load_barrier
@@ -17,18 +18,29 @@ from dcbf_zoo.zoo.load import load_barrier
 GRID = 121
 
 
-def value_map(barrier, window: np.ndarray, extent: tuple[float, float], grid: int = GRID) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def value_map(
+    barrier, window: np.ndarray, extent: tuple[float, float], grid: int = GRID, geometry: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """B_global at every point of a grid×grid lattice over the table, for objects' history `window`
-    (T, N, 4): xs (grid,), ys (grid,), values (grid, grid) indexed [y, x]."""
+    (T, N, 4) (and their geometry (N, 3), `scene_geometry`, for a barrier that reads it): xs (grid,),
+    ys (grid,), values (grid, grid) indexed [y, x]."""
     xs = np.linspace(-extent[0] / 2, extent[0] / 2, grid)
     ys = np.linspace(-extent[1] / 2, extent[1] / 2, grid)
     points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
-    encoding, origin = encode_window(barrier, window)
+    encoding, origin = encode_window(barrier, window, geometry=geometry)
     values = np.full(len(points), np.inf)
     for start in range(0, len(points), 2048):  # bounded memory: N x 2048 scores at a time
         chunk = points[start : start + 2048]
         values[start : start + len(chunk)] = score_actions(barrier, encoding, origin, np.zeros(2), chunk).min(axis=0)
     return xs, ys, values.reshape(grid, grid)
+
+
+def scene_objects_geometry(barrier, config: SceneConfig, seed: int) -> np.ndarray | None:
+    """Episode `seed`'s objects' geometry (`scene_geometry`) when the barrier reads it, else None."""
+    if not getattr(barrier.config, "uses_geometry", False):
+        return None
+    spec, _ = make_episode(config, seed)
+    return scene_geometry(spec, config)
 
 
 def scene_window(config: SceneConfig, seed: int, history: int, push_steps: int) -> tuple[np.ndarray, object, np.ndarray]:
@@ -70,7 +82,8 @@ def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, p
     window, task, robot = scene_window(config, seed, loaded[0].config.history, push_steps)
     fig, axes = plt.subplots(1, len(loaded), figsize=(5.2 * len(loaded), 4.6), squeeze=False)
     for ax, name, barrier in zip(axes[0], barriers, loaded):
-        xs, ys, values = value_map(barrier, window[-barrier.config.history :], config.table_size)
+        geometry = scene_objects_geometry(barrier, config, seed)
+        xs, ys, values = value_map(barrier, window[-barrier.config.history :], config.table_size, geometry=geometry)
         limit = float(np.nanmax(np.abs(values[np.isfinite(values)]))) or 1.0
         image = ax.pcolormesh(xs, ys, values, cmap="RdBu", vmin=-limit, vmax=limit, shading="auto")
         ax.contour(xs, ys, values, levels=[0.0], colors="k", linewidths=1.2)

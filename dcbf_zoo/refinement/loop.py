@@ -31,7 +31,7 @@ import numpy as np
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
-from dcbf_zoo.evaluation.value_map import scene_window, value_map
+from dcbf_zoo.evaluation.value_map import scene_objects_geometry, scene_window, value_map
 from dcbf_zoo.files import atomic_write_text
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.runtime.filter import torch_threads
@@ -128,7 +128,8 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
     ruled_out = []
     for k in range(evaluation.episodes):
         window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=evaluation.push_steps)
-        xs, ys, values = value_map(barrier, window, config.area, grid=evaluation.grid)
+        geometry = scene_objects_geometry(barrier, config, evaluation.seed + k)
+        xs, ys, values = value_map(barrier, window, config.area, grid=evaluation.grid, geometry=geometry)
         points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
         clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
         free = clearance > config.bottle_radius + config.ee_radius

@@ -45,6 +45,7 @@ from dcbf_zoo.jobs import Executor, Staging, StagingError, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.rollout.hold import hold_labels
 from dcbf_zoo.runtime.filter import candidate_actions, global_barrier, torch_threads
+from dcbf_zoo.sim.scene import scene_geometry
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 from dcbf_zoo.zoo.reference import BarrierReference
@@ -111,7 +112,8 @@ def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
         for start in range(0, len(transitions), batch):
             which = np.arange(start, min(start + batch, len(transitions)))
             w = transitions.windows(which)
-            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"])).numpy()
+            geometry = torch.from_numpy(w["geometry"]) if barrier.config.uses_geometry else None
+            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"]), geometry).numpy()
     return out
 
 
@@ -156,9 +158,11 @@ def resimulate(
     objects = list(part.group["steps/objects"][first : row + 1])
     states = list(part.group["steps/sim_state"][first : row + 1])
     actions = list(part.group["steps/action"][first:row])
-    world = ClutterWorld(part.scene_spec(episode), part.scene_config)
+    spec = part.scene_spec(episode)
+    world = ClutterWorld(spec, part.scene_config)
     world.set_state(states[-1])
     max_step = part.scene_config.max_step
+    geometry = scene_geometry(spec, part.scene_config) if barrier.config.uses_geometry else None
     for step in range(config.steps):
         window = np.array(objects[-history:])
         if len(window) < history:  # padded as at an episode's start
@@ -167,7 +171,7 @@ def resimulate(
         if step == 0 and first_action is not None:
             u = first_action
         else:
-            u = candidates[int(np.argmax(global_barrier(barrier, window, world.robot_xy, candidates)))]
+            u = candidates[int(np.argmax(global_barrier(barrier, window, world.robot_xy, candidates, geometry=geometry)))]
         actions.append(world.step(u))
         robot.append(world.robot_xy)
         objects.append(world.object_states())

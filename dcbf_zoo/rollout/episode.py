@@ -86,8 +86,9 @@ def run_episode(
     started = time.perf_counter()
     reached = stalled = False
     bottle_qvel = world.data.qvel[: 6 * spec.n_objects]
+    sizes = np.stack([spec.radius, spec.height], axis=1)
     for _ in range(limit):
-        observation = {"robot": robots[-1], "goal": task.goal.copy(), "objects": objects[-1]}
+        observation = {"robot": robots[-1], "goal": task.goal.copy(), "objects": objects[-1], "object_sizes": sizes, "push_height": config.ee_height}
         actions.append(world.step(controller.act(observation)))
         robots.append(world.robot_xy)
         objects.append(world.object_states())

@@ -257,6 +257,7 @@ class SafetyFilter:
         self._warned: set[str] = set()
         self._checked_period, self._checked_step = -1.0, -1.0  # a period and step length found inside
         self._sizes_seen: np.ndarray | None = None
+        self._object_geometry: np.ndarray | None = None
         self._sizes_verdict: str | None = None
 
     # -- history and period --------------------------------------------------------------
@@ -330,6 +331,7 @@ class SafetyFilter:
         if reason is not None:
             return np.zeros(2), self._info(untrusted=reason, history_reset=self._keep_history(objects, time))
         robot, objects, u_raw = inputs
+        self._object_geometry = self._geometry_of(sizes, push_height, len(objects))
         restarted, period = self._push(self._stamp(time), objects)
         envelope = self._check_envelope(period, u_raw, sizes, push_height)
         # called faster than the barrier's period P: judge P of travel at the commanded speed
@@ -343,6 +345,20 @@ class SafetyFilter:
                 u_safe, info = self._decide(robot, u, which, restarted)
         info.update(control_period=period, envelope=envelope)
         return (u_safe / scale if scale != 1.0 else u_safe), info
+
+    def _geometry_of(self, sizes: Any, push_height: float | None, n: int) -> np.ndarray | None:
+        """(N, 3) radius, height and push height of each object, for a barrier that reads them."""
+        if not getattr(self.barrier.config, "uses_geometry", False):
+            return None
+        if sizes is None or push_height is None:
+            raise ValueError(
+                f"this barrier reads each object's geometry (features {tuple(self.barrier.config.object_features)}): "
+                "pass sizes=(N, 2) radius and height (m) and push_height (m above the table) to SafetyFilter.step"
+            )
+        geometry = np.empty((n, 3), np.float32)
+        geometry[:, :2] = np.asarray(sizes, dtype=np.float64).reshape(n, 2)
+        geometry[:, 2] = float(push_height)
+        return geometry
 
     def _geometry(self, sizes: np.ndarray) -> str | None:
         """The sizes' verdict, kept while the same sizes come back (they rarely change in an episode)."""
@@ -421,22 +437,26 @@ class SafetyFilter:
         )
 
     def _encode(self, which: np.ndarray):
-        return encode_window(self.barrier, self._history[:, which], self.config.threads)
+        geometry = None if self._object_geometry is None else self._object_geometry[which]
+        return encode_window(self.barrier, self._history[:, which], self.config.threads, geometry)
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
         return score_actions(self.barrier, encoding, origin, robot, actions, self.config.threads)
 
 
-def encode_window(barrier, window: np.ndarray, threads: int = 1):
+def encode_window(barrier, window: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None):
     """Encodings (M, E) of M objects' histories `window` (T, M, 4), oldest first, each in the frame
-    of its oldest planar position; and those origins (M, 2). Runs on `threads` torch threads."""
+    of its oldest planar position; and those origins (M, 2). `geometry` (M, 3) radius, height and
+    push height, for a barrier that reads them. Runs on `threads` torch threads."""
     import torch
 
     hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
     origin = hist[:, 0, :2].copy()
     hist[:, :, :2] -= origin[:, None, :]
     with torch_threads(threads), torch.inference_mode():
-        return barrier.encode(torch.from_numpy(hist)), origin
+        if geometry is None:
+            return barrier.encode(torch.from_numpy(hist)), origin
+        return barrier.encode(torch.from_numpy(hist), torch.from_numpy(np.asarray(geometry, np.float32))), origin
 
 
 def score_actions(barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
@@ -449,10 +469,10 @@ def score_actions(barrier, encoding, origin: np.ndarray, robot: np.ndarray, acti
         return barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
 
 
-def global_barrier(barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
+def global_barrier(barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None) -> np.ndarray:
     """B_global(r + u) = min over the window's objects, for each of (C, 2) actions: (C,)."""
     if window.shape[1] == 0:
         return np.full(len(actions), np.inf)
     with torch_threads(threads):
-        encoding, origin = encode_window(barrier, window, threads)
+        encoding, origin = encode_window(barrier, window, threads, geometry)
         return score_actions(barrier, encoding, origin, robot, actions, threads).min(axis=0)

@@ -30,7 +30,11 @@ class FilteredController:
 
     def act(self, observation) -> np.ndarray:
         u_nom = self.nominal.act(observation)
-        u, self.last_info = self.safety.step(observation["robot"], observation["objects"], u_nom)
+        if isinstance(self.safety, SafetyFilter):  # our filter reads the geometry where the observation gives it
+            extras = {"sizes": observation.get("object_sizes"), "push_height": observation.get("push_height")}
+        else:
+            extras = {}
+        u, self.last_info = self.safety.step(observation["robot"], observation["objects"], u_nom, **extras)
         return u
 
 
@@ -38,8 +42,9 @@ class SafetyFilterWrapper(gym.Wrapper):
     """Filters the actions of an env whose observations hold `robot` (2,) and `objects` (N, 4).
 
     Where the env gives them, the observation's `object_sizes` (N, 2) and the info's `time` (s)
-    reach the filter too (envelope checks; the control period). The filter's info is added to
-    each step's info under "filter".
+    and `push_height` (m) reach the filter too (the envelope checks, the control period, and a
+    barrier that reads the objects' geometry). The filter's info is added to each step's info
+    under "filter".
     """
 
     def __init__(self, env: gym.Env, barrier, **filter_settings: Any) -> None:
@@ -53,16 +58,18 @@ class SafetyFilterWrapper(gym.Wrapper):
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
         self.safety.reset()
-        self._observation, self._time = observation, info.get("time")
+        self._observation, self._time, self._push = observation, info.get("time"), info.get("push_height")
         return observation, info
 
     def step(self, action):
         if self._observation is None:
             raise RuntimeError("call reset() before step()")
         seen = self._observation
-        u, filter_info = self.safety.step(seen["robot"], seen["objects"], action, time=self._time, sizes=seen.get("object_sizes"))
+        u, filter_info = self.safety.step(
+            seen["robot"], seen["objects"], action, time=self._time, sizes=seen.get("object_sizes"), push_height=self._push
+        )
         observation, reward, terminated, truncated, info = self.env.step(u)
-        self._observation, self._time = observation, info.get("time")
+        self._observation, self._time, self._push = observation, info.get("time"), info.get("push_height")
         info = dict(info)
         info["filter"] = filter_info
         info["nominal_action"] = np.asarray(action, dtype=np.float64)

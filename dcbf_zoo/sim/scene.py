@@ -69,6 +69,12 @@ class SceneSpec:
         )
 
 
+def scene_geometry(spec: SceneSpec, config: SceneConfig) -> np.ndarray:
+    """(N, 3) float32 what a barrier may see of each object's geometry: radius, height, and the
+    height above the table at which the end effector meets it."""
+    return np.column_stack([spec.radius, spec.height, np.full(spec.n_objects, config.ee_height)]).astype(np.float32)
+
+
 SPEC_FIELDS = tuple(f.name for f in fields(SceneSpec))
 """What rebuilds an episode's scene, in order; a dataset stores each per episode."""
 

@@ -17,7 +17,7 @@ import lightning as L
 import torch
 from torch.nn import functional as F
 
-from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.barriers.configuration_dcbf import OBJECT_FEATURES, BarrierConfig
 from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
 
 
@@ -40,6 +40,7 @@ class BarrierModule(L.LightningModule):
         lr: float = 1e-3,
         weight_decay: float = 0.0,
         fit_normalisation: bool = True,
+        object_features: tuple[str, ...] = OBJECT_FEATURES,
     ) -> None:
         """
         Args:
@@ -57,6 +58,8 @@ class BarrierModule(L.LightningModule):
             weight_decay: AdamW weight decay.
             fit_normalisation: fit the input statistics on the training data at the start of fit
                 (off when fine-tuning a barrier whose statistics must stay as they are).
+            object_features: what the barrier reads of each object (`dcbf_zoo.barriers.features`):
+                the paper's ["x", "y", "z", "tilt"], or with geometry ["x", "y", "dz", "tilt", "radius", "height", "push"].
         """
         super().__init__()
         if not 0.0 < gamma <= 1.0:
@@ -78,14 +81,16 @@ class BarrierModule(L.LightningModule):
             lstm_layers=hp.lstm_layers,
             robot_hidden=tuple(hp.robot_hidden),
             head_hidden=tuple(hp.head_hidden),
+            object_features=tuple(hp.get("object_features", OBJECT_FEATURES)),
         )
 
     # -- the losses ----------------------------------------------------------------------
 
     def terms(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         hp = self.hparams
-        b = self.barrier(batch["robot"], batch["history"])
-        b_next = self.barrier(batch["next_robot"], batch["next_history"])
+        geometry, next_geometry = self._geometry(batch, "geometry"), self._geometry(batch, "next_geometry")
+        b = self.barrier(batch["robot"], batch["history"], geometry)
+        b_next = self.barrier(batch["next_robot"], batch["next_history"], next_geometry)
         unsafe = batch["label"].bool()
         pairs = batch["has_next"]
         zero = b.sum() * 0.0
@@ -96,6 +101,19 @@ class BarrierModule(L.LightningModule):
         loss = hp.eta_s * loss_s + hp.eta_u * loss_u + hp.eta_d * loss_d
         return {"loss": loss, "loss_s": loss_s, "loss_u": loss_u, "loss_d": loss_d, "b": b, "unsafe": unsafe, "decrease": decrease}
 
+    def _geometry(self, batch: dict[str, torch.Tensor], key: str) -> torch.Tensor | None:
+        """The batch's object geometry when the barrier reads it; refused where the data did not
+        record it (an imported part without push heights)."""
+        if not self.barrier_config.uses_geometry:
+            return None
+        geometry = batch.get(key)
+        if geometry is None or torch.isnan(geometry).any():
+            raise ValueError(
+                f"object_features {self.barrier_config.object_features} use each object's geometry and the push height, "
+                "but some samples do not record them (an imported dataset without push_height?): train those on the paper's features"
+            )
+        return geometry
+
     # -- Lightning hooks -----------------------------------------------------------------
 
     def on_fit_start(self) -> None:
@@ -104,8 +122,9 @@ class BarrierModule(L.LightningModule):
             return
         self.data_record = datamodule.record()
         if self.hparams.fit_normalisation:
-            history, robot = datamodule.normalisation_sample()
-            self.barrier.fit_normalisation(history.to(self.device), robot.to(self.device))
+            history, robot, geometry = datamodule.normalisation_sample()
+            geometry = self._geometry({"geometry": geometry}, "geometry")
+            self.barrier.fit_normalisation(history.to(self.device), robot.to(self.device), None if geometry is None else geometry.to(self.device))
 
     def on_train_epoch_start(self) -> None:
         datamodule = getattr(self.trainer, "datamodule", None)

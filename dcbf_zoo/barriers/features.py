@@ -1,0 +1,60 @@
+"""What the barrier sees of an object: its features, computed from its states and geometry.
+
+An object's state is (x, y, z, tilt) at each step of its history, planar positions in the
+object-centric frame. The paper's barrier reads exactly that (`LEGACY`). A barrier that knows
+the objects (`GEOMETRY`) also reads each object's observable geometry, and expresses its state
+so that it does not depend on its size: the centre's height above its resting height
+(`dz` = z - height / 2: 0 upright, negative as it falls), its radius and height, and where the
+pusher meets it (`push` = push height / object height). Its unseen properties (mass, friction)
+stay for the history to reveal, as in the paper.
+"""
+
+from __future__ import annotations
+
+LEGACY = ("x", "y", "z", "tilt")
+"""The paper's features: the object's state as stored."""
+GEOMETRY = ("x", "y", "dz", "tilt", "radius", "height", "push")
+"""State in a size-free form plus the object's geometry and the push height relative to it."""
+KNOWN = ("x", "y", "z", "dz", "tilt", "radius", "height", "push")
+USES_GEOMETRY = frozenset({"dz", "radius", "height", "push"})
+"""Features that need each object's geometry (radius, height, push height) at run time."""
+
+
+def uses_geometry(names: tuple[str, ...]) -> bool:
+    return bool(USES_GEOMETRY & set(names))
+
+
+def check_features(names: tuple[str, ...]) -> None:
+    """Refuse unknown, repeated or frame-less feature lists, naming what is wrong."""
+    unknown = [n for n in names if n not in KNOWN]
+    if unknown:
+        raise ValueError(f"BarrierConfig.object_features: unknown {unknown}; expected names from {KNOWN}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"BarrierConfig.object_features={names}: a feature appears twice")
+    if names[:2] != ("x", "y") or "tilt" not in names or not {"z", "dz"} & set(names):
+        raise ValueError(
+            f"BarrierConfig.object_features={names}: expected the planar position (x, y) first, the tilt, and the height (z or dz)"
+        )
+
+
+def object_features(history, geometry, names: tuple[str, ...]):
+    """Features of object histories (torch tensors).
+
+    history (B, T, 4) x, y, z, tilt; geometry (B, 3) radius, height, push height (m), or None for
+    features that need none -> (B, T, F) in the order of `names`.
+    """
+    if tuple(names) == LEGACY:
+        return history
+    import torch
+
+    if uses_geometry(names) and geometry is None:
+        raise ValueError(
+            f"this barrier's features {tuple(names)} use each object's geometry: pass its radius, height and the push height "
+            "(SafetyFilter.step(..., sizes=(N, 2), push_height=...))"
+        )
+    steps = history.shape[1]
+    column = lambda k: geometry[:, None, k].expand(-1, steps)  # noqa: E731 - one value per object, every step
+    values = {"x": history[..., 0], "y": history[..., 1], "z": history[..., 2], "tilt": history[..., 3]}
+    if geometry is not None:
+        values.update(dz=history[..., 2] - column(1) / 2, radius=column(0), height=column(1), push=column(2) / column(1))
+    return torch.stack([values[name] for name in names], dim=-1)
