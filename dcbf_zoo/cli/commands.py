@@ -191,8 +191,9 @@ def add_collect(commands: Subparsers) -> None:
     parser.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
     add_fields(parser, SceneConfig, only=("n_objects", "area"), flags={"n_objects": "--objects"}, parsers={"n_objects": COUNT})
     parser.add_argument(
-        "--family", choices=tuple(FAMILIES), default="bottles",
-        help="the scene family: its object kinds (sizes, masses), layout and push height (dcbf_zoo.sim.families; default bottles, the paper's)",
+        "--family", choices=tuple(FAMILIES), nargs="+", default=["bottles"],
+        help="the scene family: its object kinds (sizes, masses), layout and push height (dcbf_zoo.sim.families; default bottles, "
+        "the paper's); several make one part each, in order, the k-th collected with seed + k",
     )
     add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
     _workers(parser, collect)
@@ -202,9 +203,13 @@ def add_collect(commands: Subparsers) -> None:
 
 
 def run_collect(args: argparse.Namespace) -> int:
-    config = from_args(SceneConfig, args, **FAMILIES[args.family])
-    request = from_args(CollectRequest, args, scene=config.to_dict())
-    family = f"--family {args.family} " if args.family != "bottles" else ""
+    families = list(dict.fromkeys(args.family))
+    requests = [
+        from_args(CollectRequest, args, scene=from_args(SceneConfig, args, **FAMILIES[name]).to_dict(), seed=args.seed + k)
+        for k, name in enumerate(families)
+    ]
+    config, request = requests[0].config, requests[0]
+    family = f"--family {' '.join(families)} " if families != ["bottles"] else ""
     made_with = (
         f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} "
         f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
@@ -212,18 +217,20 @@ def run_collect(args: argparse.Namespace) -> int:
     paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
         f"--episodes {request.episodes} ", "--episodes 1200 "
     )
-    info = {"regenerate": paper_scale if request.episodes < 1200 else made_with}
+    info = {"regenerate": paper_scale if request.episodes < 1200 and len(families) == 1 else made_with}
     staged = _folder_out(args.out) / STAGING_DIR
     _on_interrupt(args, f"finished episodes stay staged in {staged}: rerun with --resume to finish")
     executor = _executor(args)
-    entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info, executor=executor)
-    if _already_written(args.out, entry):
-        return 0
-    c = entry["counts"]
-    print(
-        f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "
-        f"{c['transitions']} transitions, {c['unsafe']} unsafe"
-    )
+    for name, request in zip(families, requests):
+        entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info, executor=executor)
+        if _already_written(args.out, entry):
+            continue
+        c = entry["counts"]
+        of = f" of family {name}" if family else ""
+        print(
+            f"{args.out}: wrote part {entry['id']} ({entry['kind']}){of}: {c['episodes']} episodes, {c['steps']} steps, "
+            f"{c['transitions']} transitions, {c['unsafe']} unsafe"
+        )
     return 0
 
 
