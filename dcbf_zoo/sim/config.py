@@ -159,7 +159,7 @@ class SceneConfig:
             needed = math.sqrt(self.n_objects * self._footprint() / MAX_COVERAGE)
             raise SceneConfigError(
                 f"SceneConfig.n_objects={self.n_objects} is out of range: an area of {self.area[0]} x {self.area[1]} m "
-                f"holds 1 to {min(capacity, MAX_OBJECTS)} bottles of radius {self.largest_radius} m; "
+                f"holds 1 to {min(capacity, MAX_OBJECTS)} {'bottles of radius ' + str(self.bottle_radius) + ' m' if not self.kinds else 'objects of these kinds'}; "
                 f"for {self.n_objects} bottles use an area of at least {needed:.2f} x {needed:.2f} m"
             )
 
@@ -193,7 +193,17 @@ class SceneConfig:
         return max((kind.height[1] for kind in self.kinds), default=self.bottle_height)
 
     def _footprint(self) -> float:
-        return math.pi * (self.largest_radius + self.placement_gap / 2) ** 2
+        """The expected area an object takes with half the placement gap around it, m^2 (over the
+        kinds' shares and uniform radii)."""
+        c = self.placement_gap / 2
+        if not self.kinds:
+            return math.pi * (self.bottle_radius + c) ** 2
+
+        def mean_square(a: float, b: float) -> float:  # E[(r + c)^2] for r uniform in [a, b]
+            return (a + c) ** 2 if b - a < 1e-12 else ((b + c) ** 3 - (a + c) ** 3) / (3 * (b - a))
+
+        shares = sum(kind.share for kind in self.kinds)
+        return math.pi * sum(kind.share * mean_square(*kind.radius) for kind in self.kinds) / shares
 
     def capacity(self) -> int:
         """The most bottles this config's area holds (placement keeps coverage <= MAX_COVERAGE)."""

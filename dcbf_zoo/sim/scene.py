@@ -161,7 +161,7 @@ def draw_objects(config: SceneConfig, rng: np.random.Generator) -> tuple[np.ndar
 def place_sized_discs(radius: np.ndarray, gap: float, area: tuple[float, float], rng: np.random.Generator, centres=None, spread=None) -> np.ndarray:
     """Random sequential placement of discs of radii `radius` (N,), none overlapping, each whole
     disc in `area`: uniformly, or (with `centres` (N, 2) and `spread`) normally about each
-    disc's own centre. Larger discs are placed first (they are the hardest to fit); raises
+    disc's own centre (wider with every batch that finds no room). Larger discs are placed first (they are the hardest to fit); raises
     SceneConfigError when the area fills up."""
     n = len(radius)
     half = np.array(area, dtype=np.float64) / 2
@@ -171,11 +171,11 @@ def place_sized_discs(radius: np.ndarray, gap: float, area: tuple[float, float],
         if np.any(bound < 0):
             raise SceneConfigError(f"SceneConfig.area={area} is smaller than one object of radius {radius[i]:.3f} m")
         done = ~np.isnan(placed[:, 0])
-        for _ in range(PLACEMENT_TRIES_PER_OBJECT // 16 + 1):
+        for attempt in range(PLACEMENT_TRIES_PER_OBJECT // 16 + 1):
             if centres is None:
                 candidates = rng.uniform(-bound, bound, size=(_BATCH, 2))
-            else:
-                candidates = np.clip(centres[i] + rng.normal(0.0, spread, size=(_BATCH, 2)), -bound, bound)
+            else:  # a crowded cluster grows outwards, a quarter of its spread per failed batch
+                candidates = np.clip(centres[i] + rng.normal(0.0, spread * (1 + 0.25 * attempt), size=(_BATCH, 2)), -bound, bound)
             if not done.any():
                 placed[i] = candidates[0]
                 break

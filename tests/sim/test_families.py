@@ -73,7 +73,7 @@ def test_family_fields_are_checked_by_name():
         SceneConfig(clusters=0)
     with pytest.raises(SceneConfigError, match=r"SceneConfig.row_gap=\(0.03, 0.01\) is out of range"):
         SceneConfig(row_gap=(0.03, 0.01))
-    with pytest.raises(SceneConfigError, match=r"holds 1 to \d+ bottles of radius 0.06 m"):
+    with pytest.raises(SceneConfigError, match=r"holds 1 to \d+ objects of these kinds"):
         SceneConfig(n_objects=40, area=(0.5, 0.5), kinds=KINDS)
     with pytest.raises(SceneConfigError, match=r"need \d rows, .* m deep along x; the area is 0.2 m"):
         make_episode(SceneConfig(n_objects=6, area=(0.2, 0.4), kinds=KINDS[:1], layout="rows", row_spacing=(0.08, 0.1)), 0)
