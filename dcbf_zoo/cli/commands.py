@@ -31,6 +31,7 @@ from dcbf_zoo.evaluation import benchmark as bench
 from dcbf_zoo.evaluation import video as video_module
 from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate, write_calibration
 from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
+from dcbf_zoo.evaluation.suite import SUITES, run_suite, suite_methods, suite_table, write_suite
 from dcbf_zoo.evaluation.targets import card_notes
 from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
 from dcbf_zoo.jobs import EXECUTORS, Executor
@@ -494,7 +495,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 def add_benchmark(commands: Subparsers) -> None:
     parser = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
     add_fields(
-        parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
+        parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None}, choices={"family": tuple(FAMILIES)},
         parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0)},
     )
     _workers(parser, bench.run_benchmark)
@@ -504,6 +505,11 @@ def add_benchmark(commands: Subparsers) -> None:
         "(default: a new runs/benchmark/<UTC time>/; the shipped results are --out docs/benchmark)",
     )
     parser.add_argument("--update-cards", action="store_true", help="write each barrier's cells into its card")
+    parser.add_argument(
+        "--suite", choices=tuple(SUITES), default=None,
+        help="run a suite of scene families and counts instead (--family and --objects are then the suite's); "
+        "default methods: Do Nothing, the published paper-scene and mixed barriers, the oracle",
+    )
     _quiet(parser)
     parser.set_defaults(run=run_benchmark)
 
@@ -517,6 +523,8 @@ def _method(text: str) -> str:
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
+    if args.suite:
+        return run_suite_command(args)
     methods = tuple(args.methods or bench.default_methods(args.initial))
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
     executor = _executor(args)
@@ -539,6 +547,20 @@ def run_benchmark(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_suite_command(args: argparse.Namespace) -> int:
+    methods = tuple(args.methods or suite_methods())
+    config = from_args(bench.BenchmarkConfig, args, methods=methods)
+    executor = _executor(args)
+    out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
+    _on_interrupt(args, f"finished episodes stay in {out}/*/results.jsonl: rerun with --out {out} to finish")
+    started = time.perf_counter()
+    cells = run_suite(args.suite, config, out, workers=args.workers, progress=not args.quiet, executor=executor)
+    print(suite_table(cells))
+    print(f"wall time of this run: {(time.perf_counter() - started) / 60:.1f} min")
+    print(f"wrote {', '.join(str(p) for p in write_suite(cells, out))}")
+    return 0
+
+
 def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
     """Tables and pictures of a benchmark run into `out`; returns the files written."""
     period = "" if bench.is_default_period(config.control_period) else f"Control period {config.control_period * 1e3:g} ms.\n\n"
@@ -549,7 +571,8 @@ def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> li
     others = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m != "do_nothing"]
     if others:
         pair, n = ("do_nothing", others[0]), max(config.counts)
-        written.append(bench.plot_traces(pair, n, bench.telling_seed(rows, pair, n, config.seed), config.initial, out, config.control_period))
+        seed = bench.telling_seed(rows, pair, n, config.seed)
+        written.append(bench.plot_traces(pair, n, seed, config.initial, out, config.control_period, config.family))
     return written
 
 

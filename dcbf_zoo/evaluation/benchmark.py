@@ -90,10 +90,10 @@ class Timed:
         return u
 
 
-def run_job(job: tuple[str, int, int, str, float]) -> dict[str, Any]:
+def run_job(job: tuple[str, int, int, str, float, str]) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    method, n_objects, seed, initial, period = job
-    config = scene_for(n_objects, period)
+    method, n_objects, seed, initial, period, family = job
+    config = scene_for(n_objects, period, family)
     controller = Timed(make_method(method, config, initial))
     started = time.perf_counter()
     with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
@@ -112,6 +112,7 @@ def run_job(job: tuple[str, int, int, str, float]) -> dict[str, Any]:
         "steps": int(result.steps),
         "barrier": initial if method == INITIAL else None,
         "control_period": period,
+        "family": family,
         "step_latency_ms": 1e3 * controller.seconds / max(controller.calls, 1),
         "wall_s": time.perf_counter() - started,
     }
@@ -134,8 +135,10 @@ class BenchmarkConfig:
     control_period: float = REFERENCE_PERIOD
     """Seconds per control step of every scene (a multiple of the 2 ms timestep); the filters are
     told it, and adapt to it when it is not their barrier's."""
+    family: str = "bottles"
+    """The scene family of every task (`dcbf_zoo.sim.families`): its objects' kinds and layout."""
 
-    def jobs(self) -> list[tuple[str, int, int, str, float]]:
+    def jobs(self) -> list[tuple[str, int, int, str, float, str]]:
         # Interleave methods so that a partial run already covers every method.
         out = []
         for n in self.counts:
@@ -143,7 +146,7 @@ class BenchmarkConfig:
                 for method in self.methods:
                     if method == ORACLE and k >= self.oracle_episodes:
                         continue
-                    out.append((method, n, self.seed + k, self.initial, self.control_period))
+                    out.append((method, n, self.seed + k, self.initial, self.control_period, self.family))
         return out
 
 
@@ -185,18 +188,18 @@ def is_default_period(period: float) -> bool:
     return abs(period - REFERENCE_PERIOD) <= 1e-9
 
 
-def job_key(job: tuple[str, int, int, str, float]) -> tuple:
+def job_key(job: tuple[str, int, int, str, float, str]) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
-    count, seed and control period."""
-    method, n, seed, initial, period = job
-    return method, n, seed, initial if method == INITIAL else None, round(period, 9)
+    count, seed, control period and scene family."""
+    method, n, seed, initial, period, family = job
+    return method, n, seed, initial if method == INITIAL else None, round(period, 9), family
 
 
 def row_key(row: dict[str, Any]) -> tuple:
-    # rows written before the barrier was recorded came from the one-step bottles4-initial, and
-    # rows without a period ran at the default 40 ms
+    # rows written before the barrier was recorded came from the one-step bottles4-initial, rows
+    # without a period ran at the default 40 ms, and rows without a family on the paper's bottles
     barrier = (row.get("barrier") or "bottles4-initial") if row["method"] == INITIAL else None
-    return row["method"], row["objects"], row["seed"], barrier, round(row.get("control_period", REFERENCE_PERIOD), 9)
+    return row["method"], row["objects"], row["seed"], barrier, round(row.get("control_period", REFERENCE_PERIOD), 9), row.get("family", "bottles")
 
 
 # -- summaries ------------------------------------------------------------------------
@@ -335,11 +338,13 @@ def telling_seed(rows: list[dict[str, Any]], methods: tuple[str, str], n_objects
     return default
 
 
-def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path, control_period: float = REFERENCE_PERIOD) -> Path:
+def plot_traces(
+    methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path, control_period: float = REFERENCE_PERIOD, family: str = "bottles"
+) -> Path:
     """Top-down view and tilt traces of the touched bottles for two methods on one task, at the
-    benchmark's control period."""
+    benchmark's control period and scene family."""
     plt = _pyplot()
-    config = scene_for(n_objects, control_period)
+    config = scene_for(n_objects, control_period, family)
     fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
     for col, method in enumerate(methods):
         with warnings.catch_warnings():  # as in run_job: another period is outside on purpose
@@ -348,7 +353,8 @@ def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: st
         verdict = f"{'reached' if result.reached else 'not reached'}, {'safe' if result.safe else 'UNSAFE'}"
         draw_top_down(axes[0, col], record, config, f"{label(method)}: {verdict}")
         draw_tilt_traces(axes[1, col], record, config, f"{label(method)}: tilt of touched bottles")
-    fig.suptitle(f"{n_objects} bottles, task seed {seed}, control period {config.control_period * 1e3:g} ms")
+    kind = "bottles" if family == "bottles" else f"objects ({family})"
+    fig.suptitle(f"{n_objects} {kind}, task seed {seed}, control period {config.control_period * 1e3:g} ms")
     fig.tight_layout()
     path = out / "tilt_traces.png"
     fig.savefig(path, dpi=80)

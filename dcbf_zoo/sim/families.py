@@ -18,6 +18,8 @@ THIN_TALL = ObjectKind(radius=(0.03, 0.035), height=(0.25, 0.30), mass=(0.5, 1.0
 BOTTLE = ObjectKind(radius=(0.05, 0.05), height=(0.20, 0.20), mass=(1.3, 2.0))
 SHORT_JAR = ObjectKind(radius=(0.04, 0.05), height=(0.12, 0.16), mass=(0.8, 1.5))
 WIDE = ObjectKind(radius=(0.055, 0.06), height=(0.18, 0.24), mass=(1.5, 2.0))
+MEDIUM = ObjectKind(radius=(0.038, 0.045), height=(0.16, 0.24), mass=(0.8, 1.6))
+"""Held out: sizes inside the envelope of the others, between them; no shipped dataset collects it."""
 
 FAMILIES: dict[str, dict[str, Any]] = {
     "bottles": {},
@@ -26,6 +28,7 @@ FAMILIES: dict[str, dict[str, Any]] = {
     "mixed": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09},
     "shelf": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09, "layout": "rows"},
     "clusters": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09, "layout": "clusters"},
+    "medium": {"kinds": (MEDIUM,), "ee_height": 0.10},
 }
 """Each family's fields that differ from `SceneConfig`'s defaults."""
 

@@ -1,3 +1,4 @@
+import json
 
 import pytest
 
@@ -71,12 +72,12 @@ def test_results_of_another_initial_barrier_are_not_reused():
     from dcbf_zoo.evaluation.benchmark import job_key, row_key
 
     old = {"method": "initial", "objects": 4, "seed": 10_000}  # written before rows named their barrier
-    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial", 0.04))
-    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04))
+    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial", 0.04, "bottles"))
+    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "bottles"))
     new = {**old, "barrier": "bottles4-hold10-initial"}
-    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04))
+    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "bottles"))
     baseline = {"method": "apf", "objects": 4, "seed": 10_000, "barrier": None}
-    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial", 0.04))
+    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial", 0.04, "bottles"))
 
 
 def test_default_methods_take_the_refined_barriers_of_the_initial_one():
@@ -139,6 +140,25 @@ def test_rows_of_another_control_period_are_not_reused():
     from dcbf_zoo.evaluation.benchmark import job_key, row_key
 
     old = {"method": "do_nothing", "objects": 4, "seed": 10_000}  # written before periods were recorded: 40 ms
-    assert row_key(old) == job_key(("do_nothing", 4, 10_000, "x", 0.04))
-    assert row_key(old) != job_key(("do_nothing", 4, 10_000, "x", 0.02))
-    assert row_key({**old, "control_period": 0.02}) == job_key(("do_nothing", 4, 10_000, "x", 0.02))
+    assert row_key(old) == job_key(("do_nothing", 4, 10_000, "x", 0.04, "bottles"))
+    assert row_key(old) != job_key(("do_nothing", 4, 10_000, "x", 0.02, "bottles"))
+    assert row_key({**old, "control_period": 0.02}) == job_key(("do_nothing", 4, 10_000, "x", 0.02, "bottles"))
+
+
+def test_a_suite_runs_each_family_as_its_own_benchmark_and_sums_them_up(tmp_path):
+    from dcbf_zoo.evaluation.benchmark import BenchmarkConfig
+    from dcbf_zoo.evaluation.suite import cell_folder, run_suite, write_suite
+
+    base = BenchmarkConfig(methods=("do_nothing", "ours:bottles4-hold10-refined-s0.01", "oracle"), episodes=1, oracle_episodes=1)
+    plan = (("mixed", (6,)), ("shelf", (50,)))
+    cells = run_suite(plan, base, tmp_path, workers=2, progress=False, log=lambda _: None)
+    assert [(c["family"], c["objects"], c["method"]) for c in cells] == [
+        ("mixed", 6, "do_nothing"), ("mixed", 6, "ours:bottles4-hold10-refined-s0.01"), ("mixed", 6, "oracle"),
+        ("shelf", 50, "do_nothing"), ("shelf", 50, "ours:bottles4-hold10-refined-s0.01"),  # no oracle beyond 40 objects
+    ]
+    assert cells[3]["density"] == pytest.approx(40.0)
+    rows = [json.loads(line) for line in (cell_folder(tmp_path, "shelf", (50,)) / "results.jsonl").read_text().splitlines()]
+    assert {r["family"] for r in rows} == {"shelf"}
+    written = write_suite(cells, tmp_path)
+    assert all(p.is_file() for p in written)
+    assert "| shelf | 50 | 40 | Do Nothing | 1 |" in (tmp_path / "suite.md").read_text()

@@ -1,0 +1,119 @@
+"""Benchmark suites: several scene families and object counts, one benchmark each, one summary.
+
+`dcbf benchmark --suite generalisation` runs the held-out families (`SUITES`): sizes inside the
+envelope but not the exact ones trained on (`medium`), a mix of sizes (`mixed`), rows with small
+gaps (`shelf`), and 80 and 160 objects at 40 per square metre. Each (family, counts) cell is an
+ordinary benchmark in its own folder (resumable, with its tables and pictures); the suite adds
+`suite.md`, `suite.csv` and `suite.png` over all of them.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, summarise
+from dcbf_zoo.evaluation.closed_loop import scene_for
+from dcbf_zoo.jobs import Executor
+from dcbf_zoo.zoo.load import list_barriers
+
+SUITES: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
+    "generalisation": (("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160))),
+}
+SUITE_METHODS = ("do_nothing", "ours:bottles4-hold10-refined-s0.01", "ours:mixed-initial", "ours:mixed-refined", "oracle")
+"""What a suite compares, of those published: straight, the paper-scene barrier, the mixed ones, the oracle."""
+ORACLE_MAX_OBJECTS = 40
+"""The physics oracle rolls every candidate out: beyond this many objects it is left out."""
+
+
+def suite_methods(cards_dir: Path | None = None) -> tuple[str, ...]:
+    published = {r.name for r in list_barriers(cards_dir)}
+    return tuple(m for m in SUITE_METHODS if not m.startswith("ours:") or m.split(":", 1)[1] in published)
+
+
+def cell_folder(out: Path, family: str, counts: tuple[int, ...]) -> Path:
+    return Path(out) / f"{family}-{'-'.join(str(n) for n in counts)}"
+
+
+def run_suite(
+    suite: str | tuple[tuple[str, tuple[int, ...]], ...],
+    base: BenchmarkConfig,
+    out: Path,
+    workers: int = 2,
+    progress: bool = True,
+    executor: Executor | None = None,
+    log=print,
+) -> list[dict[str, Any]]:
+    """Every cell of a suite (a name in `SUITES`, or its (family, counts) cells) with `base`'s
+    methods, episodes and seeds; the summary cells (one per family, count and method), each with
+    its family and density."""
+    if isinstance(suite, str) and suite not in SUITES:
+        raise ValueError(f"suite {suite!r}: expected one of {', '.join(SUITES)}")
+    name, plan = (suite, SUITES[suite]) if isinstance(suite, str) else ("of your own", suite)
+    cells = []
+    for family, counts in plan:
+        methods = tuple(m for m in base.methods if m != "oracle" or max(counts) <= ORACLE_MAX_OBJECTS)
+        config = replace(base, family=family, counts=counts, methods=methods)
+        folder = cell_folder(out, family, counts)
+        log(f"suite {name}: {family} at {', '.join(map(str, counts))} objects -> {folder}")
+        rows = run_benchmark(config, folder, workers=workers, progress=progress, executor=executor)
+        for cell in summarise(rows, methods, counts):
+            area = scene_for(cell["objects"], base.control_period, family).area
+            cells.append({"family": family, "density": cell["objects"] / (area[0] * area[1]), **cell})
+    return cells
+
+
+def suite_table(cells: list[dict[str, Any]]) -> str:
+    lines = [
+        "| family | objects | per m² | method | episodes | safe & reach | safe | stall | mean final distance (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cells:
+        rate = lambda key: f"{100 * c[key]:.0f}% [{100 * c[key + '_ci'][0]:.0f}–{100 * c[key + '_ci'][1]:.0f}]"  # noqa: E731
+        lines.append(
+            f"| {c['family']} | {c['objects']} | {c['density']:.0f} | {label(c['method'])} | {c['episodes']} | "
+            f"{rate('safe_and_reach')} | {rate('safe')} | {rate('stall')} | {c['final_distance']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def write_suite(cells: list[dict[str, Any]], out: Path) -> list[Path]:
+    """suite.md, suite.csv and suite.png (safe-and-reach of each method in each family cell)."""
+    out = Path(out)
+    (out / "suite.md").write_text(suite_table(cells) + "\n")
+    keys = ["family", "objects", "density", "method", "episodes", "safe_and_reach", "safe", "stall", "final_distance"]
+    with open(out / "suite.csv", "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(keys + ["safe_and_reach_lo", "safe_and_reach_hi", "safe_lo", "safe_hi"])
+        for c in cells:
+            writer.writerow([c[k] for k in keys] + [*c["safe_and_reach_ci"], *c["safe_ci"]])
+    return [out / "suite.md", out / "suite.csv", plot_suite(cells, out / "suite.png")]
+
+
+def plot_suite(cells: list[dict[str, Any]], path: Path) -> Path:
+    plt = _pyplot()
+    groups = list(dict.fromkeys((c["family"], c["objects"]) for c in cells))
+    methods = list(dict.fromkeys(c["method"] for c in cells))
+    width = 0.8 / max(len(methods), 1)
+    fig, ax = plt.subplots(figsize=(1.4 * len(groups) + 2, 4.2))
+    for k, method in enumerate(methods):
+        xs, ys, errors = [], [], [[], []]
+        for g, (family, n) in enumerate(groups):
+            cell = next((c for c in cells if c["family"] == family and c["objects"] == n and c["method"] == method), None)
+            if cell is None:
+                continue
+            xs.append(g + (k - (len(methods) - 1) / 2) * width)
+            ys.append(100 * cell["safe_and_reach"])
+            errors[0].append(max(0.0, ys[-1] - 100 * cell["safe_and_reach_ci"][0]))
+            errors[1].append(max(0.0, 100 * cell["safe_and_reach_ci"][1] - ys[-1]))
+        ax.bar(xs, ys, width, yerr=errors, capsize=2, label=label(method))
+    ax.set_xticks(range(len(groups)), [f"{family}\n{n}" for family, n in groups])
+    ax.set(ylabel="safe and reached (% of episodes, 95% CI)", ylim=(0, 105), title="Generalisation suite")
+    ax.legend(fontsize=7, ncol=2)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
