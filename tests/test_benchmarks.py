@@ -24,6 +24,7 @@ TINY = {
     "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
     "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
     "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
+    "geometry_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
     "import_example.py": (
         ["--episodes", "3", "--hold", "2", "--tasks", "1", "--epochs", "1", "--alone", "--out", "{tmp}/example"],
         "| pantry-hold-finetuned (hold labels) | ",
