@@ -199,6 +199,10 @@ def add_collect(commands: Subparsers) -> None:
     add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
     _workers(parser, collect)
     parser.add_argument("--resume", action="store_true", help="continue an interrupted run with the same settings")
+    parser.add_argument(
+        "--regenerate", default=None,
+        help="the command(s) that grow the full dataset, for the card of a sample (default: this command at 1,200 episodes)",
+    )
     _quiet(parser)
     parser.set_defaults(run=run_collect)
 
@@ -218,7 +222,9 @@ def run_collect(args: argparse.Namespace) -> int:
     paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
         f"--episodes {request.episodes} ", "--episodes 1200 "
     )
-    info = {"regenerate": paper_scale if request.episodes < 1200 and len(families) == 1 else made_with}
+    info = {"regenerate": args.regenerate or (paper_scale if request.episodes < 1200 else made_with)}
+    if args.regenerate:
+        info["regenerate_label"] = "This is a sample; the full dataset comes from:"
     staged = _folder_out(args.out) / STAGING_DIR
     _on_interrupt(args, f"finished episodes stay staged in {staged}: rerun with --resume to finish")
     executor = _executor(args)

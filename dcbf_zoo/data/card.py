@@ -115,7 +115,8 @@ def render_card(manifest: dict[str, Any]) -> str:
             "and replays refuse them. Their unseen properties (mass, friction) are not recorded (NaN).",
         ]
     if fields["regenerate"]:
-        lines += ["", "A paper-scale version (the paper's 1,200 episodes; its episodes were longer, 9.6 M pairs in all) comes from:", "", "```bash", fields["regenerate"], "```"]
+        what = info.get("regenerate_label") or "A paper-scale version (the paper's 1,200 episodes; its episodes were longer, 9.6 M pairs in all) comes from:"
+        lines += ["", what, "", "```bash", fields["regenerate"], "```"]
     lines += [
         "",
         "## Contributing a dataset",
