@@ -166,7 +166,7 @@ def push_height_problem(envelope: Envelope, push_height: float | None) -> str | 
 
 def describe(envelope: Envelope) -> list[str]:
     """The envelope as card lines."""
-    cm = lambda r: f"{r[0] * 100:g}-{r[1] * 100:g} cm" if r[0] != r[1] else f"{r[0] * 100:g} cm"
+    cm = lambda r: f"{round(r[0] * 100, 2):g}-{round(r[1] * 100, 2):g} cm" if r[0] != r[1] else f"{round(r[0] * 100, 2):g} cm"  # noqa: E731 - to 0.1 mm
     lines = [
         f"- control period {envelope.control_period * 1e3:g} ms, at most {envelope.max_step * 100:g} cm a step "
         f"({envelope.max_speed:.2f} m/s). Called at another period the filter keeps object histories at "
