@@ -125,8 +125,9 @@ def sample_scene(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
 _TABLE_FRICTION = 0.05
 
 
-def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, float] = (0.0, 0.0)) -> str:
-    """MJCF text for a table, a kinematic (mocap) spherical end effector and the spec's bottles."""
+def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, float] = (0.0, 0.0), end_effector: bool = True) -> str:
+    """MJCF text for a table, a kinematic (mocap) spherical end effector and the spec's bottles;
+    without the end effector when `end_effector` is False (a scene another robot is added to)."""
     tx, ty = (s / 2 for s in config.table_size)
     sleep_flag = '<flag sleep="enable"/>' if config.sleep else ""
     bottles = []
@@ -147,10 +148,14 @@ def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, floa
     <light pos="0 0 3" dir="0 0 -1"/>
     <geom name="table" type="plane" size="{tx + 1:.6g} {ty + 1:.6g} 0.05" friction="{_TABLE_FRICTION} 0.005 0.0001"
           rgba="0.8 0.75 0.65 1"/>
-    <body name="end_effector" mocap="true" pos="{robot_xy[0]:.17g} {robot_xy[1]:.17g} {config.ee_height:.17g}">
-      <geom name="end_effector" type="sphere" size="{config.ee_radius:.17g}" condim="1" priority="1"
-            rgba="0.9 0.2 0.2 1"/>
-    </body>
+    {_sphere_pusher(config, robot_xy) if end_effector else ""}
     {"".join(bottles)}
   </worldbody>
 </mujoco>"""
+
+
+def _sphere_pusher(config: SceneConfig, robot_xy: tuple[float, float]) -> str:
+    return f"""<body name="end_effector" mocap="true" pos="{robot_xy[0]:.17g} {robot_xy[1]:.17g} {config.ee_height:.17g}">
+      <geom name="end_effector" type="sphere" size="{config.ee_radius:.17g}" condim="1" priority="1"
+            rgba="0.9 0.2 0.2 1"/>
+    </body>"""

@@ -1,0 +1,157 @@
+"""`PandaWorld`: the clutter world with the Panda's tool tip as the end effector.
+
+The same interface as `ClutterWorld` (reset at a start, step by a planar action clipped to
+`max_step`, the bottles' states, the full state saved and restored), so episodes, hold rollouts,
+the physics oracle and the filters run on it unchanged. A step:
+
+1. the commanded tip moves by the clipped action (from where it was commanded, not from where
+   the tip lags: the arm catches up instead of falling further behind);
+2. mink's IK turns the commanded tip into joint targets one control period ahead;
+3. over the period's substeps the joint set-points move linearly from the last targets to the
+   new ones, and each actuator (the wheel's position servos, and the rail's) is given its
+   set-point plus a feed-forward of the gravity, Coriolis and joint-damping torques divided by
+   its gain, so the servos track without a steady lag (computed torque through position
+   actuators; the model itself is untouched).
+
+The robot reports the achieved tip. Each step also records whether any arm geom other than the
+tool touched a bottle in any substep (`last_arm_contact`) and the distance between the commanded
+and the achieved tip after the step (`last_tracking_error`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.panda.ik import TipIK
+from dcbf_zoo.sim.panda.model import ARM_ROOT, FINGER_JOINTS, ROBOT_JOINTS, TOOL_GEOMS, TOOL_TIP, panda_scene_spec
+from dcbf_zoo.sim.scene import SceneSpec
+from dcbf_zoo.sim.world import STATE_SPEC, ClutterWorld, clip_action
+
+TALLEST_DEFAULT = None
+
+
+def _subtree_bodies(model: mujoco.MjModel, root: int) -> np.ndarray:
+    """Ids of `root` and every body below it."""
+    inside = np.zeros(model.nbody, dtype=bool)
+    inside[root] = True
+    for body in range(root + 1, model.nbody):  # parents come before their children
+        inside[body] = inside[model.body_parentid[body]]
+    return np.flatnonzero(inside)
+
+
+class PandaWorld(ClutterWorld):
+    """A MuJoCo clutter scene of `spec`'s bottles with the Panda on its gantry pushing them."""
+
+    robot = "panda"
+
+    def __init__(self, spec: SceneSpec, config: SceneConfig) -> None:  # noqa: D107 (ClutterWorld's, another model)
+        self.spec = spec
+        self.config = config
+        self.model = panda_scene_spec(spec, config).compile()
+        self.data = mujoco.MjData(self.model)
+        self._initial_qpos = self.model.qpos0.copy()
+        n = spec.n_objects
+        self._qpos_bottles = self.data.qpos[: 7 * n].reshape(n, 7)
+        self._state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
+        self.ik = TipIK(config, float(np.max(spec.height, initial=config.bottle_height)))
+        self._locate(n)
+        self.last_arm_contact = False
+        self.last_tracking_error = 0.0
+
+    def _locate(self, n: int) -> None:
+        model = self.model
+        joints = [model.joint(name) for name in ROBOT_JOINTS]
+        self._qadr = np.array([j.qposadr[0] for j in joints])
+        self._dadr = np.array([j.dofadr[0] for j in joints])
+        actuator_of = {int(model.actuator_trnid[a, 0]): a for a in range(model.nu)}
+        self._act = np.array([actuator_of[j.id] for j in joints])
+        self._fingers = np.array([actuator_of[model.joint(name).id] for name in FINGER_JOINTS])
+        self._kp = model.actuator_gainprm[self._act, 0].copy()
+        self._damping = model.dof_damping[self._dadr].copy()
+        self._tip = model.site(TOOL_TIP).id
+        k = len(ROBOT_JOINTS)
+        # userdata: [joint targets at the step's start (k), at its end (k), commanded tip (2)]
+        self._from, self._to, self._cmd = slice(0, k), slice(k, 2 * k), slice(2 * k, 2 * k + 2)
+        arm = np.isin(model.geom_bodyid, _subtree_bodies(model, model.body(ARM_ROOT).id))
+        arm[[model.geom(name).id for name in TOOL_GEOMS]] = False
+        self._is_arm = arm & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))
+        bottle_bodies = [model.body(f"bottle_{i}").id for i in range(n)]
+        self._is_object = np.isin(model.geom_bodyid, bottle_bodies)
+
+    # -- physics accessors --------------------------------------------------------------
+
+    @property
+    def robot_xy(self) -> np.ndarray:
+        """(2,) the tool tip's achieved planar position (a copy)."""
+        return self.data.site_xpos[self._tip, :2].copy()
+
+    @property
+    def commanded_xy(self) -> np.ndarray:
+        """(2,) where the tip is commanded to be at the end of the current step."""
+        return self.data.userdata[self._cmd].copy()
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions and velocities (8,) of the rail and joints 1-7 (m, rad, m/s, rad/s)."""
+        return self.data.qpos[self._qadr].copy(), self.data.qvel[self._dadr].copy()
+
+    def arm_touches_object(self) -> bool:
+        """Whether a contact between an arm geom (not the tool) and a bottle is active now."""
+        geoms = self.data.contact.geom[: self.data.ncon]
+        a, b = geoms[:, 0], geoms[:, 1]
+        return bool(np.any((self._is_arm[a] & self._is_object[b]) | (self._is_arm[b] & self._is_object[a])))
+
+    # -- episode control ---------------------------------------------------------------
+
+    def reset(self, robot_xy: np.ndarray) -> None:
+        """Bottles upright at their spec positions, the arm solved to put its tip at `robot_xy`, then
+        `settle_steps` MuJoCo steps of the bottles settling with the arm holding still."""
+        robot_xy = np.asarray(robot_xy, dtype=np.float64)
+        if robot_xy.shape != (2,) or not np.all(np.isfinite(robot_xy)):
+            raise ValueError(f"robot_xy={robot_xy!r}: expected a finite (2,) position")
+        model, data = self.model, self.data
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = self._initial_qpos
+        q = self.ik.start(robot_xy)
+        data.qpos[self._qadr] = q
+        data.userdata[self._from] = q
+        data.userdata[self._to] = q
+        data.ctrl[self._fingers] = 0.0
+        mujoco.mj_forward(model, data)
+        data.userdata[self._cmd] = self.robot_xy
+        for _ in range(self.config.settle_steps):
+            self._servo(q, np.zeros_like(q))
+            mujoco.mj_step(model, data)
+        data.time = 0.0
+        self.last_arm_contact = False
+        self.last_tracking_error = float(np.linalg.norm(self.robot_xy - self.commanded_xy))
+
+    def _servo(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
+        """Set-points with feed-forward: kp (ctrl - q) then supplies the bias and damping torques."""
+        data = self.data
+        feedforward = data.qfrc_bias[self._dadr] + self._damping * qd_des - data.qfrc_constraint[self._dadr]
+        data.ctrl[self._act] = q_des + feedforward / self._kp
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """Apply one planar waypoint displacement (clipped to `max_step`) to the commanded tip and
+        return the applied one. Raises ActionError, before touching the simulator, on a bad action."""
+        u = clip_action(action, self.config.max_step)
+        data, model = self.data, self.model
+        period, n = self.config.control_period, self.config.substeps
+        command = data.userdata[self._cmd] + u
+        start = data.userdata[self._to].copy()
+        target = self.ik.solve(start, command, period)
+        data.userdata[self._from] = start
+        data.userdata[self._to] = target
+        data.userdata[self._cmd] = command
+        velocity = (target - start) / period
+        touched = False
+        for k in range(1, n + 1):
+            self._servo(start + (k / n) * (target - start), velocity)
+            mujoco.mj_step(model, data)
+            touched = touched or self.arm_touches_object()
+        mujoco.mj_kinematics(model, data)  # the tip where the last substep left it
+        self.last_arm_contact = touched
+        self.last_tracking_error = float(np.linalg.norm(self.robot_xy - command))
+        return u
