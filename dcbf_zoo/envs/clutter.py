@@ -29,6 +29,7 @@ from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.render import WorldRenderer
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, default_max_steps
 from dcbf_zoo.sim.tasks import REACH_TOLERANCE, Task, make_episode
+from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.world import ClutterWorld
 
 SEED_LIMIT = 2**31 - 1
@@ -40,6 +41,8 @@ class ClutterEnv(gym.Env):
     """The package's clutter scene as a Gymnasium environment."""
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 25}
+    robot = "sphere"
+    """What pushes (`dcbf_zoo.sim.robots`): a subclass names another robot."""
 
     def __init__(
         self,
@@ -116,7 +119,7 @@ class ClutterEnv(gym.Env):
         self.episode_seed = int(seed) if seed is not None else int(self.np_random.integers(SEED_LIMIT))
         spec, self.task = make_episode(self.config, self.episode_seed)
         self._close_pictures()  # they belong to the previous episode's MuJoCo model
-        self.world = ClutterWorld(spec, self.config)
+        self.world = make_world(self.robot, spec, self.config)
         self.world.reset(self.task.start)
         self._steps = 0
         self._limit = self.max_steps or default_max_steps(self.task, self.config)

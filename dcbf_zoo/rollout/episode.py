@@ -15,9 +15,9 @@ import numpy as np
 
 from dcbf_zoo.control.base import Controller
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, Task, default_max_steps, make_episode
-from dcbf_zoo.sim.world import ClutterWorld
 
 STALL_WINDOW = 30
 STALL_MOTION = 0.001
@@ -44,6 +44,12 @@ class EpisodeResult:
     """Distance the end effector travelled, m."""
     wall_time: float
     """Seconds of wall-clock time the episode took."""
+    arm_contact_steps: int = 0
+    """Control steps in which a part of the robot other than its pusher touched an object (an arm's links)."""
+    tracking_error_median: float = 0.0
+    """Median over the steps of the distance between the commanded and the achieved end effector, m."""
+    tracking_error_max: float = 0.0
+    """Largest such distance, m."""
 
 
 @dataclass
@@ -69,10 +75,12 @@ def run_episode(
     controller: Controller,
     max_steps: int | None = None,
     record_states: bool = True,
+    robot: str = "sphere",
 ) -> tuple[EpisodeResult, EpisodeRecord]:
-    """Run `controller` on the scene and task of `seed` and record the episode."""
+    """Run `controller` on the scene and task of `seed`, pushing with `robot` (`dcbf_zoo.sim.robots`),
+    and record the episode."""
     spec, task = make_episode(config, seed)
-    world = ClutterWorld(spec, config)
+    world = make_world(robot, spec, config)
     world.reset(task.start)
     controller.reset()
     if hasattr(controller, "bind"):  # controllers that look inside the simulator (the physics oracle)
@@ -85,10 +93,13 @@ def run_episode(
         states.append(world.get_state())
     started = time.perf_counter()
     reached = stalled = False
+    arm_contacts, tracking = 0, []
     bottle_qvel = world.data.qvel[: 6 * spec.n_objects]
     for _ in range(limit):
         observation = {"robot": robots[-1], "goal": task.goal.copy(), "objects": objects[-1]}
         actions.append(world.step(controller.act(observation)))
+        arm_contacts += world.last_arm_contact
+        tracking.append(world.last_tracking_error)
         robots.append(world.robot_xy)
         objects.append(world.object_states())
         if record_states:
@@ -117,6 +128,9 @@ def run_episode(
         stalled=stalled,
         path_length=float(np.sum(np.linalg.norm(np.diff(robot, axis=0), axis=1))),
         wall_time=wall,
+        arm_contact_steps=int(arm_contacts),
+        tracking_error_median=float(np.median(tracking)) if tracking else 0.0,
+        tracking_error_max=float(np.max(tracking, initial=0.0)),
     )
     record = EpisodeRecord(
         seed=seed,

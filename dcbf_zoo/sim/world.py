@@ -52,6 +52,13 @@ def clip_action(action: np.ndarray, max_step: float) -> np.ndarray:
 class ClutterWorld:
     """A MuJoCo clutter scene built from a :class:`SceneSpec`."""
 
+    robot = "sphere"
+    """The end effector's name in `dcbf_zoo.sim.robots`."""
+    last_arm_contact = False
+    """Whether a part of the robot other than its pusher touched an object in the last step (a lone sphere has none)."""
+    last_tracking_error = 0.0
+    """Distance between the commanded and the achieved end effector after the last step, m (a mocap body has none)."""
+
     def __init__(self, spec: SceneSpec, config: SceneConfig) -> None:
         self.spec = spec
         self.config = config
