@@ -9,9 +9,12 @@ the physics oracle and the filters run on it unchanged. A step:
 2. mink's IK turns the commanded tip into joint targets one control period ahead;
 3. over the period's substeps the joint set-points move linearly from the last targets to the
    new ones, and each actuator (the wheel's position servos, and the rail's) is given its
-   set-point plus a feed-forward of the gravity, Coriolis and joint-damping torques divided by
-   its gain, so the servos track without a steady lag (computed torque through position
-   actuators; the model itself is untouched).
+   set-point plus a feed-forward of the gravity, Coriolis and joint-damping torques and of the
+   last substep's contact torques (which a Panda's joint torque sensors measure) divided by its
+   gain, so the servos track without a steady lag (computed torque through position actuators;
+   the model itself is untouched). The feed-forward is set between `mj_step1` and `mj_step2`, from
+   this substep's bias torques and contact torques kept in `userdata`, so that it depends on the
+   integration state alone and a restored state replays bit for bit.
 
 The robot reports the achieved tip. Each step also records whether any arm geom other than the
 tool touched a bottle in any substep (`last_arm_contact`) and the distance between the commanded
@@ -72,8 +75,9 @@ class PandaWorld(ClutterWorld):
         self._damping = model.dof_damping[self._dadr].copy()
         self._tip = model.site(TOOL_TIP).id
         k = len(ROBOT_JOINTS)
-        # userdata: [joint targets at the step's start (k), at its end (k), commanded tip (2)]
+        # userdata: [joint targets at the step's start (k), at its end (k), commanded tip (2), contact torques (k)]
         self._from, self._to, self._cmd = slice(0, k), slice(k, 2 * k), slice(2 * k, 2 * k + 2)
+        self._contact = slice(2 * k + 2, 3 * k + 2)
         arm = np.isin(model.geom_bodyid, _subtree_bodies(model, model.body(ARM_ROOT).id))
         arm[[model.geom(name).id for name in TOOL_GEOMS]] = False
         self._is_arm = arm & ((model.geom_contype != 0) | (model.geom_conaffinity != 0))
@@ -121,17 +125,21 @@ class PandaWorld(ClutterWorld):
         mujoco.mj_forward(model, data)
         data.userdata[self._cmd] = self.robot_xy
         for _ in range(self.config.settle_steps):
-            self._servo(q, np.zeros_like(q))
-            mujoco.mj_step(model, data)
+            self._substep(q, np.zeros_like(q))
+        mujoco.mj_kinematics(model, data)  # positions (the tip's, the bottles' bodies') where the settling left them
         data.time = 0.0
         self.last_arm_contact = False
         self.last_tracking_error = float(np.linalg.norm(self.robot_xy - self.commanded_xy))
 
-    def _servo(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
-        """Set-points with feed-forward: kp (ctrl - q) then supplies the bias and damping torques."""
-        data = self.data
-        feedforward = data.qfrc_bias[self._dadr] + self._damping * qd_des - data.qfrc_constraint[self._dadr]
+    def _substep(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
+        """One MuJoCo step towards set-points `q_des` moving at `qd_des`: kp (ctrl - q) then supplies
+        the bias, damping and contact torques on top of the set-point's pull."""
+        model, data = self.model, self.data
+        mujoco.mj_step1(model, data)  # positions, velocities, this state's bias torques
+        feedforward = data.qfrc_bias[self._dadr] + self._damping * qd_des - data.userdata[self._contact]
         data.ctrl[self._act] = q_des + feedforward / self._kp
+        mujoco.mj_step2(model, data)
+        data.userdata[self._contact] = data.qfrc_constraint[self._dadr]
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Apply one planar waypoint displacement (clipped to `max_step`) to the commanded tip and
@@ -148,8 +156,7 @@ class PandaWorld(ClutterWorld):
         velocity = (target - start) / period
         touched = False
         for k in range(1, n + 1):
-            self._servo(start + (k / n) * (target - start), velocity)
-            mujoco.mj_step(model, data)
+            self._substep(start + (k / n) * (target - start), velocity)
             touched = touched or self.arm_touches_object()
         mujoco.mj_kinematics(model, data)  # the tip where the last substep left it
         self.last_arm_contact = touched
