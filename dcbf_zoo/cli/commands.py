@@ -32,6 +32,7 @@ from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
 from dcbf_zoo.jobs import EXECUTORS, Executor
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.robots import ROBOTS
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
 from dcbf_zoo.zoo.publish import publish
 
@@ -111,19 +112,23 @@ def add_demo(commands: Subparsers) -> None:
     )
     demo.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier for the dcbf filter (default {DEFAULT_BARRIER})")
     demo.add_argument("--video", default=None, help="also write an MP4 of Do Nothing beside Do Nothing behind the filter, e.g. demo.mp4")
+    demo.add_argument(
+        "--robot", default="sphere", choices=tuple(ROBOTS),
+        help="what pushes: sphere (the kinematic ball of the zoo's data) or panda (a Franka Panda's tool tip) (default sphere)",
+    )
     demo.set_defaults(run=run_demo_command)
 
 
 def run_demo_command(args: argparse.Namespace) -> int:
     config = SceneConfig(n_objects=args.objects)
     out = _picture_out(args.out)
-    print(f"dcbf demo: {args.objects} bottles, seed {args.seed}", flush=True)
+    print(f"dcbf demo: {args.objects} bottles, seed {args.seed}, robot {args.robot}", flush=True)
     video = _video_out(args.video) if args.video else None
-    rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier)
+    rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier, robot=args.robot)
     print(format_table(rows))
     print(f"picture: {plot_demo(rows, config, out)}")
     if video:
-        written = video_module.write_video(video_module.task_tracks(config, args.seed, args.barrier), video)
+        written = video_module.write_video(video_module.task_tracks(config, args.seed, args.barrier, robot=args.robot), video)
         print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
     return 0
 
@@ -437,6 +442,7 @@ def add_benchmark(commands: Subparsers) -> None:
     add_fields(
         parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
         parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0)},
+        choices={"robot": tuple(ROBOTS)},
     )
     _workers(parser, bench.run_benchmark)
     parser.add_argument(
@@ -444,7 +450,7 @@ def add_benchmark(commands: Subparsers) -> None:
         help="results.jsonl (resumable: rerun with the same --out), tables and plots go here "
         "(default: a new runs/benchmark/<UTC time>/; the shipped results are --out docs/benchmark)",
     )
-    parser.add_argument("--update-cards", action="store_true", help="write each barrier's cells into its card")
+    parser.add_argument("--update-cards", action="store_true", help="write each barrier's cells into its card (sphere benchmarks only: the cards report the zoo's own robot)")
     _quiet(parser)
     parser.set_defaults(run=run_benchmark)
 
@@ -460,6 +466,8 @@ def _method(text: str) -> str:
 def run_benchmark(args: argparse.Namespace) -> int:
     methods = tuple(args.methods or bench.default_methods(args.initial))
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
+    if args.update_cards and config.robot != "sphere":
+        raise ValueError(f"--update-cards with --robot {config.robot}: the cards report the sphere benchmark; drop one of them")
     executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
     print(f"dcbf benchmark: results go to {out}", flush=True)
@@ -490,7 +498,8 @@ def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> li
     others = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m != "do_nothing"]
     if others:
         pair, n = ("do_nothing", others[0]), max(config.counts)
-        written.append(bench.plot_traces(pair, n, bench.telling_seed(rows, pair, n, config.seed), config.initial, out, config.control_period))
+        seed = bench.telling_seed(rows, pair, n, config.seed)
+        written.append(bench.plot_traces(pair, n, seed, config.initial, out, config.control_period, config.robot))
     return written
 
 

@@ -6,6 +6,10 @@ k)`). Episodes run in worker processes and each result is appended at once to
 (markdown and CSV) and the pictures: safe-and-reach rate against object count (the paper's
 Fig. 3), safe rate and mean final distance (its Fig. 4), and tilt-over-time traces of the
 touched bottles for Do Nothing and Ours on one task (its Fig. 1).
+
+`robot` picks what pushes (`dcbf_zoo.sim.robots`): the kinematic sphere the zoo's data came from,
+or the Franka Panda, whose rows also count the steps in which the arm (not its tool) touched a
+bottle and the tracking error between its commanded and achieved tip.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.envelope import EnvelopeWarning
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.robots import check_robot
 from dcbf_zoo.sim.tasks import REFERENCE_PERIOD
 from dcbf_zoo.zoo.load import list_barriers
 from dcbf_zoo.zoo.publish import rewrite_record
@@ -59,14 +64,15 @@ def label(method: str) -> str:
     return LABELS.get(method, method)
 
 
-def make_method(method: str, config: SceneConfig, initial: str):
-    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter."""
+def make_method(method: str, config: SceneConfig, initial: str, robot: str = "sphere"):
+    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter (with the
+    filter settings for `robot`)."""
     if method in BASELINES:
         return make_controller(method, config)
     if method == ORACLE:
         return filtered_nominal(PhysicsOracleFilter(), config, name=ORACLE)
     name = initial if method == INITIAL else method.split(":", 1)[1]
-    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method)
+    return filtered_nominal(scene_filter(published_barrier(name), config, robot), config, name=method)
 
 
 class Timed:
@@ -90,15 +96,19 @@ class Timed:
         return u
 
 
-def run_job(job: tuple[str, int, int, str, float]) -> dict[str, Any]:
+Job = tuple[str, int, int, str, float, str]
+"""method, bottles, seed, the Initial barrier, control period, robot."""
+
+
+def run_job(job: Job) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    method, n_objects, seed, initial, period = job
+    method, n_objects, seed, initial, period, robot = job
     config = scene_for(n_objects, period)
-    controller = Timed(make_method(method, config, initial))
+    controller = Timed(make_method(method, config, initial, robot))
     started = time.perf_counter()
     with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
         warnings.simplefilter("ignore", EnvelopeWarning)
-        result, _ = run_episode(config, seed, controller, record_states=False)
+        result, _ = run_episode(config, seed, controller, record_states=False, robot=robot)
     return {
         "method": method,
         "objects": n_objects,
@@ -112,6 +122,10 @@ def run_job(job: tuple[str, int, int, str, float]) -> dict[str, Any]:
         "steps": int(result.steps),
         "barrier": initial if method == INITIAL else None,
         "control_period": period,
+        "robot": robot,
+        "arm_contact_steps": int(result.arm_contact_steps),
+        "tracking_error_median": float(result.tracking_error_median),
+        "tracking_error_max": float(result.tracking_error_max),
         "step_latency_ms": 1e3 * controller.seconds / max(controller.calls, 1),
         "wall_s": time.perf_counter() - started,
     }
@@ -134,8 +148,14 @@ class BenchmarkConfig:
     control_period: float = REFERENCE_PERIOD
     """Seconds per control step of every scene (a multiple of the 2 ms timestep); the filters are
     told it, and adapt to it when it is not their barrier's."""
+    robot: str = "sphere"
+    """What pushes: sphere (the kinematic ball of the zoo's data) or panda (a Franka Panda's tool tip,
+    its joints driven by mink's IK through the arm's own actuators)."""
 
-    def jobs(self) -> list[tuple[str, int, int, str, float]]:
+    def __post_init__(self) -> None:
+        check_robot(self.robot)
+
+    def jobs(self) -> list[Job]:
         # Interleave methods so that a partial run already covers every method.
         out = []
         for n in self.counts:
@@ -143,7 +163,7 @@ class BenchmarkConfig:
                 for method in self.methods:
                     if method == ORACLE and k >= self.oracle_episodes:
                         continue
-                    out.append((method, n, self.seed + k, self.initial, self.control_period))
+                    out.append((method, n, self.seed + k, self.initial, self.control_period, self.robot))
         return out
 
 
@@ -185,18 +205,19 @@ def is_default_period(period: float) -> bool:
     return abs(period - REFERENCE_PERIOD) <= 1e-9
 
 
-def job_key(job: tuple[str, int, int, str, float]) -> tuple:
+def job_key(job: Job) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
-    count, seed and control period."""
-    method, n, seed, initial, period = job
-    return method, n, seed, initial if method == INITIAL else None, round(period, 9)
+    count, seed, control period and robot."""
+    method, n, seed, initial, period, robot = job
+    return method, n, seed, initial if method == INITIAL else None, round(period, 9), robot
 
 
 def row_key(row: dict[str, Any]) -> tuple:
     # rows written before the barrier was recorded came from the one-step bottles4-initial, and
-    # rows without a period ran at the default 40 ms
+    # rows without a period ran at the default 40 ms, rows without a robot with the sphere
     barrier = (row.get("barrier") or "bottles4-initial") if row["method"] == INITIAL else None
-    return row["method"], row["objects"], row["seed"], barrier, round(row.get("control_period", REFERENCE_PERIOD), 9)
+    period = round(row.get("control_period", REFERENCE_PERIOD), 9)
+    return row["method"], row["objects"], row["seed"], barrier, period, row.get("robot", "sphere")
 
 
 # -- summaries ------------------------------------------------------------------------
@@ -243,6 +264,9 @@ def summarise(rows: list[dict[str, Any]], methods: tuple[str, ...], counts: tupl
                     "stall_ci": wilson(stall, k),
                     "path_length": float(np.mean([r["path_length"] for r in cell])),
                     "latency_ms": float(np.mean([r["step_latency_ms"] for r in cell])),
+                    "robot": cell[0].get("robot", "sphere"),
+                    "arm_contact_rate": sum(r.get("arm_contact_steps", 0) for r in cell) / max(sum(r["steps"] for r in cell), 1),
+                    "tracking_error_median": float(np.median([r.get("tracking_error_median", 0.0) for r in cell])),
                 }
             )
     return cells
@@ -252,10 +276,17 @@ def _rate(value: float, ci: tuple[float, float]) -> str:
     return f"{100 * value:.0f}% [{100 * ci[0]:.0f}–{100 * ci[1]:.0f}]"
 
 
+def has_arm(cells: list[dict[str, Any]]) -> bool:
+    """Whether the cells' robot is an arm (its tables add arm contacts and tracking error)."""
+    return any(c.get("robot", "sphere") != "sphere" for c in cells)
+
+
 def markdown_table(cells: list[dict[str, Any]]) -> str:
+    arm = has_arm(cells)
+    extra = " arm contacts (% of steps) | median tracking error (mm) |" if arm else ""
     lines = [
-        "| method | bottles | episodes | safe & reach | safe | mean final distance (m) | mean max tilt, unsafe (°) | stall | mean path (m) | step latency (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| method | bottles | episodes | safe & reach | safe | mean final distance (m) | mean max tilt, unsafe (°) | stall | mean path (m) | step latency (ms) |" + extra,
+        "|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if arm else ""),
     ]
     for c in cells:
         tilt = "–" if math.isnan(c["max_tilt_unsafe"]) else f"{c['max_tilt_unsafe']:.1f}"
@@ -263,12 +294,15 @@ def markdown_table(cells: list[dict[str, Any]]) -> str:
             f"| {label(c['method'])} | {c['objects']} | {c['episodes']} | {_rate(c['safe_and_reach'], c['safe_and_reach_ci'])} | "
             f"{_rate(c['safe'], c['safe_ci'])} | {c['final_distance']:.3f} | {tilt} | {_rate(c['stall'], c['stall_ci'])} | "
             f"{c['path_length']:.2f} | {c['latency_ms']:.2f} |"
+            + (f" {100 * c['arm_contact_rate']:.2f} | {1e3 * c['tracking_error_median']:.2f} |" if arm else "")
         )
     return "\n".join(lines)
 
 
 def write_csv(cells: list[dict[str, Any]], path: Path) -> None:
     keys = ["method", "objects", "episodes", "safe_and_reach", "safe", "final_distance", "max_tilt_unsafe", "stall", "path_length", "latency_ms"]
+    if has_arm(cells):
+        keys += ["robot", "arm_contact_rate", "tracking_error_median"]
     with open(path, "w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(keys + ["safe_and_reach_lo", "safe_and_reach_hi", "safe_lo", "safe_hi"])
@@ -303,7 +337,8 @@ def plot_rates(cells: list[dict[str, Any]], methods: tuple[str, ...], out: Path)
             hi = np.maximum(0.0, np.array([c[f"{key}_ci"][1] for c in mine]) - y)
             axis.errorbar(x, 100 * y, yerr=100 * np.vstack([lo, hi]), marker="o", capsize=3, label=label(method))
         ax_dist.plot(x, [c["final_distance"] for c in mine], marker="o", label=label(method))
-    ax.set(xlabel="bottles on the table", ylabel="safe and reached (% of episodes)", title="Safe-and-reach rate (95% CI)", ylim=(-3, 103))
+    robot = f", {cells[0]['robot']}" if has_arm(cells) else ""
+    ax.set(xlabel="bottles on the table", ylabel="safe and reached (% of episodes)", title=f"Safe-and-reach rate (95% CI{robot})", ylim=(-3, 103))
     ax_safe.set(xlabel="bottles on the table", ylabel="safe (% of episodes)", title="Safe rate (95% CI)", ylim=(-3, 103))
     ax_dist.set(xlabel="bottles on the table", ylabel="mean final distance to goal (m)", title="Final distance")
     for axis in (ax, ax_safe, ax_dist):
@@ -335,20 +370,23 @@ def telling_seed(rows: list[dict[str, Any]], methods: tuple[str, str], n_objects
     return default
 
 
-def plot_traces(methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path, control_period: float = REFERENCE_PERIOD) -> Path:
+def plot_traces(
+    methods: tuple[str, str], n_objects: int, seed: int, initial: str, out: Path, control_period: float = REFERENCE_PERIOD, robot: str = "sphere"
+) -> Path:
     """Top-down view and tilt traces of the touched bottles for two methods on one task, at the
-    benchmark's control period."""
+    benchmark's control period, pushed by `robot`."""
     plt = _pyplot()
     config = scene_for(n_objects, control_period)
     fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
     for col, method in enumerate(methods):
         with warnings.catch_warnings():  # as in run_job: another period is outside on purpose
             warnings.simplefilter("ignore", EnvelopeWarning)
-            result, record = run_episode(config, seed, make_method(method, config, initial), record_states=False)
+            result, record = run_episode(config, seed, make_method(method, config, initial, robot), record_states=False, robot=robot)
         verdict = f"{'reached' if result.reached else 'not reached'}, {'safe' if result.safe else 'UNSAFE'}"
         draw_top_down(axes[0, col], record, config, f"{label(method)}: {verdict}")
         draw_tilt_traces(axes[1, col], record, config, f"{label(method)}: tilt of touched bottles")
-    fig.suptitle(f"{n_objects} bottles, task seed {seed}, control period {config.control_period * 1e3:g} ms")
+    pusher = "" if robot == "sphere" else f", pushed by the {robot}"
+    fig.suptitle(f"{n_objects} bottles, task seed {seed}, control period {config.control_period * 1e3:g} ms{pusher}")
     fig.tight_layout()
     path = out / "tilt_traces.png"
     fig.savefig(path, dpi=80)

@@ -23,11 +23,12 @@ DEFAULT_BARRIER = "bottles4-hold10-refined-s0.01"
 TITLES = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", LEARNED: "DCBF filter"}
 
 
-def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRIER):
-    """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier`."""
+def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRIER, robot: str = "sphere"):
+    """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier` (with
+    the filter settings for `robot`)."""
     if name != LEARNED:
         return make_controller(name, config)
-    return filtered_nominal(scene_filter(load_barrier(barrier), config), config, name=LEARNED)
+    return filtered_nominal(scene_filter(load_barrier(barrier), config, robot), config, name=LEARNED)
 
 
 @dataclass
@@ -36,32 +37,36 @@ class DemoRow:
     result: EpisodeResult
     record: EpisodeRecord
     wall_time: float
+    robot: str = "sphere"
 
 
 def run_demo(
-    config: SceneConfig, seed: int, controllers: tuple[str, ...] = DEMO_CONTROLLERS, barrier: str = DEFAULT_BARRIER
+    config: SceneConfig, seed: int, controllers: tuple[str, ...] = DEMO_CONTROLLERS, barrier: str = DEFAULT_BARRIER, robot: str = "sphere"
 ) -> list[DemoRow]:
-    """Run each named controller on the task of `seed`."""
+    """Run each named controller on the task of `seed`, pushing with `robot` (`dcbf_zoo.sim.robots`)."""
     rows = []
     for name in controllers:
-        controller = demo_controller(name, config, barrier)
+        controller = demo_controller(name, config, barrier, robot)
         started = time.perf_counter()
-        result, record = run_episode(config, seed, controller, record_states=False)
-        rows.append(DemoRow(name, result, record, time.perf_counter() - started))
+        result, record = run_episode(config, seed, controller, record_states=False, robot=robot)
+        rows.append(DemoRow(name, result, record, time.perf_counter() - started, robot))
     return rows
 
 
 def format_table(rows: list[DemoRow]) -> str:
-    """A markdown table: reached, safe, final distance, max tilt, steps, wall time."""
+    """A markdown table: reached, safe, final distance, max tilt, steps, wall time; for an arm also
+    the steps in which it (not its tool) touched a bottle and the median tracking error."""
+    arm = any(row.robot != "sphere" for row in rows)
     lines = [
-        "| controller | reached | safe | final distance (m) | max tilt (deg) | steps | wall time (s) |",
-        "|---|---|---|---|---|---|---|",
+        "| controller | reached | safe | final distance (m) | max tilt (deg) | steps | wall time (s) |" + (" arm contacts (steps) | median tracking error (mm) |" if arm else ""),
+        "|---|---|---|---|---|---|---|" + ("---|---|" if arm else ""),
     ]
     for row in rows:
         r = row.result
         lines.append(
             f"| {TITLES.get(row.name, row.name)} | {'yes' if r.reached else 'no'} | {'yes' if r.safe else 'no'} | "
             f"{r.final_distance:.3f} | {np.max(r.max_tilt_deg):.1f} | {r.steps} | {row.wall_time:.2f} |"
+            + (f" {r.arm_contact_steps} | {1e3 * r.tracking_error_median:.2f} |" if arm else "")
         )
     return "\n".join(lines)
 
@@ -82,7 +87,8 @@ def plot_demo(rows: list[DemoRow], config: SceneConfig, out: Path) -> Path:
         draw_tilt_traces(axes[1, col], row.record, config, f"{name}: tilt of touched bottles")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper right", fontsize=8, ncol=3)
-    fig.suptitle(f"{config.n_objects} bottles, seed {rows[0].record.seed} (red: tipped past 15°; dotted: bottles at start)")
+    pusher = "" if rows[0].robot == "sphere" else f", pushed by the {rows[0].robot}'s tool tip"
+    fig.suptitle(f"{config.n_objects} bottles, seed {rows[0].record.seed}{pusher} (red: tipped past 15°; dotted: bottles at start)")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

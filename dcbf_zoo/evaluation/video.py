@@ -31,7 +31,7 @@ from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.render import Arrow, WorldRenderer
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
-from dcbf_zoo.sim.world import ClutterWorld
+from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.zoo.load import load_barrier
 
 REJECTED = (1.0, 0.1, 0.6, 1.0)
@@ -63,6 +63,8 @@ class Track:
     outcome: str = ""
     """One line shown once the episode is over (reached, safe, ...)."""
     info: dict[str, Any] = field(default_factory=dict)
+    pusher: str = "sphere"
+    """The robot that pushed (`dcbf_zoo.sim.robots`): the states are its world's."""
 
     def __post_init__(self) -> None:
         self.states = np.asarray(self.states, dtype=np.float64)
@@ -77,7 +79,7 @@ class Track:
         """(2,) the end effector's position at step t, from the stored positions or the state."""
         if self.robot is not None:
             return self.robot[t]
-        world = ClutterWorld(self.spec, self.config)
+        world = make_world(self.pusher, self.spec, self.config)
         world.set_state(self.states[t])
         return world.robot_xy
 
@@ -124,19 +126,19 @@ def outcome(result: EpisodeResult) -> str:
     return f"{'reached' if result.reached else 'not reached'}, {verdict}"
 
 
-def task_tracks(config: SceneConfig, seed: int, barrier: str, margin: float | None = None) -> list[Track]:
+def task_tracks(config: SceneConfig, seed: int, barrier: str, margin: float | None = None, robot: str = "sphere") -> list[Track]:
     """Do Nothing, and Do Nothing behind the published `barrier` (at its card's margin unless
-    `margin` is given), on the task of `seed`."""
-    result, record = run_episode(config, seed, DoNothing(config.max_step))
-    plain = Track("Do Nothing", config, record.spec, record.task, record.states, outcome=outcome(result), info={"result": result})
+    `margin` is given), on the task of `seed`, pushed by `robot`."""
+    result, record = run_episode(config, seed, DoNothing(config.max_step), robot=robot)
+    plain = Track("Do Nothing", config, record.spec, record.task, record.states, outcome=outcome(result), info={"result": result}, pusher=robot)
     settings = {} if margin is None else {"margin": margin}
     nominal = _Proposing(DoNothing(config.max_step))
-    filtered = _Judged(nominal, scene_filter(load_barrier(barrier), config, **settings), name="dcbf")
-    result, record = run_episode(config, seed, filtered)
+    filtered = _Judged(nominal, scene_filter(load_barrier(barrier), config, robot, **settings), name="dcbf")
+    result, record = run_episode(config, seed, filtered, robot=robot)
     behind = Track(
         f"filtered: {barrier}", config, record.spec, record.task, record.states,
         proposed=np.array(nominal.proposed).reshape(-1, 2), chosen=record.actions,
-        rejected=~np.array(filtered.kept, dtype=bool), robot=record.robot, outcome=outcome(result), info={"result": result},
+        rejected=~np.array(filtered.kept, dtype=bool), robot=record.robot, outcome=outcome(result), info={"result": result}, pusher=robot,
     )
     return [plain, behind]
 
@@ -169,7 +171,7 @@ class _Panel:
 
     def __init__(self, track: Track, width: int, height: int) -> None:
         self.track = track
-        self.world = ClutterWorld(track.spec, track.config)
+        self.world = make_world(track.pusher, track.spec, track.config)
         self.renderer = WorldRenderer(self.world, width, height, task=track.task)
         self.largest = 0.0
         self.rejected_so_far = 0
@@ -294,7 +296,7 @@ def still_index(tracks: list[Track]) -> int:
 def _tilt_reader(track: Track):
     world = track.info.get("_world")
     if world is None:
-        world = track.info["_world"] = ClutterWorld(track.spec, track.config)
+        world = track.info["_world"] = make_world(track.pusher, track.spec, track.config)
 
     def largest(state: np.ndarray) -> float:
         world.set_state(state)

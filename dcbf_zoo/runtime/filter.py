@@ -1,6 +1,7 @@
 """The learned safety filter (paper Sec. V-A; DESIGN §2 "Filter").
 
-Each step: keep u_nom when B_global(f(r, u_nom)) >= 0, with f(r, u) = r + u; otherwise score
+Each step: keep u_nom when B_global(f(r, u_nom)) >= 0, with f(r, u) = r + (1 + lead) u (lead 0,
+the paper's f, unless the robot is known to reach further into what it pushes); otherwise score
 a candidate set around u_nom (always holding u_nom and the zero action, none longer than
 `max_step`) and return the safe candidate nearest to u_nom; when none is safe, return the
 safest one and say so (`fallback`). B_global is the min of B over the *evaluated* objects:
@@ -61,6 +62,13 @@ class FilterConfig:
     """An action is safe when B_global(f(r, u)) >= margin. 0 is the paper's test; a small positive
     margin (of the order of the robustness margin sigma) refuses the moves the barrier calls safe
     by a hair, where its errors lie."""
+    lead: float = 0.0
+    """The filter judges a move u by where r + (1 + lead) u would put the robot. 0 is the paper's
+    f(r, u) = r + u, right for the kinematic sphere of the zoo's data. A robot whose pusher meets an
+    object more stiffly than that sphere does (a real arm's moving tool: the sphere, a mocap body,
+    sinks ~10 mm into a bottle it slides at full speed, the Panda's tool ~0.2 mm) is further into
+    the object for the same move; a lead judges the move where the barrier's data would have had
+    the sphere (`dcbf_zoo.runtime.robots` holds each robot's, chosen on validation tasks)."""
     threads: int = 1
     """Torch threads for the barrier's inference, set for each step and restored after. At the
     filter's batch sizes more threads gain little on idle cores, and with a core busy they cost
@@ -75,6 +83,8 @@ class FilterConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
             raise ValueError(f"FilterConfig.margin={self.margin!r}: expected a non-negative number")
+        if not (isinstance(self.lead, (int, float)) and math.isfinite(self.lead) and 0 <= self.lead <= 5):
+            raise ValueError(f"FilterConfig.lead={self.lead!r}: expected a number in [0, 5] (a fraction of the move)")
         for name in ("radius", "motion_tolerance", "tilt_tolerance_deg", "max_step"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -386,7 +396,7 @@ class SafetyFilter:
         return list(problems.values())
 
     def _decide(self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool) -> tuple[np.ndarray, dict[str, Any]]:
-        """Keep u when B_global(r + u) >= margin, else the nearest safe candidate (or the safest)."""
+        """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the safest)."""
         zero = np.zeros(2)
         encoding, origin = self._encode(which)  # once per step, shared by every candidate
         scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
@@ -424,7 +434,8 @@ class SafetyFilter:
         return encode_window(self.barrier, self._history[:, which], self.config.threads)
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        return score_actions(self.barrier, encoding, origin, robot, actions, self.config.threads)
+        judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)
+        return score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
 
 
 def encode_window(barrier, window: np.ndarray, threads: int = 1):

@@ -71,12 +71,12 @@ def test_results_of_another_initial_barrier_are_not_reused():
     from dcbf_zoo.evaluation.benchmark import job_key, row_key
 
     old = {"method": "initial", "objects": 4, "seed": 10_000}  # written before rows named their barrier
-    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial", 0.04))
-    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04))
+    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial", 0.04, "sphere"))
+    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "sphere"))
     new = {**old, "barrier": "bottles4-hold10-initial"}
-    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04))
+    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "sphere"))
     baseline = {"method": "apf", "objects": 4, "seed": 10_000, "barrier": None}
-    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial", 0.04))
+    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial", 0.04, "sphere"))
 
 
 def test_default_methods_take_the_refined_barriers_of_the_initial_one():
@@ -139,6 +139,23 @@ def test_rows_of_another_control_period_are_not_reused():
     from dcbf_zoo.evaluation.benchmark import job_key, row_key
 
     old = {"method": "do_nothing", "objects": 4, "seed": 10_000}  # written before periods were recorded: 40 ms
-    assert row_key(old) == job_key(("do_nothing", 4, 10_000, "x", 0.04))
-    assert row_key(old) != job_key(("do_nothing", 4, 10_000, "x", 0.02))
-    assert row_key({**old, "control_period": 0.02}) == job_key(("do_nothing", 4, 10_000, "x", 0.02))
+    assert row_key(old) == job_key(("do_nothing", 4, 10_000, "x", 0.04, "sphere"))
+    assert row_key(old) != job_key(("do_nothing", 4, 10_000, "x", 0.02, "sphere"))
+    assert row_key({**old, "control_period": 0.02}) == job_key(("do_nothing", 4, 10_000, "x", 0.02, "sphere"))
+
+
+def test_a_panda_benchmark_counts_arm_contacts_and_tracking_and_keeps_its_rows_apart(tmp_path):
+    sphere = BenchmarkConfig(methods=("do_nothing",), counts=(4,), episodes=1, oracle_episodes=0)
+    panda = BenchmarkConfig(methods=("do_nothing",), counts=(4,), episodes=1, oracle_episodes=0, robot="panda")
+    run_benchmark(sphere, tmp_path, workers=1, progress=False)
+    rows = run_benchmark(panda, tmp_path, workers=1, progress=False)
+    assert len((tmp_path / "results.jsonl").read_text().splitlines()) == 2  # the sphere's row is not the Panda's
+    (row,) = rows
+    assert row["robot"] == "panda" and row["arm_contact_steps"] == 0 and 0 < row["tracking_error_median"] < 3e-3
+    cells = summarise(rows, panda.methods, panda.counts)
+    assert cells[0]["arm_contact_rate"] == 0.0
+    table = markdown_table(cells)
+    assert "arm contacts (% of steps)" in table and "median tracking error (mm)" in table
+    assert "arm contacts" not in markdown_table(summarise(run_benchmark(sphere, tmp_path, workers=1, progress=False), sphere.methods, sphere.counts))
+    with pytest.raises(ValueError, match=r"robot='ur5'"):
+        BenchmarkConfig(methods=("do_nothing",), robot="ur5")

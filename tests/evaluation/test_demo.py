@@ -25,3 +25,11 @@ def test_touched_objects_are_the_ones_that_moved_or_tilted():
     untouched = np.setdiff1d(np.arange(10), touched)
     assert len(touched) >= 1
     assert np.all(moved[untouched] <= 0.005)
+
+
+def test_the_demo_runs_on_the_panda_and_reports_the_arm(tmp_path):
+    cfg = SceneConfig(n_objects=4)
+    rows = run_demo(cfg, seed=3, controllers=("do_nothing",), robot="panda")
+    assert rows[0].result.reached and rows[0].robot == "panda"
+    assert "arm contacts (steps)" in format_table(rows)
+    assert plot_demo(rows, cfg, tmp_path / "panda.png").read_bytes()[:4] == b"\x89PNG"

@@ -13,8 +13,8 @@ package and never copied here. Three things are added around it, nothing inside 
   `ee_radius`, the end effector, at the push height `ee_height` when the rod is vertical; the rod
   is long enough that the fingertips clear the tallest bottle by `HAND_CLEARANCE`. Like the
   sphere pusher it pushes without friction (condim 1, priority), so the push is horizontal;
-- `nuserdata` slots that hold the controller's state (joint targets, the commanded tip, the last
-  contact torques), so that the full MuJoCo integration state of a step restores the controller too.
+- `nuserdata` slots that hold the controller's state (joint targets and velocities, the commanded
+  tip, the last contact torques), so that the full MuJoCo integration state of a step restores the controller too.
 """
 
 from __future__ import annotations
@@ -62,8 +62,8 @@ CARRIAGE_DAMPING = 1500.0
 ROBOT_JOINTS = (RAIL_JOINT, *ARM_JOINTS)
 """The joints the controller drives; the fingers are held closed."""
 CONTROLLER_STATE = 3 * len(ROBOT_JOINTS) + 2
-"""userdata: the joint targets at the start and at the end of the current control step, the commanded
-tip (x, y), and the constraint (contact) torques of the last substep, which the servos compensate."""
+"""userdata: the set-point velocity and the joint targets at the end of the current control step, the
+commanded tip (x, y), and the constraint (contact) torques of the last substep, which the servos compensate."""
 
 
 class PandaModelError(RuntimeError):

@@ -32,7 +32,12 @@ from dcbf_zoo.sim.panda.model import ARM_ROOT, FINGER_JOINTS, ROBOT_JOINTS, TOOL
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.world import STATE_SPEC, ClutterWorld, clip_action
 
-TALLEST_DEFAULT = None
+RAMP_FRACTION = 0.5
+"""The set-point velocity changes over this first part of each control step (half of 40 ms: 20 ms).
+Chosen on the validation tasks 20000-20004 at 10 and 40 bottles, Do Nothing behind the recommended
+barrier: the filter's f(r, u) = r + u then misses the achieved tip by a median of 0.05 mm, 1.0 mm at
+the 95th percentile at 40 bottles (linear moves: 0.6 and 8.9 mm; a quarter of the step: 2.4 mm at
+the 95th percentile; three quarters: 3.2 mm)."""
 
 
 def _subtree_bodies(model: mujoco.MjModel, root: int) -> np.ndarray:
@@ -62,6 +67,7 @@ class PandaWorld(ClutterWorld):
         self._locate(n)
         self.last_arm_contact = False
         self.last_tracking_error = 0.0
+        self.ramp_substeps = int(round(RAMP_FRACTION * config.substeps))
 
     def _locate(self, n: int) -> None:
         model = self.model
@@ -75,8 +81,9 @@ class PandaWorld(ClutterWorld):
         self._damping = model.dof_damping[self._dadr].copy()
         self._tip = model.site(TOOL_TIP).id
         k = len(ROBOT_JOINTS)
-        # userdata: [joint targets at the step's start (k), at its end (k), commanded tip (2), contact torques (k)]
-        self._from, self._to, self._cmd = slice(0, k), slice(k, 2 * k), slice(2 * k, 2 * k + 2)
+        # userdata: [set-point velocity at the step's end (k), joint targets at its end (k), commanded tip (2), contact torques (k)]
+        self._vel, self._to, self._cmd = slice(0, k), slice(k, 2 * k), slice(2 * k, 2 * k + 2)
+        self._acc, self._inertial = np.zeros(model.nv), np.zeros(model.nv)
         self._contact = slice(2 * k + 2, 3 * k + 2)
         arm = np.isin(model.geom_bodyid, _subtree_bodies(model, model.body(ARM_ROOT).id))
         arm[[model.geom(name).id for name in TOOL_GEOMS]] = False
@@ -119,24 +126,29 @@ class PandaWorld(ClutterWorld):
         data.qpos[:] = self._initial_qpos
         q = self.ik.start(robot_xy)
         data.qpos[self._qadr] = q
-        data.userdata[self._from] = q
         data.userdata[self._to] = q
         data.ctrl[self._fingers] = 0.0
         mujoco.mj_forward(model, data)
         data.userdata[self._cmd] = self.robot_xy
         for _ in range(self.config.settle_steps):
             self._substep(q, np.zeros_like(q))
+        data.userdata[self._vel] = 0.0
         mujoco.mj_kinematics(model, data)  # positions (the tip's, the bottles' bodies') where the settling left them
         data.time = 0.0
         self.last_arm_contact = False
         self.last_tracking_error = float(np.linalg.norm(self.robot_xy - self.commanded_xy))
 
-    def _substep(self, q_des: np.ndarray, qd_des: np.ndarray) -> None:
-        """One MuJoCo step towards set-points `q_des` moving at `qd_des`: kp (ctrl - q) then supplies
-        the bias, damping and contact torques on top of the set-point's pull."""
+    def _substep(self, q_des: np.ndarray, qd_des: np.ndarray, qdd_des: np.ndarray | None = None) -> None:
+        """One MuJoCo step towards set-points `q_des` moving at `qd_des`, accelerating at `qdd_des`:
+        kp (ctrl - q) then supplies the inertial, bias, damping and contact torques on top of the
+        set-point's pull."""
         model, data = self.model, self.data
-        mujoco.mj_step1(model, data)  # positions, velocities, this state's bias torques
+        mujoco.mj_step1(model, data)  # positions, velocities, the mass matrix, this state's bias torques
         feedforward = data.qfrc_bias[self._dadr] + self._damping * qd_des - data.userdata[self._contact]
+        if qdd_des is not None and qdd_des.any():
+            self._acc[self._dadr] = qdd_des
+            mujoco.mj_mulM(model, data, self._inertial, self._acc)
+            feedforward += self._inertial[self._dadr]
         data.ctrl[self._act] = q_des + feedforward / self._kp
         mujoco.mj_step2(model, data)
         data.userdata[self._contact] = data.qfrc_constraint[self._dadr]
@@ -146,19 +158,44 @@ class PandaWorld(ClutterWorld):
         return the applied one. Raises ActionError, before touching the simulator, on a bad action."""
         u = clip_action(action, self.config.max_step)
         data, model = self.data, self.model
-        period, n = self.config.control_period, self.config.substeps
         command = data.userdata[self._cmd] + u
         start = data.userdata[self._to].copy()
-        target = self.ik.solve(start, command, period)
-        data.userdata[self._from] = start
+        target = self.ik.solve(start, command, self.config.control_period)
         data.userdata[self._to] = target
         data.userdata[self._cmd] = command
-        velocity = (target - start) / period
         touched = False
-        for k in range(1, n + 1):
-            self._substep(start + (k / n) * (target - start), velocity)
+        for q, qd, qdd in set_points(start, target, data.userdata[self._vel].copy(), self.config, self.ramp_substeps):
+            self._substep(q, qd, qdd)
             touched = touched or self.arm_touches_object()
+        data.userdata[self._vel] = qd
         mujoco.mj_kinematics(model, data)  # the tip where the last substep left it
         self.last_arm_contact = touched
         self.last_tracking_error = float(np.linalg.norm(self.robot_xy - command))
         return u
+
+
+def set_points(start: np.ndarray, target: np.ndarray, velocity: np.ndarray, config: SceneConfig, ramp: int):
+    """The joint set-points (q, qd, qdd) at the end of each substep of a control step from `start` to
+    `target` (each (8,)), entered at `velocity` (8,), the set-point velocity the last step left.
+
+    The velocity ramps linearly from `velocity` to a cruise velocity over the first `ramp` substeps
+    and cruises after; the cruise velocity is the one that ends the step exactly at `target`. A
+    change of direction (the filter's detours) is then a bounded acceleration the servos are fed
+    forward, not a jump in velocity they could only follow with a lag. ramp=0: a linear move."""
+    h, n = config.timestep, config.substeps
+    period = h * n
+    if ramp <= 0:
+        cruise = (target - start) / period
+        for k in range(1, n + 1):
+            yield start + (k / n) * (target - start), cruise, np.zeros_like(start)
+        return
+    ramp = min(ramp, n)
+    tau = ramp * h
+    cruise = (target - start - velocity * tau / 2) / (period - tau / 2)
+    accel = (cruise - velocity) / tau
+    for k in range(1, n + 1):
+        t = k * h
+        if k <= ramp:
+            yield start + velocity * t + accel * t * t / 2, velocity + accel * t, accel
+        else:
+            yield start + (velocity + cruise) * tau / 2 + cruise * (t - tau), cruise, np.zeros_like(start)
