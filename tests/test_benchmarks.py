@@ -29,7 +29,7 @@ TINY = {
         ["--bench-episodes", "1", "--collect-episodes", "2", "--resims", "2", "--repeats", "1", "--workers", "1"],
         "| 1,200 trajectories (4 bottles) |",
     ),  # ~50 s: it starts a fresh Ray instance for each of its Ray runs, as a command does
-    "panda_lead.py": (["--leads", "0.5", "--objects", "4", "--episodes", "1", "--workers", "1"], "chosen lead for the Panda: 0.5"),
+    "panda_lead.py": (["--leads", "0.5", "--objects", "4", "--episodes", "1", "--workers", "1"], "best lead for the Panda: 0.5"),
     "panda_vs_sphere.py": (
         ["--out", "{tmp}/pvs", "--episodes", "1", "--oracle-episodes", "0", "--objects", "4", "--workers", "1", "--model-episodes", "1",
          "--repeats", "1", "--steps", "3", "--quiet"],

@@ -64,15 +64,14 @@ def label(method: str) -> str:
     return LABELS.get(method, method)
 
 
-def make_method(method: str, config: SceneConfig, initial: str, robot: str = "sphere"):
-    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter (with the
-    filter settings for `robot`)."""
+def make_method(method: str, config: SceneConfig, initial: str):
+    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter."""
     if method in BASELINES:
         return make_controller(method, config)
     if method == ORACLE:
         return filtered_nominal(PhysicsOracleFilter(), config, name=ORACLE)
     name = initial if method == INITIAL else method.split(":", 1)[1]
-    return filtered_nominal(scene_filter(published_barrier(name), config, robot), config, name=method)
+    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method)
 
 
 class Timed:
@@ -104,7 +103,7 @@ def run_job(job: Job) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
     method, n_objects, seed, initial, period, robot = job
     config = scene_for(n_objects, period)
-    controller = Timed(make_method(method, config, initial, robot))
+    controller = Timed(make_method(method, config, initial))
     started = time.perf_counter()
     with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
         warnings.simplefilter("ignore", EnvelopeWarning)
@@ -381,7 +380,7 @@ def plot_traces(
     for col, method in enumerate(methods):
         with warnings.catch_warnings():  # as in run_job: another period is outside on purpose
             warnings.simplefilter("ignore", EnvelopeWarning)
-            result, record = run_episode(config, seed, make_method(method, config, initial, robot), record_states=False, robot=robot)
+            result, record = run_episode(config, seed, make_method(method, config, initial), record_states=False, robot=robot)
         verdict = f"{'reached' if result.reached else 'not reached'}, {'safe' if result.safe else 'UNSAFE'}"
         draw_top_down(axes[0, col], record, config, f"{label(method)}: {verdict}")
         draw_tilt_traces(axes[1, col], record, config, f"{label(method)}: tilt of touched bottles")

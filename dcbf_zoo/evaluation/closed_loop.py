@@ -17,7 +17,6 @@ import numpy as np
 from dcbf_zoo.control import DoNothing
 from dcbf_zoo.rollout.episode import EpisodeResult, run_episode
 from dcbf_zoo.runtime.filter import SafetyFilter
-from dcbf_zoo.runtime.robots import robot_filter_settings
 from dcbf_zoo.runtime.wrappers import FilteredController
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.zoo.load import load_barrier
@@ -40,10 +39,9 @@ def scene_for(n_objects: int, control_period: float | None = None) -> SceneConfi
     return replace(scene, substeps=substeps)
 
 
-def scene_filter(barrier, config: SceneConfig, robot: str = "sphere", **settings: Any) -> SafetyFilter:
-    """A SafetyFilter told the scene's control period (a benchmark's observations carry no time),
-    with the settings for `robot` (`dcbf_zoo.runtime.robots`) under the explicit `settings`."""
-    return SafetyFilter(barrier, control_period=config.control_period, **robot_filter_settings(robot, **settings))
+def scene_filter(barrier, config: SceneConfig, **settings: Any) -> SafetyFilter:
+    """A SafetyFilter told the scene's control period (a benchmark's observations carry no time)."""
+    return SafetyFilter(barrier, control_period=config.control_period, **settings)
 
 
 @lru_cache(maxsize=8)

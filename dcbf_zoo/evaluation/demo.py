@@ -23,12 +23,11 @@ DEFAULT_BARRIER = "bottles4-hold10-refined-s0.01"
 TITLES = {"do_nothing": "Do Nothing", "backstep": "Back-stepping", "apf": "APF", LEARNED: "DCBF filter"}
 
 
-def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRIER, robot: str = "sphere"):
-    """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier` (with
-    the filter settings for `robot`)."""
+def demo_controller(name: str, config: SceneConfig, barrier: str = DEFAULT_BARRIER):
+    """A baseline by name, or "dcbf": Do Nothing filtered by the published barrier `barrier`."""
     if name != LEARNED:
         return make_controller(name, config)
-    return filtered_nominal(scene_filter(load_barrier(barrier), config, robot), config, name=LEARNED)
+    return filtered_nominal(scene_filter(load_barrier(barrier), config), config, name=LEARNED)
 
 
 @dataclass
@@ -46,7 +45,7 @@ def run_demo(
     """Run each named controller on the task of `seed`, pushing with `robot` (`dcbf_zoo.sim.robots`)."""
     rows = []
     for name in controllers:
-        controller = demo_controller(name, config, barrier, robot)
+        controller = demo_controller(name, config, barrier)
         started = time.perf_counter()
         result, record = run_episode(config, seed, controller, record_states=False, robot=robot)
         rows.append(DemoRow(name, result, record, time.perf_counter() - started, robot))

@@ -133,7 +133,7 @@ def task_tracks(config: SceneConfig, seed: int, barrier: str, margin: float | No
     plain = Track("Do Nothing", config, record.spec, record.task, record.states, outcome=outcome(result), info={"result": result}, pusher=robot)
     settings = {} if margin is None else {"margin": margin}
     nominal = _Proposing(DoNothing(config.max_step))
-    filtered = _Judged(nominal, scene_filter(load_barrier(barrier), config, robot, **settings), name="dcbf")
+    filtered = _Judged(nominal, scene_filter(load_barrier(barrier), config, **settings), name="dcbf")
     result, record = run_episode(config, seed, filtered, robot=robot)
     behind = Track(
         f"filtered: {barrier}", config, record.spec, record.task, record.states,

@@ -64,11 +64,12 @@ class FilterConfig:
     by a hair, where its errors lie."""
     lead: float = 0.0
     """The filter judges a move u by where r + (1 + lead) u would put the robot. 0 is the paper's
-    f(r, u) = r + u, right for the kinematic sphere of the zoo's data. A robot whose pusher meets an
-    object more stiffly than that sphere does (a real arm's moving tool: the sphere, a mocap body,
-    sinks ~10 mm into a bottle it slides at full speed, the Panda's tool ~0.2 mm) is further into
-    the object for the same move; a lead judges the move where the barrier's data would have had
-    the sphere (`dcbf_zoo.runtime.robots` holds each robot's, chosen on validation tasks)."""
+    f(r, u) = r + u, right for the kinematic sphere of the zoo's data and for the Panda as shipped.
+    A robot that meets an object more stiffly than that sphere (a mocap body, which sinks ~10 mm
+    into a bottle it slides at full speed) is further into the object for the same move; a lead
+    judges the move nearer where the barrier's data would have had the sphere. Measured on the
+    Panda made stiff (contact torques fed forward in full): lead 0.5 took it from 69 to 74 of 80
+    validation tasks safely to the goal (`benchmarks/panda_lead.py --contact-feedforward 1`)."""
     threads: int = 1
     """Torch threads for the barrier's inference, set for each step and restored after. At the
     filter's batch sizes more threads gain little on idle cores, and with a core busy they cost

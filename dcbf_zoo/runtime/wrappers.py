@@ -8,7 +8,6 @@ import gymnasium as gym
 import numpy as np
 
 from dcbf_zoo.runtime.filter import SafetyFilter
-from dcbf_zoo.runtime.robots import robot_filter_settings
 
 
 class FilteredController:
@@ -39,9 +38,8 @@ class SafetyFilterWrapper(gym.Wrapper):
     """Filters the actions of an env whose observations hold `robot` (2,) and `objects` (N, 4).
 
     Where the env gives them, the observation's `object_sizes` (N, 2) and the info's `time` (s)
-    reach the filter too (envelope checks; the control period). An env that names its `robot`
-    (`dcbf/PandaClutter-v0`: "panda") gets that robot's filter settings (`dcbf_zoo.runtime.robots`)
-    under the explicit `filter_settings`. The filter's info is added to each step's info under "filter".
+    reach the filter too (envelope checks; the control period). The filter's info is added to
+    each step's info under "filter".
     """
 
     def __init__(self, env: gym.Env, barrier, **filter_settings: Any) -> None:
@@ -49,8 +47,7 @@ class SafetyFilterWrapper(gym.Wrapper):
         keys = getattr(env.observation_space, "spaces", {})
         if not {"robot", "objects"} <= set(keys):
             raise ValueError(f"SafetyFilterWrapper needs observation keys 'robot' and 'objects'; this env has {sorted(keys)}")
-        robot = getattr(env.unwrapped, "robot", None)
-        self.safety = SafetyFilter(barrier, **robot_filter_settings(robot, **filter_settings))
+        self.safety = SafetyFilter(barrier, **filter_settings)
         self._observation = None
 
     def reset(self, **kwargs):

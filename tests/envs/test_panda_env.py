@@ -47,11 +47,3 @@ def test_the_zoos_filters_run_on_it_unchanged():
     u, _ = safety.filter(step_towards(obs["robot"], obs["goal"], 0.01))
     bare.step(u)
 
-
-def test_the_wrapper_gives_the_panda_its_filter_settings_under_explicit_ones():
-    from dcbf_zoo.runtime.robots import FILTER_SETTINGS
-
-    panda = gym.make("dcbf/PandaClutter-v0", n_objects=2)
-    assert SafetyFilterWrapper(panda, DiscBarrier()).safety.config.lead == FILTER_SETTINGS["panda"]["lead"]
-    assert SafetyFilterWrapper(panda, DiscBarrier(), lead=0.0).safety.config.lead == 0.0
-    assert SafetyFilterWrapper(gym.make("dcbf/Clutter-v0", n_objects=2), DiscBarrier()).safety.config.lead == 0.0

@@ -7,14 +7,16 @@ the physics oracle and the filters run on it unchanged. A step:
 1. the commanded tip moves by the clipped action (from where it was commanded, not from where
    the tip lags: the arm catches up instead of falling further behind);
 2. mink's IK turns the commanded tip into joint targets one control period ahead;
-3. over the period's substeps the joint set-points move linearly from the last targets to the
-   new ones, and each actuator (the wheel's position servos, and the rail's) is given its
-   set-point plus a feed-forward of the gravity, Coriolis and joint-damping torques and of the
-   last substep's contact torques (which a Panda's joint torque sensors measure) divided by its
-   gain, so the servos track without a steady lag (computed torque through position actuators;
-   the model itself is untouched). The feed-forward is set between `mj_step1` and `mj_step2`, from
-   this substep's bias torques and contact torques kept in `userdata`, so that it depends on the
-   integration state alone and a restored state replays bit for bit.
+3. over the period's substeps the joint set-points go from the last targets to the new ones,
+   their velocity ramping from the last step's to the new one over the first half of the period
+   (`set_points`), and each actuator (the wheel's position servos, and the rail's) is given its
+   set-point plus a feed-forward, divided by its gain, of the inertial, gravity, Coriolis and
+   joint-damping torques of that motion and of half the last substep's contact torques (which a
+   Panda's joint torque sensors measure; `CONTACT_FEEDFORWARD`): computed torque through position
+   actuators, the model itself untouched. The feed-forward is set between `mj_step1` and
+   `mj_step2`, from this substep's bias torques and mass matrix and the contact torques kept in
+   `userdata`, so that it depends on the integration state alone and a restored state replays
+   bit for bit.
 
 The robot reports the achieved tip. Each step also records whether any arm geom other than the
 tool touched a bottle in any substep (`last_arm_contact`) and the distance between the commanded
@@ -32,6 +34,14 @@ from dcbf_zoo.sim.panda.model import ARM_ROOT, FINGER_JOINTS, ROBOT_JOINTS, TOOL
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.world import STATE_SPEC, ClutterWorld, clip_action
 
+CONTACT_FEEDFORWARD = 0.5
+"""Share of the last substep's contact torques the servos compensate. 1 makes the arm stiff against
+what it pushes: its tip then stays within 0.5 mm of the command, but it pushes harder than the mocap
+sphere the zoo's barriers learned from (which sinks ~10 mm into a bottle it slides at full speed;
+a 2 cm push at 12 cm tilts a bottle 10 deg under the sphere, 21-39 deg under the stiff arm), and
+behind the recommended barrier 69 of 80 validation tasks (seeds 20000-20019 at 4/10/20/40 bottles)
+ended safe at the goal against the sphere's 79. 0 leaves the servos' own compliance: 79/80, but a
+median tracking error of 6.4 mm at 40 bottles. 0.5, chosen on those tasks: 79/80, 2.2 mm."""
 RAMP_FRACTION = 0.5
 """The set-point velocity changes over this first part of each control step (half of 40 ms: 20 ms).
 Chosen on the validation tasks 20000-20004 at 10 and 40 bottles, Do Nothing behind the recommended
@@ -68,6 +78,7 @@ class PandaWorld(ClutterWorld):
         self.last_arm_contact = False
         self.last_tracking_error = 0.0
         self.ramp_substeps = int(round(RAMP_FRACTION * config.substeps))
+        self.contact_feedforward = CONTACT_FEEDFORWARD
 
     def _locate(self, n: int) -> None:
         model = self.model
@@ -144,7 +155,9 @@ class PandaWorld(ClutterWorld):
         set-point's pull."""
         model, data = self.model, self.data
         mujoco.mj_step1(model, data)  # positions, velocities, the mass matrix, this state's bias torques
-        feedforward = data.qfrc_bias[self._dadr] + self._damping * qd_des - data.userdata[self._contact]
+        feedforward = data.qfrc_bias[self._dadr] + self._damping * qd_des
+        if self.contact_feedforward:
+            feedforward -= self.contact_feedforward * data.userdata[self._contact]
         if qdd_des is not None and qdd_des.any():
             self._acc[self._dadr] = qdd_des
             mujoco.mj_mulM(model, data, self._inertial, self._acc)

@@ -1,12 +1,10 @@
-"""The filter's lead (a robot that sinks less into what it pushes than the barrier's sphere) and each robot's settings."""
+"""The filter's lead: a robot that meets objects more stiffly than the barrier's sphere has its move judged longer."""
 
 import numpy as np
 import pytest
 from toy_barriers import DiscBarrier
 
 from dcbf_zoo.runtime import FilterConfig, SafetyFilter
-from dcbf_zoo.runtime.robots import FILTER_SETTINGS, robot_filter_settings
-from dcbf_zoo.sim.robots import ROBOTS
 
 UPRIGHT = lambda x, y: [x, y, 0.1, 0.0]
 
@@ -28,10 +26,3 @@ def test_a_lead_out_of_range_is_refused_by_name():
     for bad in (-0.1, float("nan"), 6.0):
         with pytest.raises(ValueError, match=r"FilterConfig.lead="):
             FilterConfig(lead=bad)
-
-
-def test_every_robot_has_settings_and_explicit_ones_win():
-    assert set(FILTER_SETTINGS) == set(ROBOTS)
-    assert robot_filter_settings("sphere") == {} and robot_filter_settings("panda")["lead"] > 0
-    assert robot_filter_settings("panda", lead=0.0, margin=0.1) == {"lead": 0.0, "margin": 0.1}
-    assert robot_filter_settings("a robot of yours") == {}
