@@ -13,8 +13,10 @@
    step, the Panda behind the barrier on the first tasks of each count.
 3. Simulation speed: Do Nothing's control steps per second from the same task starts at the
    largest count, the two robots timed alternately `--repeats` times (medians compared).
-4. Contact sink: how deep each pusher sits in a bottle it pushes at full speed (a bottle that
-   slides, friction 0.3), which is why the Panda's filter judges each move with a lead.
+4. Contact give: how deep each pusher sits in a bottle it pushes at full speed (a bottle that
+   slides, friction 0.3) and how far the Panda's tip yields behind its command meanwhile. The
+   barrier learned from the mocap sphere, which sinks deep; the Panda's servos keep half their
+   compliance (`CONTACT_FEEDFORWARD`) so that its tip gives way too.
 """
 
 from __future__ import annotations
@@ -83,7 +85,7 @@ def model_errors(counts: list[int], episodes: int) -> list[tuple[int, float, flo
         config = scene_for(n)
         gaps = []
         for k in range(episodes):
-            controller = filtered_nominal(scene_filter(published_barrier(BARRIER), config, "panda"), config)
+            controller = filtered_nominal(scene_filter(published_barrier(BARRIER), config), config)
             _, record = run_episode(config, 10_000 + k, controller, record_states=False, robot="panda")
             gaps.append(np.linalg.norm(record.robot[1:] - (record.robot[:-1] + record.actions), axis=1))
         gap = np.concatenate(gaps)
@@ -111,19 +113,21 @@ def steps_per_second(n: int, steps: int, repeats: int, seeds: int = 3) -> dict[s
     return {robot: statistics.median(v) for robot, v in times.items()}
 
 
-def contact_sink(robot: str) -> float:
-    """Penetration (m) of the pusher into a sliding bottle, averaged over the last 10 of 25 full steps."""
+def contact_give(robot: str) -> tuple[float, float]:
+    """Penetration of the pusher into a sliding bottle and its tip's lag behind the command (m),
+    averaged over the last 10 of 25 full steps."""
     config = SceneConfig(n_objects=1)
     world = make_world(robot, SceneSpec.uniform(np.array([[0.0, 0.0]]), config, friction=0.3), config)
     world.reset(np.array([-0.1, 0.0]))
     reach = config.bottle_radius + config.ee_radius
-    sink = []
+    sink, lag = [], []
     for k in range(25):
         world.step(np.array([config.max_step, 0.0]))
         bottle = world.object_states()[0]
         if k >= 15:
             sink.append(reach - float(np.hypot(*(bottle[:2] - world.robot_xy))))
-    return float(np.mean(sink))
+            lag.append(world.last_tracking_error)
+    return float(np.mean(sink)), float(np.mean(lag))
 
 
 def main() -> None:
@@ -166,9 +170,9 @@ def main() -> None:
     print(f"\n3. Do Nothing at {n} bottles: sphere {rate['sphere']:.0f}, Panda {rate['panda']:.0f} control steps/s; "
           f"ratio Panda / sphere {rate['panda'] / rate['sphere']:.2f} (target >= 0.5)")
 
-    sinks = {robot: contact_sink(robot) for robot in ROBOTS}
-    print(f"\n4. Contact sink at full speed: sphere {1e3 * sinks['sphere']:.1f} mm, Panda {1e3 * sinks['panda']:.1f} mm; "
-          f"difference {1e3 * (sinks['sphere'] - sinks['panda']):.1f} mm = {(sinks['sphere'] - sinks['panda']) / 0.01:.2f} of a full step")
+    give = {robot: contact_give(robot) for robot in ROBOTS}
+    print(f"\n4. Pushing a sliding bottle at full speed: the sphere sinks {1e3 * give['sphere'][0]:.1f} mm into it; the Panda's tip sinks "
+          f"{1e3 * give['panda'][0]:.1f} mm and lags its command by {1e3 * give['panda'][1]:.1f} mm")
 
 
 if __name__ == "__main__":

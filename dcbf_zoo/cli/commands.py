@@ -161,6 +161,7 @@ def add_render(commands: Subparsers) -> None:
     parser.add_argument("--width", type=whole_number(16), default=320, help="pixels per panel (default 320)")
     parser.add_argument("--height", type=whole_number(16), default=240, help="pixels per panel (default 240)")
     parser.add_argument("--fps", type=float, default=None, help="frames per second (default: real time, one frame per control step)")
+    parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="what pushes in a task (default sphere)")
     parser.set_defaults(run=run_render)
 
 
@@ -172,7 +173,7 @@ def run_render(args: argparse.Namespace) -> int:
     if args.dataset:
         tracks = [video_module.dataset_track(args.dataset, args.episode, part=args.part, version=args.version)]
     else:
-        tracks = video_module.task_tracks(SceneConfig(n_objects=args.objects), args.seed, args.barrier, margin=args.margin)
+        tracks = video_module.task_tracks(SceneConfig(n_objects=args.objects), args.seed, args.barrier, margin=args.margin, robot=args.robot)
     for track in tracks:
         print(f"{track.title}: {track.n_frames - 1} steps, {track.outcome}" + (f", {track.n_rejected} moves rejected" if track.rejected is not None else ""))
     written = video_module.write_video(tracks, out, gif=gif, still=still, width=args.width, height=args.height, fps=args.fps)
