@@ -112,3 +112,4 @@ def test_a_robot_is_named_and_a_wrong_name_says_which_exist():
 
 def test_the_ik_drives_the_seven_arm_joints_and_the_rail():
     assert len(ARM_JOINTS) == 7 and ROBOT_JOINTS[1:] == ARM_JOINTS
+

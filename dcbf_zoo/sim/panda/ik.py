@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.panda.model import ROBOT_JOINTS, TOOL_TIP, kinematic_model
+from dcbf_zoo.sim.panda.model import ROBOT_JOINTS, TOOL_TIP, PandaModelError, kinematic_model
 
 HOME = np.array([-0.724, -0.664, 0.939, 1.241, -1.121, 2.274, 0.023, -1.325])
 """Rail and joints 1-7 of the posture the arm is held near, its tip at x = 0 below the rail. It
@@ -36,7 +36,10 @@ class TipIK:
     """mink's differential IK on the robot's kinematic model; q vectors are (8,): rail, joints 1-7."""
 
     def __init__(self, config: SceneConfig, tallest: float) -> None:
-        import mink  # optional-heavy third party: loaded when a Panda scene is made
+        try:
+            import mink  # heavy third party: loaded when a Panda scene is made, not at import
+        except ImportError as missing:
+            raise PandaModelError(f"the Panda's IK needs mink, which is not installed ({missing}): pip install mink (a dependency of dcbf_zoo)") from missing
 
         self._mink = mink
         self.config = config

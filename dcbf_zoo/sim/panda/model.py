@@ -67,7 +67,7 @@ commanded tip (x, y), and the constraint (contact) torques of the last substep, 
 
 
 class PandaModelError(RuntimeError):
-    """The Panda's model files could not be found in the installed gymnasium-robotics package."""
+    """What the Panda scene needs is missing: the model files of gymnasium-robotics, or mink."""
 
 
 def franka_assets_dir() -> Path:
