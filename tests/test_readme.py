@@ -175,3 +175,13 @@ def test_the_relabelling_counts_are_the_manifests():
     manifest = json.loads((ROOT / "datasets" / "bottles-4" / "manifest.json").read_text())
     r007 = next(p for p in manifest["parts"] if p["id"] == "r007")["producer"]
     assert f"({r007['to_unsafe']} of {r007['labelled']:,} on bottles-4, all safe → unsafe)" in README.replace("\n", " ")
+
+
+def test_the_panda_table_is_docs_panda_results():
+    method = {"Do Nothing": "do_nothing", "Ours (σ = 0.01)": "ours:bottles4-hold10-refined-s0.01", "Oracle": "oracle"}
+    rows = table_rows("Measured on the benchmark's tasks (`docs/panda/")
+    assert len(rows) == 6
+    for row in rows:
+        results = committed(ROOT / "docs" / "panda" / row[1] / "results.csv")
+        for cell, n in zip(row[2:6], (4, 10, 20, 40)):
+            assert cell.strip("*") == percent(float(results[(method[row[0]], n)]["safe_and_reach"])), (row[0], row[1], n)
