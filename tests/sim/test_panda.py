@@ -113,3 +113,17 @@ def test_a_robot_is_named_and_a_wrong_name_says_which_exist():
 def test_the_ik_drives_the_seven_arm_joints_and_the_rail():
     assert len(ARM_JOINTS) == 7 and ROBOT_JOINTS[1:] == ARM_JOINTS
 
+
+
+@pytest.mark.parametrize("ramp", [0, 5, 10, 20])
+def test_set_points_end_at_the_target_and_their_velocity_never_jumps_inside_a_step(ramp):
+    from dcbf_zoo.sim.panda.world import set_points
+
+    start, target, entering = np.zeros(8), np.linspace(-0.02, 0.03, 8), np.full(8, -0.3)
+    points = list(set_points(start, target, entering, CONFIG, ramp))
+    assert len(points) == CONFIG.substeps
+    np.testing.assert_allclose(points[-1][0], target, atol=1e-12)
+    if ramp:
+        velocities = np.array([entering] + [qd for _, qd, _ in points])
+        step = np.abs(np.diff(velocities, axis=0)).max()
+        assert step <= np.abs(points[0][2]).max() * CONFIG.timestep + 1e-12  # at most one substep of the ramp's acceleration

@@ -45,9 +45,10 @@ median tracking error of 6.4 mm at 40 bottles. 0.5, chosen on those tasks: 79/80
 RAMP_FRACTION = 0.5
 """The set-point velocity changes over this first part of each control step (half of 40 ms: 20 ms).
 Chosen on the validation tasks 20000-20004 at 10 and 40 bottles, Do Nothing behind the recommended
-barrier: the filter's f(r, u) = r + u then misses the achieved tip by a median of 0.05 mm, 1.0 mm at
-the 95th percentile at 40 bottles (linear moves: 0.6 and 8.9 mm; a quarter of the step: 2.4 mm at
-the 95th percentile; three quarters: 3.2 mm)."""
+barrier, while the servos still fed forward all the contact torques: the filter's f(r, u) = r + u
+then missed the achieved tip by a median of 0.05 mm, 1.0 mm at the 95th percentile at 40 bottles
+(linear moves: 0.6 and 8.9 mm; a quarter of the step: 2.4 mm at the 95th percentile; three
+quarters: 3.2 mm). As shipped, with half of them: `benchmarks/panda_vs_sphere.py`, section 2."""
 
 
 def _subtree_bodies(model: mujoco.MjModel, root: int) -> np.ndarray:
@@ -64,7 +65,7 @@ class PandaWorld(ClutterWorld):
 
     robot = "panda"
 
-    def __init__(self, spec: SceneSpec, config: SceneConfig) -> None:  # noqa: D107 (ClutterWorld's, another model)
+    def __init__(self, spec: SceneSpec, config: SceneConfig) -> None:
         self.spec = spec
         self.config = config
         self.model = panda_scene_spec(spec, config).compile()
