@@ -52,7 +52,8 @@ HAND_FACE = 0.12
 ROD_RADIUS = 0.008
 SHOULDER_TO_RAIL = 0.95
 """Height of the carriage (the arm's base) above the tip's push height, m: the shoulder then sits
-about 0.5 m above the hand, which leaves the elbow room to reach 0.6 m to either side."""
+0.74 m above the table, about 0.23 m above the hand's link-7 frame, from where the IK reaches 0.6 m
+to either side of the rail and every corner of the bottle area (`dcbf_zoo.sim.panda.ik.HOME`)."""
 RAIL_RANGE = 1.8
 """The carriage travels +-RAIL_RANGE along x, enough for the arm, which trails its tip by about 0.7 m, to reach
 across the widest default table."""
