@@ -33,3 +33,13 @@ def test_console_script_is_installed():
     script = Path(sys.executable).parent / "dcbf"
     result = subprocess.run([str(script), "--help"], capture_output=True, text=True, check=True)
     assert "demo" in result.stdout
+
+
+def test_the_panda_benchmark_writes_arm_columns_and_never_the_sphere_cards(tmp_path, capsys):
+    out = tmp_path / "bench"
+    args = ["benchmark", "--robot", "panda", "--methods", "do_nothing", "--objects", "4", "--episodes", "1", "--out", str(out), "--quiet"]
+    assert main([*args, "--update-cards"]) == 2
+    assert "--update-cards with --robot panda" in capsys.readouterr().err and not out.exists()
+    assert main(args) == 0
+    assert "| arm contacts (% of steps) | median tracking error (mm) |" in (out / "results.md").read_text()
+    assert (out / "safe_and_reach.png").stat().st_size > 10_000
