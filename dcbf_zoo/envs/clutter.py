@@ -27,9 +27,9 @@ from gymnasium import spaces
 from dcbf_zoo.display import headless
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.render import WorldRenderer
+from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, default_max_steps
 from dcbf_zoo.sim.tasks import REACH_TOLERANCE, Task, make_episode
-from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.world import ClutterWorld
 
 SEED_LIMIT = 2**31 - 1

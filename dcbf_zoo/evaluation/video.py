@@ -29,9 +29,9 @@ from dcbf_zoo.rollout.episode import EpisodeResult, run_episode
 from dcbf_zoo.runtime.wrappers import FilteredController
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.render import Arrow, WorldRenderer
+from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
-from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.zoo.load import load_barrier
 
 REJECTED = (1.0, 0.1, 0.6, 1.0)
