@@ -559,7 +559,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
         if latency:
             print(f"mean step latency {m}: {', '.join(f'{v:.2f}' for v in latency)} ms at {list(config.counts)} bottles")
     print(f"wall time of this run: {wall / 60:.1f} min ({len(rows)} episodes in {out / 'results.jsonl'})")
-    print(f"wrote {', '.join(str(p) for p in _write_results(cells, rows, config, out))}")
+    print(f"wrote {', '.join(str(p) for p in bench.write_results(cells, rows, config, out))}")
     if args.update_cards:
         _update_cards(cells, config)
     return 0
@@ -577,21 +577,6 @@ def run_suite_command(args: argparse.Namespace) -> int:
     print(f"wall time of this run: {(time.perf_counter() - started) / 60:.1f} min")
     print(f"wrote {', '.join(str(p) for p in write_suite(cells, out))}")
     return 0
-
-
-def _write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
-    """Tables and pictures of a benchmark run into `out`; returns the files written."""
-    period = "" if bench.is_default_period(config.control_period) else f"Control period {config.control_period * 1e3:g} ms.\n\n"
-    (out / "results.md").write_text(period + bench.markdown_table(cells) + "\n")
-    bench.write_csv(cells, out / "results.csv")
-    written = [out / "results.md", out / "results.csv", *bench.plot_rates(cells, config.methods, out)]
-    # the traces compare Do Nothing with Ours (or, failing that, any other method); none if it ran alone
-    others = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m != "do_nothing"]
-    if others:
-        pair, n = ("do_nothing", others[0]), max(config.counts)
-        seed = bench.telling_seed(rows, pair, n, config.seed)
-        written.append(bench.plot_traces(pair, n, seed, config.initial, out, config.control_period, config.robot, config.family))
-    return written
 
 
 def _update_cards(cells: list[dict], config) -> None:

@@ -59,8 +59,8 @@ def default_methods(initial: str = DEFAULT_INITIAL, cards_dir: Path | None = Non
 def label(method: str) -> str:
     if method.startswith("ours:"):
         name = method.split(":", 1)[1]
-        sigma = name.rsplit("-s", 1)[-1] if "-s" in name else name
-        return f"Ours (σ={sigma})"
+        sigma = name.rsplit("-s", 1)[-1]
+        return f"Ours (σ={sigma})" if "-s" in name and sigma.replace(".", "", 1).isdigit() else f"Ours: {name}"
     return LABELS.get(method, method)
 
 
@@ -403,6 +403,21 @@ def plot_traces(
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
+
+
+def write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
+    """Tables and pictures of a benchmark run into `out`; returns the files written."""
+    period = "" if is_default_period(config.control_period) else f"Control period {config.control_period * 1e3:g} ms.\n\n"
+    (out / "results.md").write_text(period + markdown_table(cells) + "\n")
+    write_csv(cells, out / "results.csv")
+    written = [out / "results.md", out / "results.csv", *plot_rates(cells, config.methods, out)]
+    # the traces compare Do Nothing with Ours (or, failing that, any other method); none if it ran alone
+    others = [m for m in config.methods if m.startswith("ours:")] or [m for m in config.methods if m != "do_nothing"]
+    if others:
+        pair, n = ("do_nothing", others[0]), max(config.counts)
+        seed = telling_seed(rows, pair, n, config.seed)
+        written.append(plot_traces(pair, n, seed, config.initial, out, config.control_period, config.robot, config.family))
+    return written
 
 
 def attach_to_card(name: str, cells: list[dict[str, Any]], notes: list[str], cards_dir: Path | None = None) -> Path:

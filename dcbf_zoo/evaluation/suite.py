@@ -14,7 +14,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, summarise
+from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, summarise, write_results
 from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.zoo.load import list_barriers
@@ -26,6 +26,11 @@ SUITE_METHODS = ("do_nothing", "ours:bottles4-hold10-refined-s0.01", "ours:mixed
 """What a suite compares, of those published: straight, the paper-scene barrier, the mixed ones, the oracle."""
 ORACLE_MAX_OBJECTS = 40
 """The physics oracle rolls every candidate out: beyond this many objects it is left out."""
+
+
+def name_of(method: str) -> str:
+    """A suite names each barrier in full: several are compared, not one family's sigmas."""
+    return method.split(":", 1)[1] if method.startswith("ours:") else label(method)
 
 
 def suite_methods(cards_dir: Path | None = None) -> tuple[str, ...]:
@@ -59,7 +64,9 @@ def run_suite(
         folder = cell_folder(out, family, counts)
         log(f"suite {name}: {family} at {', '.join(map(str, counts))} objects -> {folder}")
         rows = run_benchmark(config, folder, workers=workers, progress=progress, executor=executor)
-        for cell in summarise(rows, methods, counts):
+        summary = summarise(rows, methods, counts)
+        write_results(summary, rows, config, folder)
+        for cell in summary:
             area = scene_for(cell["objects"], base.control_period, family).area
             cells.append({"family": family, "density": cell["objects"] / (area[0] * area[1]), **cell})
     return cells
@@ -73,7 +80,7 @@ def suite_table(cells: list[dict[str, Any]]) -> str:
     for c in cells:
         rate = lambda key: f"{100 * c[key]:.0f}% [{100 * c[key + '_ci'][0]:.0f}–{100 * c[key + '_ci'][1]:.0f}]"  # noqa: E731
         lines.append(
-            f"| {c['family']} | {c['objects']} | {c['density']:.0f} | {label(c['method'])} | {c['episodes']} | "
+            f"| {c['family']} | {c['objects']} | {c['density']:.0f} | {name_of(c['method'])} | {c['episodes']} | "
             f"{rate('safe_and_reach')} | {rate('safe')} | {rate('stall')} | {c['final_distance']:.3f} |"
         )
     return "\n".join(lines)
@@ -108,10 +115,10 @@ def plot_suite(cells: list[dict[str, Any]], path: Path) -> Path:
             ys.append(100 * cell["safe_and_reach"])
             errors[0].append(max(0.0, ys[-1] - 100 * cell["safe_and_reach_ci"][0]))
             errors[1].append(max(0.0, 100 * cell["safe_and_reach_ci"][1] - ys[-1]))
-        ax.bar(xs, ys, width, yerr=errors, capsize=2, label=label(method))
+        ax.bar(xs, ys, width, yerr=errors, capsize=2, label=name_of(method))
     ax.set_xticks(range(len(groups)), [f"{family}\n{n}" for family, n in groups])
-    ax.set(ylabel="safe and reached (% of episodes, 95% CI)", ylim=(0, 105), title="Generalisation suite")
-    ax.legend(fontsize=7, ncol=2)
+    ax.set(ylabel="safe and reached (% of episodes, 95% CI)", ylim=(0, 122), yticks=range(0, 101, 20), title="Generalisation suite")
+    ax.legend(fontsize=7, ncol=len(methods), loc="upper center")  # above the 100% line, clear of the bars
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
