@@ -63,6 +63,8 @@ class EvalConfig:
     """Value-map lattice (grid x grid) for the conservativeness measure."""
     push_steps: int = 30
     """Conservativeness is measured after this many Do Nothing steps, so bottles are in contact."""
+    family: str = "bottles"
+    """The scene family of those scenes (`dcbf_zoo.sim.families`)."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,7 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
     """Fraction of free end-effector positions in the bottle area (not touching any bottle, so the
     robot standing there tips nothing: safe by ground truth) that B_global rules out, in scenes
     where Do Nothing has pushed for `push_steps` steps (the paper's Fig. 2 is drawn under contact)."""
-    config = scene_for(evaluation.objects)
+    config = scene_for(evaluation.objects, family_name=evaluation.family)
     ruled_out = []
     for k in range(evaluation.episodes):
         window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=evaluation.push_steps)
@@ -132,7 +134,7 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
         xs, ys, values = value_map(barrier, window, config.area, grid=evaluation.grid, geometry=geometry)
         points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
         clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
-        free = clearance > config.bottle_radius + config.ee_radius
+        free = clearance > config.largest_radius + config.ee_radius
         ruled_out.append(float(np.mean(values.reshape(-1)[free] < 0)))
     return float(np.mean(ruled_out))
 
@@ -140,7 +142,7 @@ def conservativeness(barrier, evaluation: EvalConfig) -> float:
 def closed_loop(barrier, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
     """Do Nothing behind the filter on the fixed seeded scenes."""
     seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
-    return rates(filtered_episodes(barrier, scene_for(evaluation.objects), seeds, margin=margin))
+    return rates(filtered_episodes(barrier, scene_for(evaluation.objects, family_name=evaluation.family), seeds, margin=margin))
 
 
 def measure(checkpoint: str, transitions, boundary: np.ndarray, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:

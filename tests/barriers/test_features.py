@@ -53,8 +53,8 @@ def mixed_dataset(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def geometric(mixed_dataset, tmp_path_factory):
-    """A tiny barrier with geometry features, fitted on a mixed-family dataset and published."""
+def geometric_folder(mixed_dataset, tmp_path_factory):
+    """A tiny barrier with geometry features, fitted on a mixed-family dataset and published: its folder."""
     folder = tmp_path_factory.mktemp("geometric")
     L.seed_everything(0)
     dm = BarrierDataModule(dataset=str(mixed_dataset), history=6, batch_size=256, val_fraction=0.25)
@@ -62,7 +62,12 @@ def geometric(mixed_dataset, tmp_path_factory):
     trainer = L.Trainer(max_epochs=1, accelerator="cpu", logger=False, default_root_dir=folder, enable_progress_bar=False, enable_model_summary=False)
     trainer.fit(module, datamodule=dm)
     trainer.save_checkpoint(folder / "geometric.ckpt")
-    return load_barrier(publish(folder / "geometric.ckpt", "test-geometric", cards_dir=folder / "cards"))
+    return publish(folder / "geometric.ckpt", "test-geometric", cards_dir=folder / "cards")
+
+
+@pytest.fixture(scope="module")
+def geometric(geometric_folder):
+    return load_barrier(geometric_folder)
 
 
 def test_a_geometry_barrier_trains_publishes_and_loads_with_its_features(geometric):
@@ -117,3 +122,15 @@ def test_geometry_features_refuse_data_without_push_heights(mixed_dataset, tmp_p
     trainer = L.Trainer(max_epochs=1, accelerator="cpu", logger=False, default_root_dir=tmp_path, enable_progress_bar=False, enable_model_summary=False)
     with pytest.raises(ValueError, match="some samples do not record them"):
         trainer.fit(module, datamodule=dm)
+
+
+def test_a_refinement_round_re_simulates_with_a_geometry_barrier(geometric_folder, mixed_dataset, tmp_path):
+    import shutil
+
+    from dcbf_zoo.refinement.round import RefineConfig, refine
+
+    root = tmp_path / "mixed"
+    shutil.copytree(mixed_dataset, root)
+    entry = refine(root, str(geometric_folder), RefineConfig(samples=3, band=10.0, branches=2, hold=2), progress=False)
+    assert entry["kind"] == "refinement" and entry["counts"]["episodes"] >= 1
+    assert dcbf_zoo.open_dataset(root).versions[-1] == entry["id"]
