@@ -25,7 +25,9 @@ def _wait_for_staged(run: subprocess.Popen, staged: Path, count: int, limit_s: f
 
 def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path):
     out = tmp_path / "collected"
-    argv = [str(DCBF), "collect", "--out", str(out), "--objects", "4", "--episodes", "40", "--workers", "2"]
+    # enough episodes that the run cannot finish between the second staged one and the signal, however
+    # loaded the machine is (at about 20 episodes/s, 40 once did)
+    argv = [str(DCBF), "collect", "--out", str(out), "--objects", "4", "--episodes", "200", "--workers", "2"]
     # a session of its own, so that the signal can go to the whole group as a terminal's Ctrl-C does
     run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -47,4 +49,4 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     assert finished.returncode == 0, finished.stderr
     assert main(["dataset", "validate", str(out)]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["parts"][0]["counts"]["episodes"] == 40 and not list((out / ".staging").glob("*/episode_*.npz"))
+    assert manifest["parts"][0]["counts"]["episodes"] == 200 and not list((out / ".staging").glob("*/episode_*.npz"))
