@@ -51,6 +51,10 @@ class Envelope:
     """Objects per training scene (the barrier composes over any number at run time)."""
     mass: Range | None = None
     """Object masses drawn in training, kg (unseen at run time: for the card only)."""
+    density: Range | None = None
+    """Objects per square metre of the training scenes' areas (for the card only); None: not recorded."""
+    layouts: tuple[str, ...] | None = None
+    """How the training scenes' objects stood (`SceneConfig.layout`; for the card only); None: not recorded."""
 
     @property
     def max_speed(self) -> float:
@@ -58,7 +62,10 @@ class Envelope:
         return self.max_step / self.control_period
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        """Every field; the card-only density and layouts only where recorded, so that envelopes
+        written before they existed read back the same."""
+        values = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+        return {k: v for k, v in values.items() if v is not None or k not in ("density", "layouts")}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> Envelope:
@@ -92,6 +99,7 @@ class Envelope:
             push_height=_span(values("steps/push_height")),
             objects=(min(p.n_objects for _, p in parts), max(p.n_objects for _, p in parts)),
             mass=_mass(parts),
+            **_scenes(parts),
         )
 
 
@@ -107,6 +115,15 @@ def _mass(parts) -> Range | None:
     ranges = [_drawn_masses(p.scene_config) if p.restorable else _span(p.read("episodes/mass")) for _, p in parts]
     ranges = [r for r in ranges if r is not None]
     return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
+
+
+def _scenes(parts) -> dict[str, Any]:
+    """The density and layouts of the parts simulated in our scenes (an imported part has neither)."""
+    configs = [p.scene_config for _, p in parts if p.restorable]
+    if not configs:
+        return {}
+    densities = [c.n_objects / (c.area[0] * c.area[1]) for c in configs]
+    return {"density": (min(densities), max(densities)), "layouts": tuple(dict.fromkeys(c.layout for c in configs))}
 
 
 def _drawn_masses(config) -> Range:
@@ -182,6 +199,10 @@ def describe(envelope: Envelope) -> list[str]:
         lines.append(f"- {envelope.objects[0]}-{envelope.objects[1]} objects per training scene" if envelope.objects[0] != envelope.objects[1] else f"- {envelope.objects[0]} objects per training scene")
     if envelope.mass is not None:
         lines.append(f"- masses {envelope.mass[0]:g}-{envelope.mass[1]:g} kg (unseen by the filter; the history reveals them)")
+    if envelope.layouts is not None and envelope.density is not None:
+        low, high = (round(v, 1) for v in envelope.density)
+        per = f"{low:g}" if low == high else f"{low:g}-{high:g}"
+        lines.append(f"- layouts: {', '.join(envelope.layouts)}; {per} objects per m² (for the card: the filter does not check them)")
     lines.append(f"- outside these ranges (sizes and push heights beyond {TOLERANCE:.0%}) the filter warns once per episode; `strict=True` raises")
     return lines
 
