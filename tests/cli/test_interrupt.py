@@ -29,7 +29,12 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     # loaded the machine is (at about 20 episodes/s, 40 once did)
     argv = [str(DCBF), "collect", "--out", str(out), "--objects", "4", "--episodes", "200", "--workers", "2"]
     # a session of its own, so that the signal can go to the whole group as a terminal's Ctrl-C does
-    run = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # and Ctrl-C's default handling in it whatever this process has (a child inherits an ignored SIGINT,
+    # and Python then installs no KeyboardInterrupt handler of its own)
+    run = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.default_int_handler),
+    )
     try:
         _wait_for_staged(run, out / ".staging", 2)
         os.killpg(run.pid, signal.SIGINT)
