@@ -21,9 +21,8 @@ import numpy as np
 from dcbf_zoo.data.format import DEFAULT_CONTROL_PERIOD, EPISODE_PARAMS, STEPS_COLUMNS, DatasetError
 from dcbf_zoo.data.store import PartArrays, empty_overrides, transition_rows
 from dcbf_zoo.data.transitions import label_grid
+from dcbf_zoo.data.validate import BOUND_M
 
-BOUND_M = 1e4
-"""Positions and sizes beyond this many metres are no table's (as `validate` says)."""
 REQUIRED = tuple(name for name, (_, need) in STEPS_COLUMNS.items() if need == "required")
 STEPS_FILE = "steps.parquet"
 """The file `export-hf --steps --parquet` writes into its folder."""
@@ -140,7 +139,7 @@ def check_table(table, where: str = "steps table") -> StepsTable:
     if len(short):
         e = int(short[0])
         raise StepsTableError(f"{where}: row {int(starts[e])}, column step: episode {episode[starts[e]]} has {lengths[e]} step, expected at least 2 (a transition needs the next step)")
-    table_out = StepsTable(
+    return StepsTable(
         episode=episode_ids,
         step=step,
         robot=robot,
@@ -153,7 +152,6 @@ def check_table(table, where: str = "steps table") -> StepsTable:
         labels=_labels(table, n_objects, where),
         history_only=_history_only(table, starts, lengths, where),
     )
-    return table_out
 
 
 def _array(table, name: str):

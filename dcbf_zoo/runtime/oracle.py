@@ -52,8 +52,9 @@ class PhysicsOracleFilter:
         finally:
             world.set_state(saved)
 
-    def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """Same signature as SafetyFilter.step; the state comes from the simulator, not the arguments."""
+    def step(self, robot_xy: np.ndarray, objects: np.ndarray, u_nom: np.ndarray, **_: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Same signature as SafetyFilter.step; the state (sizes and push height too) comes from the
+        simulator, not the arguments."""
         u, reason = read_input(u_nom, "u_nom")  # what it cannot read gives the zero action, as the learned filter's
         if reason is not None:
             return np.zeros(2), {"untrusted": reason, "nominal_kept": False, "fallback": False}

@@ -30,11 +30,8 @@ class FilteredController:
 
     def act(self, observation) -> np.ndarray:
         u_nom = self.nominal.act(observation)
-        if isinstance(self.safety, SafetyFilter):  # our filter reads the geometry where the observation gives it
-            extras = {"sizes": observation.get("object_sizes"), "push_height": observation.get("push_height")}
-        else:
-            extras = {}
-        u, self.last_info = self.safety.step(observation["robot"], observation["objects"], u_nom, **extras)
+        sizes, push_height = observation.get("object_sizes"), observation.get("push_height")
+        u, self.last_info = self.safety.step(observation["robot"], observation["objects"], u_nom, sizes=sizes, push_height=push_height)
         return u
 
 

@@ -153,8 +153,10 @@ def draw_objects(config: SceneConfig, rng: np.random.Generator) -> tuple[np.ndar
         return np.full(n, config.bottle_radius), np.full(n, config.bottle_height), rng.uniform(*config.mass_range, size=n)
     shares = np.array([kind.share for kind in config.kinds])
     which = rng.choice(len(config.kinds), size=n, p=shares / shares.sum())
-    ranges = lambda name: np.array([getattr(config.kinds[k], name) for k in which])  # noqa: E731 - (N, 2) low, high
-    draw = lambda name: rng.uniform(ranges(name)[:, 0], ranges(name)[:, 1])  # noqa: E731
+    def draw(name: str) -> np.ndarray:  # uniform in each object's kind's (low, high)
+        low, high = np.array([getattr(config.kinds[k], name) for k in which]).T
+        return rng.uniform(low, high)
+
     return draw("radius"), draw("height"), draw("mass")
 
 
