@@ -3,20 +3,23 @@
 #                 task: a table, demo.png, and demo.mp4 (Do Nothing beside the filter)
 #   make test   - run the whole test suite
 #
-# TORCH_SPEC picks the torch wheel installed before the package. The default pin is a CPU
-# build on the project's machines; elsewhere override it, e.g. `make test TORCH_SPEC=torch`.
+# Set-up installs the exact versions the shipped results were made with: TORCH_SPEC pins torch
+# (a CPU build on the project's machines; elsewhere override it, e.g. `make test TORCH_SPEC=torch`)
+# and constraints.txt everything else, MuJoCo and NumPy included (README: Versions).
 PYTHON ?= python3
 VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
+CONSTRAINTS ?= constraints.txt
+TEST_WORKERS ?= 2
 BIN := $(VENV)/bin
 
-.PHONY: demo test setup clean bench
+.PHONY: demo test setup clean bench lock
 
-$(BIN)/.installed: pyproject.toml
+$(BIN)/.installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet "$(TORCH_SPEC)"
-	$(BIN)/pip install --quiet -e ".[dev,ray]"
+	$(BIN)/pip install --quiet -c $(CONSTRAINTS) -e ".[dev,ray]"
 	touch $@
 
 setup: $(BIN)/.installed
@@ -25,10 +28,16 @@ demo: setup
 	$(BIN)/dcbf demo --objects 40 --seed 3 --out demo.png --video demo.mp4
 
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 bench: setup
 	$(BIN)/python benchmarks/sim_throughput.py
+
+# After an upgrade on purpose: write what is installed as the new constraints (then rerun the
+# benchmark and the cards' measurements, whose recorded versions the tests compare with).
+lock: setup
+	{ sed -n '1,/^$$/p' $(CONSTRAINTS) | grep '^#'; $(BIN)/pip freeze --exclude-editable | grep -v '^torch=='; } > $(CONSTRAINTS).new
+	mv $(CONSTRAINTS).new $(CONSTRAINTS)
 
 clean:
 	rm -rf $(VENV)

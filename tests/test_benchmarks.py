@@ -10,6 +10,10 @@ from pathlib import Path
 
 import pytest
 
+from pinned import exact_on_pinned_stack
+
+from dcbf_zoo.evaluation.benchmark import recorded_versions
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py"))
 
@@ -19,6 +23,7 @@ TINY = {
         ["{tmp}/fingerprint", "--episodes", "1", "--objects", "4", "--oracle-episodes", "0", "--small"],
         '"benchmark_rows_differing_from_committed": []',
     ),
+    "committed_rates.py": (["--objects", "4", "--episodes", "3", "--methods", "do_nothing", "--workers", "1"], "committed rates inside"),
     "compare_datasets.py": (["{dataset}", "{twin}"], "parts identical"),
     "control_periods.py": (["--periods", "0.04", "--episodes", "1", "--objects", "4", "--modes", "adapted", "--workers", "1"], "| 40 ms | adapted |"),
     "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
@@ -55,6 +60,8 @@ def test_every_benchmark_script_has_tiny_arguments_here():
 
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_the_script_runs_with_tiny_arguments(script, tmp_path, dataset):
+    if script == "behaviour_fingerprint.py":  # it compares benchmark rows with the committed ones, field by field
+        exact_on_pinned_stack("the behaviour fingerprint", recorded_versions(ROOT / "docs" / "benchmark"))
     twin = tmp_path / "twin"
     shutil.copytree(dataset, twin)
     arguments, expected = TINY[script]

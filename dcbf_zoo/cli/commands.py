@@ -15,11 +15,13 @@ import sys
 import time
 from pathlib import Path
 
+from dcbf_zoo._version import describe as describe_versions
+from dcbf_zoo._version import stack_versions
 from dcbf_zoo.cli.options import add_fields, default_of, from_args, whole_number
 from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.data.collect import CollectRequest, collect
 from dcbf_zoo.data.export import export_hf
-from dcbf_zoo.data.dataset import open_dataset
+from dcbf_zoo.data.dataset import dataset_folder, open_dataset
 from dcbf_zoo.data.format import STAGING_DIR, STEPS_COLUMNS
 from dcbf_zoo.data.importing import HOLD_LABELS_NOTE, import_steps
 from dcbf_zoo.data.steps import read_steps, write_steps
@@ -35,6 +37,7 @@ from dcbf_zoo.evaluation.suite import SUITES, run_suite, suite_methods, suite_ta
 from dcbf_zoo.evaluation.targets import card_notes
 from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
 from dcbf_zoo.jobs import EXECUTORS, Executor
+from dcbf_zoo.places import is_path
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.families import FAMILIES
@@ -257,7 +260,7 @@ def add_dataset(commands: Subparsers) -> None:
     info.add_argument("path")
     info.set_defaults(run=lambda args: print(format_info(args.path)) or 0)
     validate = sub.add_parser("validate", help="check a dataset; one line per problem, non-zero exit if any")
-    validate.add_argument("path")
+    validate.add_argument("path", help="a dataset folder, or a name from the search path (as `info` takes it)")
     validate.set_defaults(run=run_validate)
     export = sub.add_parser("export-hf", help="write transitions as a Hugging Face dataset")
     export.add_argument("path")
@@ -282,15 +285,19 @@ def add_dataset(commands: Subparsers) -> None:
 
 
 def run_validate(args: argparse.Namespace) -> int:
-    problems = validate_dataset(args.path)
+    # the folder named, or else a dataset of that name as `info` and `open_dataset` find it
+    by_name = not is_path(args.path) and not Path(args.path).is_dir()
+    root = dataset_folder(args.path) if by_name else Path(args.path)
+    label = f"{args.path} ({root})" if by_name else args.path
+    problems = validate_dataset(root)
     for line in problems:
-        print(f"{args.path}: {line}")
+        print(f"{label}: {line}")
     if problems:
-        print(f"dcbf dataset validate: {args.path}: {len(problems)} problem(s) found", file=sys.stderr)
+        print(f"dcbf dataset validate: {label}: {len(problems)} problem(s) found", file=sys.stderr)
         return 1
-    for orphan in orphans(args.path):
-        print(f"{args.path}: note: {orphan} is not in the manifest (left by an interrupted writer; ignored)")
-    print(f"{args.path}: valid")
+    for orphan in orphans(root):
+        print(f"{label}: note: {orphan} is not in the manifest (left by an interrupted writer; ignored)")
+    print(f"{label}: valid")
     return 0
 
 
@@ -548,6 +555,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
     print(f"dcbf benchmark: results go to {out}", flush=True)
+    _version_notes(config)
     _on_interrupt(args, f"finished episodes stay in {out / 'results.jsonl'}: rerun with --out {out} to finish")
     started = time.perf_counter()
     rows = bench.run_benchmark(config, out, workers=args.workers, progress=not args.quiet, executor=executor)
@@ -570,6 +578,7 @@ def run_suite_command(args: argparse.Namespace) -> int:
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
     executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
+    _version_notes(config)
     _on_interrupt(args, f"finished episodes stay in {out}/*/results.jsonl: rerun with --out {out} to finish")
     started = time.perf_counter()
     cells = run_suite(args.suite, config, out, workers=args.workers, progress=not args.quiet, executor=executor)
@@ -577,6 +586,15 @@ def run_suite_command(args: argparse.Namespace) -> int:
     print(f"wall time of this run: {(time.perf_counter() - started) / 60:.1f} min")
     print(f"wrote {', '.join(str(p) for p in write_suite(cells, out))}")
     return 0
+
+
+def _version_notes(config) -> None:
+    """Say when the results this run is compared with were made with another MuJoCo, torch or NumPy."""
+    notes = bench.version_notes(config)
+    for note in notes:
+        print(f"dcbf benchmark: note: {note}", flush=True)
+    if notes:
+        print(f"dcbf benchmark: running {describe_versions(stack_versions())}; `make setup` installs the pinned ones (README: Versions)", flush=True)
 
 
 def _update_cards(cells: list[dict], config) -> None:

@@ -35,7 +35,14 @@ def card_fields(manifest: dict[str, Any], version: str | None = None) -> dict[st
         "counts": version_counts(prefix),
         "collection_policy": base["producer"].get("name", "unknown"),
         "lineage": [
-            {"id": p["id"], "kind": p["kind"], "parent": p["parent"], "producer": producer_name(p["producer"]), "checksum": p["checksum"]}
+            {
+                "id": p["id"],
+                "kind": p["kind"],
+                "parent": p["parent"],
+                "producer": producer_name(p["producer"]),
+                "checksum": p["checksum"],
+                **({"versions": p["versions"]} if p.get("versions") else {}),
+            }
             for p in prefix
         ],
         "regenerate": info.get("regenerate", ""),

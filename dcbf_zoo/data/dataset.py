@@ -12,6 +12,7 @@ Arrays are read when asked for, not at open time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -33,7 +34,7 @@ from dcbf_zoo.data.verify import verify_content, verify_lineage
 from dcbf_zoo.places import DATASETS, describe_search, entries, find, is_path
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import SPEC_FIELDS, SceneSpec
-from dcbf_zoo.sim.tasks import Task
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
 
 
 @dataclass
@@ -193,7 +194,29 @@ class DatasetVersion:
         raise VersionNotFoundError(f"{self.root}: version {self.version} has no part {part_id!r}")
 
     def counts(self) -> dict[str, int]:
+        """Episodes, steps, transitions and safe / unsafe by ground truth (tilt one step ahead),
+        before any label override: the dataset card's counts. `labelled_counts()` gives the
+        labels training reads (and `dcbf dataset info` shows)."""
         return version_counts([p.entry for p in self.parts])
+
+    def labelled_counts(self) -> dict[str, int]:
+        """`counts()` with this version's label overrides applied (the last override of a sample
+        wins): safe / unsafe as training reads them."""
+        counts = self.counts()
+        ov = self.overrides()
+        if len(ov["label"]) == 0:
+            return counts
+        keys = np.stack([ov["part"], ov["step"], ov["object"]], axis=1)
+        # keep the last override of each sample: unique over the reversed list
+        _, first_in_reversed = np.unique(keys[::-1], axis=0, return_index=True)
+        last = len(keys) - 1 - first_in_reversed
+        threshold = math.radians(SAFETY_THRESHOLD_DEG)
+        flips = 0
+        for p in np.unique(ov["part"][last]):
+            mine = last[ov["part"][last] == p]
+            tilt = self.parts[int(p)].read("steps/objects")[ov["step"][mine] + 1, ov["object"][mine], 3]
+            flips += int(np.sum(ov["label"][mine].astype(int) - (tilt >= threshold).astype(int)))
+        return {**counts, "unsafe": counts["unsafe"] + flips, "safe": counts["safe"] - flips}
 
     def require_states(self, work: str) -> None:
         """Refuse `work` (e.g. "refinement") in one line when a part of this version has no states."""

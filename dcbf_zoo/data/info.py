@@ -2,37 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from dcbf_zoo.data.dataset import DatasetVersion, open_dataset
-from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
-
-
-def effective_counts(version: DatasetVersion) -> dict[str, int]:
-    """Counts of a version with its label overrides applied (the last override of a sample wins)."""
-    counts = version.counts()
-    ov = version.overrides()
-    if len(ov["label"]) == 0:
-        return counts
-    keys = np.stack([ov["part"], ov["step"], ov["object"]], axis=1)
-    # keep the last override of each sample: unique over the reversed list
-    _, first_in_reversed = np.unique(keys[::-1], axis=0, return_index=True)
-    last = len(keys) - 1 - first_in_reversed
-    threshold = math.radians(SAFETY_THRESHOLD_DEG)
-    flips = 0
-    for p in np.unique(ov["part"][last]):
-        mine = last[ov["part"][last] == p]
-        tilt = version.parts[int(p)].read("steps/objects")[ov["step"][mine] + 1, ov["object"][mine], 3]
-        truth = (tilt >= threshold).astype(np.int8)
-        flips += int(np.sum(ov["label"][mine].astype(int) - truth))
-    counts = dict(counts)
-    counts["unsafe"] += flips
-    counts["safe"] -= flips
-    return counts
+from dcbf_zoo.data.dataset import open_dataset
 
 
 def barrier_lineage(entry: dict[str, Any], parts: dict[str, dict[str, Any]]) -> str:
@@ -80,7 +53,7 @@ def format_info(path: str | Path) -> str:
     for vid in newest.versions:
         version = open_dataset(path, vid, verify=False)  # its parts were verified with the newest
         entry = version.parts[-1].entry
-        c = effective_counts(version)
+        c = version.labelled_counts()
         share = c["unsafe"] / max(c["transitions"], 1)
         # objects per scene over the version: a labels-only delta adds no scene of its own
         objects = "/".join(str(n) for n in sorted({p.entry["n_objects"] for p in version.parts if p.entry["counts"]["episodes"]}))
@@ -88,7 +61,10 @@ def format_info(path: str | Path) -> str:
             f"| {vid} | {entry['kind']} | {producer_label(entry, parts)} | {objects or 0} | {c['episodes']} | "
             f"{c['steps']} | {c['transitions']} | {c['safe']} | {c['unsafe']} | {share:.1%} | {version.checksum[:19]}… |"
         )
+    truth = newest.counts()
     lines.append("")
-    lines.append("Counts are cumulative per version; labels include the version's overrides. A barrier is named with the")
-    lines.append("checksum of the weights (or checkpoint) that made the delta.")
+    lines.append("Counts are cumulative per version; safe and unsafe are the labels training reads, the version's overrides")
+    lines.append(f"applied. The dataset card and `open_dataset(...).counts()` count ground truth before overrides ({newest.version}:")
+    lines.append(f"{truth['safe']} safe / {truth['unsafe']} unsafe; `.labelled_counts()` gives the table's). A barrier is named with")
+    lines.append("the checksum of the weights (or checkpoint) that made the delta.")
     return "\n".join(lines)

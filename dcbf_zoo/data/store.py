@@ -25,7 +25,7 @@ from typing import Any, Iterator
 import mujoco
 import numpy as np
 
-from dcbf_zoo._version import __version__
+from dcbf_zoo._version import __version__, stack_versions
 from dcbf_zoo.data.card import write_card
 from dcbf_zoo.data.format import (
     BASE_ID,
@@ -304,6 +304,7 @@ def part_attrs(
         "state_size": state_size,
         "safety_threshold_deg": SAFETY_THRESHOLD_DEG,
         "mujoco_version": mujoco.__version__,
+        "versions": stack_versions(),  # MuJoCo, torch and NumPy (older parts record MuJoCo only)
         "dcbf_zoo_version": __version__,
         "created": _now(),
     }
@@ -414,6 +415,7 @@ def commit_part(
         "counts": count_part(part),
         "checksum": checksum,
         "created": attrs["created"],
+        "versions": attrs["versions"],
     }
     manifest["parts"].append(entry)
     manifest["format_version"] = FORMAT_VERSION  # older parts stay readable as they are

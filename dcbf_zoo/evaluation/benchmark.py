@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from dcbf_zoo._version import describe as describe_versions
+from dcbf_zoo._version import differences, stack_versions
 from dcbf_zoo.control import make_controller
 from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
@@ -184,14 +186,65 @@ def fresh_run_folder(runs_dir: Path = RUNS_DIR, now: datetime | None = None) -> 
     return folder
 
 
+VERSIONS = "versions.json"
+"""Beside a run's results.jsonl: the MuJoCo, torch and NumPy its rows were made with."""
+SHIPPED_RESULTS = Path("docs") / "benchmark"
+"""The repository's committed benchmark (seen from a checkout's root), which a run is compared with."""
+
+
+class VersionMismatch(ValueError):
+    """A run folder's rows were made with another MuJoCo, torch or NumPy than this one."""
+
+
+def recorded_versions(folder: Path) -> dict[str, str] | None:
+    """The versions a results folder records, or None (a folder written before they were kept)."""
+    path = Path(folder) / VERSIONS
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def stamp_versions(out: Path, has_rows: bool) -> None:
+    """Record this stack in out/versions.json; refuse to add rows to a folder whose rows another
+    stack made (one table would mix two simulators). A folder of older rows without a record is
+    left without one."""
+    recorded = recorded_versions(out)
+    if recorded is not None:
+        moved = differences(recorded)
+        if moved and has_rows:
+            raise VersionMismatch(
+                f"{out}: its results were made with {describe_versions(recorded)} ({'; '.join(moved)}); "
+                "finish it with those versions installed (make setup) or give a new --out"
+            )
+        if not moved:
+            return
+    elif has_rows:
+        return
+    (out / VERSIONS).write_text(json.dumps(stack_versions(), indent=1) + "\n")
+
+
+def version_notes(config: BenchmarkConfig, shipped: Path = SHIPPED_RESULTS, cards_dir: Path | None = None) -> list[str]:
+    """One line for each recorded result this run would be compared with that another stack made:
+    the shipped benchmark (when run from a checkout) and each measured barrier's card cells."""
+    notes = []
+    if moved := differences(recorded_versions(shipped)):
+        notes.append(f"the shipped results in {shipped} were made with other versions ({'; '.join(moved)}): rows will differ from them")
+    names = {config.initial if m == INITIAL else m.split(":", 1)[1] for m in config.methods if m == INITIAL or m.startswith("ours:")}
+    for name in sorted(names):
+        record = published_barrier(name, cards_dir).record
+        if record is not None and (moved := differences(record.benchmark_versions or record.versions)):
+            notes.append(f"{name}'s card was measured with other versions ({'; '.join(moved)})")
+    return notes
+
+
 def run_benchmark(
     config: BenchmarkConfig, out: Path, workers: int = 2, progress: bool = True, executor: Executor | None = None
 ) -> list[dict[str, Any]]:
     """Run every missing episode, appending to out/results.jsonl; return all rows. `executor` runs
-    the episodes (default: local worker processes); only this process writes the file."""
+    the episodes (default: local worker processes); only this process writes the file. The stack
+    it runs on is recorded in out/versions.json; VersionMismatch for a folder another stack began."""
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
     rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()] if results_path.exists() else []
+    stamp_versions(out, has_rows=bool(rows))
     done = {row_key(r) for r in rows}
     todo = [job for job in config.jobs() if job_key(job) not in done]
     with open(results_path, "a") as handle:
@@ -408,7 +461,9 @@ def plot_traces(
 def write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
     """Tables and pictures of a benchmark run into `out`; returns the files written."""
     period = "" if is_default_period(config.control_period) else f"Control period {config.control_period * 1e3:g} ms.\n\n"
-    (out / "results.md").write_text(period + markdown_table(cells) + "\n")
+    versions = recorded_versions(out)
+    made = f"\nMade with {describe_versions(versions)}.\n" if versions else ""
+    (out / "results.md").write_text(period + markdown_table(cells) + "\n" + made)
     write_csv(cells, out / "results.csv")
     written = [out / "results.md", out / "results.csv", *plot_rates(cells, config.methods, out)]
     # the traces compare Do Nothing with Ours (or, failing that, any other method); none if it ran alone
@@ -424,4 +479,4 @@ def attach_to_card(name: str, cells: list[dict[str, Any]], notes: list[str], car
     """Rewrite a published barrier's card and metadata with its benchmark cells (weights unchanged)."""
     keep = ("objects", "episodes", "safe_and_reach", "safe", "final_distance", "max_tilt_unsafe", "stall", "latency_ms")
     rows = [{k: c[k] for k in keep} for c in cells]
-    return rewrite_record(name, cards_dir, benchmark=rows, benchmark_notes=list(notes))
+    return rewrite_record(name, cards_dir, benchmark=rows, benchmark_notes=list(notes), benchmark_versions=stack_versions())

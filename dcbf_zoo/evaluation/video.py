@@ -151,17 +151,41 @@ def dataset_track(dataset: str | Path, episode: int, part: str = "base", version
     stored.require_states("it cannot be replayed")
     if not 0 <= episode < stored.n_episodes:
         raise ValueError(f"episode {episode}: part {part} of {opened.root} has episodes 0 to {stored.n_episodes - 1}")
-    rows = stored.episode_rows(episode)
-    context = int(stored.read("episodes/context")[episode])
-    states = stored.group["steps/sim_state"][rows.start + context : rows.stop]
+    states, tilt = _stored_steps(stored, episode)
+    lead_states, lead_tilt, branched = _lead_in(opened, stored, episode)
     producer = stored.entry.get("producer", {})
     made_by = producer.get("name") or producer.get("type") or "?"
-    tilt = np.degrees(stored.group["steps/objects"][rows.start + context : rows.stop][:, :, 3])
     tipped = int(np.sum(tilt.max(axis=0, initial=0.0) >= SAFETY_THRESHOLD_DEG))
     return Track(
-        f"{opened.name}@{part} episode {episode} ({made_by})", stored.scene_config, stored.scene_spec(episode), stored.task(episode),
-        states, outcome=f"UNSAFE: {tipped} tipped" if tipped else "safe",
+        f"{opened.name}@{part} episode {episode} ({made_by}{branched})", stored.scene_config, stored.scene_spec(episode),
+        stored.task(episode), np.concatenate([lead_states, states]),
+        outcome=f"UNSAFE: {tipped} tipped" if tipped else "safe",
     )
+
+
+def _stored_steps(stored, episode: int, stop: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """An episode's MuJoCo states and tilts (deg), from its first stored state to row `stop` (default: its end)."""
+    rows = stored.episode_rows(episode)
+    first = rows.start + int(stored.read("episodes/context")[episode])
+    last = rows.stop if stop is None else stop
+    return stored.group["steps/sim_state"][first:last], np.degrees(stored.group["steps/objects"][first:last][:, :, 3])
+
+
+def _lead_in(opened, stored, episode: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """A refinement branch is a few steps from a state of an earlier episode: the states of that
+    episode up to the branch point, so that the replay shows how the scene got there (none for
+    an episode that is not a branch), and a phrase saying where it branched."""
+    none = np.zeros((0, stored.group["steps/sim_state"].shape[1])), np.zeros((0, stored.n_objects)), ""
+    if stored.attrs.get("format_version", 0) < 2 or "origin_part" not in stored.group["episodes"]:
+        return none
+    origin_part, origin_step = int(stored.read("episodes/origin_part")[episode]), int(stored.read("episodes/origin_step")[episode])
+    if origin_part < 0 or origin_part >= len(opened.parts) or opened.parts[origin_part].n_steps <= origin_step:
+        return none
+    source = opened.parts[origin_part]
+    k = source.episode_of_row(origin_step)
+    states, tilt = _stored_steps(source, k, stop=origin_step)
+    at = len(states)
+    return states, tilt, f", a branch from {source.id} episode {k} at its step {at}, shown from that episode's start"
 
 
 # -- pictures -----------------------------------------------------------------------------

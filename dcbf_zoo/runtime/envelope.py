@@ -156,7 +156,9 @@ def speed_problem(envelope: Envelope, step: float, period: float) -> str | None:
 
 
 def geometry_problem(envelope: Envelope, sizes: np.ndarray) -> str | None:
-    """sizes (N, 2) radius, height in metres."""
+    """sizes (N, 2) radius, height in metres: every way they lie outside the sizes trained on, in
+    one line (a radius and a height both outside are both named), or None."""
+    found = []
     for column, name, plural, bounds in ((0, "radius", "radii", envelope.radius), (1, "height", "heights", envelope.height)):
         if bounds is None or len(sizes) == 0:
             continue
@@ -164,11 +166,11 @@ def geometry_problem(envelope: Envelope, sizes: np.ndarray) -> str | None:
         bad = np.flatnonzero((sizes[:, column] < low) | (sizes[:, column] > high))
         if len(bad):
             i = int(bad[0])
-            return (
+            found.append(
                 f"object {i} has {name} {sizes[i, column] * 100:.1f} cm ({len(bad)} object(s) outside); the barrier was "
                 f"trained on {plural} of {_centimetres(bounds)}"
             )
-    return None
+    return "; ".join(found) or None
 
 
 def _centimetres(bounds: Range) -> str:

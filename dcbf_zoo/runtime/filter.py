@@ -357,6 +357,18 @@ class SafetyFilter:
         info.update(control_period=period, envelope=envelope)
         return (u_safe / scale if scale != 1.0 else u_safe), info
 
+    def global_b(self, robot_xy: Any, actions: Any) -> np.ndarray:
+        """B_global (C,) of (C, 2) actions from robot_xy, judged as the last step judged its moves
+        (the objects it evaluated, their histories, the lead); inf where it evaluated none. For
+        looking into a decision after it was taken (tests, tools), not for the loop itself."""
+        robot, actions = np.asarray(robot_xy, float), np.atleast_2d(np.asarray(actions, float))
+        which = self._evaluated(robot)
+        if len(which) == 0:
+            return np.full(len(actions), np.inf)
+        with torch_threads(self.config.threads):
+            encoding, origin = self._encode(which)
+            return self._score(encoding, origin, robot, actions).min(axis=0)
+
     def _geometry_of(self, sizes: Any, push_height: float | None, n: int) -> np.ndarray | None:
         """(N, 3) radius, height and push height of each object, for a barrier that reads them."""
         if not getattr(self.barrier.config, "uses_geometry", False):

@@ -17,6 +17,7 @@ import lightning as L
 import torch
 from torch.nn import functional as F
 
+from dcbf_zoo._version import stack_versions
 from dcbf_zoo.barriers.configuration_dcbf import OBJECT_FEATURES, BarrierConfig
 from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
 
@@ -181,6 +182,7 @@ class BarrierModule(L.LightningModule):
             "data": self.data_record,
             "throughput": dict(self.throughput),
             "fit": self.fit_record(),
+            "versions": stack_versions(),  # what trained it, for the card
         }
 
     def fit_record(self) -> dict | None:

@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from dcbf_zoo._version import __version__
+from dcbf_zoo._version import __version__, stack_versions
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.files import atomic_write_text, file_sha256
@@ -178,6 +178,7 @@ def publish(
         figures=list(figures or []),
         filter_defaults=filter_defaults,
         envelope=training_envelope(checkpoint),
+        versions=checkpoint["dcbf"].get("versions") or stack_versions(),
     )
     return write_published(barrier, record, Path(cards_dir or user_cards_dir()) / name)
 

@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.runtime.envelope import Envelope, describe
 from dcbf_zoo.runtime.filter import FilterConfig
@@ -67,6 +68,12 @@ class BarrierRecord:
     envelope: dict[str, Any] = field(default_factory=dict)
     """The conditions the training data covered (`runtime.envelope.Envelope`): control period,
     largest step, object sizes, push heights. Empty in records written before it was kept."""
+    versions: dict[str, str] = field(default_factory=dict)
+    """MuJoCo, torch and NumPy of the run that trained the weights and measured `metrics`
+    (`dcbf_zoo._version.stack_versions`); empty in records written before they were kept."""
+    benchmark_versions: dict[str, str] = field(default_factory=dict)
+    """MuJoCo, torch and NumPy that measured `benchmark` and `calibration` (they can be newer than
+    the weights: `dcbf benchmark --update-cards` rewrites them)."""
 
     @property
     def training_data(self) -> list[dict[str, Any]]:
@@ -161,6 +168,8 @@ class BarrierRecord:
                 "code_version": self.code_version,
                 "filter_defaults": self.filter_defaults,
                 **({"envelope": self.envelope} if self.envelope else {}),
+                **({"versions": self.versions} if self.versions else {}),
+                **({"benchmark_versions": self.benchmark_versions} if self.benchmark_versions else {}),
             },
         }
 
@@ -217,7 +226,8 @@ class BarrierRecord:
         transitions = t.get("transitions", {})
         lines += [f"| {key} | {transitions[key]} |" for key in ("history", "free_space_keep") if key in transitions]
         lines += [f"| {key} | {t[key]} |" for key in ("epochs", "train_samples", "val_samples", "wall_time_s", "samples_per_s") if key in t]
-        return lines + [f"| parameters | {self.parameters} |"]
+        lines += [f"| parameters | {self.parameters} |"]
+        return lines + ([f"| made with | {describe_versions(self.versions)} |"] if self.versions else [])
 
     def _results(self) -> list[str]:
         lines = ["", "## Results", "", "| metric | value |", "|---|---|"]
@@ -240,7 +250,8 @@ class BarrierRecord:
                 f"| {c['objects']} | {c['episodes']} | {100 * c['safe_and_reach']:.0f}% | {100 * c['safe']:.0f}% | "
                 f"{c['final_distance']:.3f} | {tilt} | {100 * c['stall']:.0f}% | {c['latency_ms']:.2f} |"
             )
-        return lines + [""] + [f"- {note}" for note in self.benchmark_notes]
+        made = [f"- Measured with {describe_versions(self.benchmark_versions)}."] if self.benchmark_versions else []
+        return lines + [""] + made + [f"- {note}" for note in self.benchmark_notes]
 
     def _calibration(self) -> list[str]:
         cal = self.calibration

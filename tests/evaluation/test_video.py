@@ -72,3 +72,19 @@ def test_the_render_command_writes_the_file_it_names_and_refuses_others(dataset,
     assert "expected an .mp4 file name" in capsys.readouterr().err
     assert main([*args, "--width", "95", "--out", str(out)]) == 2
     assert "width=95: expected an even number" in capsys.readouterr().err
+
+
+def test_a_refinement_branch_is_replayed_from_the_start_of_the_episode_it_branched_from():
+    branch = dataset_track("bottles-4", 0, part="r008")
+    opened = open_dataset("bottles-4")
+    part = opened.part("r008")
+    source = opened.parts[int(part.read("episodes/origin_part")[0])]
+    origin = int(part.read("episodes/origin_step")[0])
+    k = source.episode_of_row(origin)
+    lead = origin - source.episode_rows(k).start - int(source.read("episodes/context")[k])
+    rows = part.episode_rows(0)
+    stored = rows.stop - rows.start - int(part.read("episodes/context")[0])
+    assert branch.n_frames == lead + stored and lead > 10  # not the branch's own two states alone
+    assert f"a branch from {source.id} episode {k} at its step {lead}" in branch.title
+    np.testing.assert_array_equal(branch.states[lead], part.group["steps/sim_state"][part.episode_rows(0).start + int(part.read("episodes/context")[0])])
+    np.testing.assert_array_equal(branch.states[0], source.group["steps/sim_state"][source.episode_rows(k).start + int(source.read("episodes/context")[k])])

@@ -140,6 +140,8 @@ def test_a_robot_called_faster_than_trained_is_warned_once_per_episode_and_limit
     [
         ({"radius": 0.035, "height": 0.28}, 0.04, r"object 0 has radius 3.5 cm \(3 object\(s\) outside\); the barrier was trained on radii of 5.0 cm"),
         ({"radius": 0.05, "height": 0.14}, 0.04, r"object 0 has height 14.0 cm"),
+        # both outside: both named, in the one line
+        ({"radius": 0.025, "height": 0.35}, 0.04, r"object 0 has radius 2.5 cm .* radii of 5.0 cm; object 0 has height 35.0 cm .* heights of 20.0 cm"),
         ({"pusher_z": 0.05}, 0.04, r"push height 5.0 cm above the table; the barrier was trained at 12.0 cm"),
         ({}, 0.1, r"control period 100.0 ms is more than 2x the barrier's 40.0 ms"),
     ],

@@ -81,3 +81,12 @@ def test_a_published_margin_travels_in_the_card_and_the_filter_takes_it(trained,
     assert barrier.record.filter_defaults["margin"] == 0.02
     assert SafetyFilter(barrier).config.margin == 0.02
     assert SafetyFilter(barrier, margin=0.0).config.margin == 0.0  # the caller's word wins
+
+
+def test_a_published_card_records_the_versions_that_trained_it(published):
+    from dcbf_zoo._version import describe, stack_versions
+
+    folder, _ = published
+    record = load_barrier(str(folder)).record
+    assert record.versions == stack_versions()
+    assert f"| made with | {describe(stack_versions())} |" in (folder / "README.md").read_text()
