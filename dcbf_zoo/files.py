@@ -48,3 +48,24 @@ def crash_point(name: str) -> None:
     once (exit code 75), as a kill would: how the fault-injection tests stop a real writer."""
     if os.environ.get(CRASH_ENV) == name:
         os._exit(75)
+
+
+def read_yaml(text: str, where: str):
+    """YAML as the safe loader reads it, but refusing aliases (`*name`): a card is plain data, and an
+    alias is how a few kilobytes expand to gigabytes (a "billion laughs"). ValueError naming
+    `where` and the line of the first alias, or of any other YAML error."""
+    import yaml
+
+    class NoAliases(yaml.SafeLoader):
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                event = self.peek_event()
+                raise ValueError(f"{where}: YAML alias *{event.anchor} at line {event.start_mark.line + 1}; cards may not use aliases")
+            return super().compose_node(parent, index)
+
+    try:
+        return yaml.load(text, Loader=NoAliases)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as error:
+        raise ValueError(f"{where}: not valid YAML ({' '.join(str(error).split())})") from None
+    except RecursionError:
+        raise ValueError(f"{where}: YAML nested too deeply to be a card") from None

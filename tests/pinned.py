@@ -27,6 +27,6 @@ def exact_on_pinned_stack(what: str, recorded: dict[str, str] | None = None) -> 
     recorded = pinned_versions() if recorded is None else recorded
     if moved := differences(recorded):
         pytest.skip(
-            f"{what} is exact only on {describe(recorded)} ({'; '.join(moved)}); `make setup` installs it, "
+            f"{what}: exact only on {describe(recorded)} ({'; '.join(moved)}); `make setup` installs those, "
             f"and tests/evaluation/test_committed_rates.py checks the committed rates on {describe(stack_versions())}"
         )

@@ -33,3 +33,21 @@ def test_the_demo_runs_on_the_panda_and_reports_the_arm(tmp_path):
     assert rows[0].result.reached and rows[0].robot == "panda"
     assert "arm contacts (steps)" in format_table(rows)
     assert plot_demo(rows, cfg, tmp_path / "panda.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_readmes_demo_figures_are_what_make_demo_gives_on_the_pinned_stack():
+    from pinned import exact_on_pinned_stack
+
+    exact_on_pinned_stack("the README's demo figures (`make demo`: 40 bottles, seed 3)")
+    rows = {r.name: r.result for r in run_demo(SceneConfig(n_objects=40), seed=3, controllers=("do_nothing", "backstep", "apf", "dcbf"))}
+    straight = rows["do_nothing"]
+    tipped = np.asarray(straight.max_tilt_deg) >= 15.0
+    # "Do Nothing reaches the goal but tips three bottles (one falls, 92.1°)"
+    assert straight.reached and tipped.sum() == 3 and round(float(np.max(straight.max_tilt_deg)), 1) == 92.1
+    # "Back-stepping tips two and never gets through; APF is safe but freezes near the start"
+    assert (np.asarray(rows["backstep"].max_tilt_deg) >= 15.0).sum() == 2 and not rows["backstep"].reached
+    assert rows["apf"].safe and not rows["apf"].reached
+    # "the learned filter ... reaches the goal (1.6 cm) with no bottle past 4.2°"
+    learned = rows["dcbf"]
+    assert learned.reached and learned.safe and round(learned.final_distance * 100, 1) == 1.6
+    assert round(float(np.max(learned.max_tilt_deg)), 1) == 4.2
