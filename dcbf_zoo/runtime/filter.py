@@ -256,6 +256,7 @@ class SafetyFilter:
         self.config = config or FilterConfig.from_card(defaults, **overrides)
         self.envelope = Envelope.from_dict(getattr(record, "envelope", None))
         self.history_length = barrier.config.history
+        self._uses_geometry = bool(getattr(barrier.config, "uses_geometry", False))
         self._objects = ObjectHistory(self.history_length, self.envelope.control_period)
         self.reset()
 
@@ -338,7 +339,7 @@ class SafetyFilter:
         taken at) and `envelope` (this step's ways outside the barrier's envelope; [] inside)."""
         inputs, reason = read_inputs(robot_xy, objects, u_nom)
         if reason is None:
-            reason = _read_extras(time, sizes, push_height, len(inputs[1]))
+            reason = _read_extras(time, sizes, push_height, len(inputs[1])) or self._missing_geometry(sizes, push_height, len(inputs[1]))
         if reason is not None:
             return np.zeros(2), self._info(untrusted=reason, history_reset=self._keep_history(objects, time))
         robot, objects, u_raw = inputs
@@ -369,15 +370,23 @@ class SafetyFilter:
             encoding, origin = self._encode(which)
             return self._score(encoding, origin, robot, actions).min(axis=0)
 
-    def _geometry_of(self, sizes: Any, push_height: float | None, n: int) -> np.ndarray | None:
-        """(N, 3) radius, height and push height of each object, for a barrier that reads them."""
-        if not getattr(self.barrier.config, "uses_geometry", False):
+    def _missing_geometry(self, sizes: Any, push_height: float | None, n: int) -> str | None:
+        """Why a barrier that reads each object's geometry cannot judge this step, or None: a
+        missing input is untrusted input, so the step gives the zero action rather than raising.
+        With no objects there is nothing to judge, and nothing is missing."""
+        if not self._uses_geometry or n == 0 or (sizes is not None and push_height is not None):
             return None
-        if sizes is None or push_height is None:
-            raise ValueError(
-                f"this barrier reads each object's geometry (features {tuple(self.barrier.config.object_features)}): "
-                "pass sizes=(N, 2) radius and height (m) and push_height (m above the table) to SafetyFilter.step"
-            )
+        missing = " and ".join(name for name, value in (("sizes", sizes), ("push_height", push_height)) if value is None)
+        return (
+            f"{missing} not given; this barrier reads each object's geometry (features {tuple(self.barrier.config.object_features)}): "
+            "expected sizes=(N, 2) radius and height (m) and push_height (m above the table)"
+        )
+
+    def _geometry_of(self, sizes: Any, push_height: float | None, n: int) -> np.ndarray | None:
+        """(N, 3) radius, height and push height of each object, for a barrier that reads them
+        (None without objects: there is nothing to encode)."""
+        if not self._uses_geometry or n == 0:
+            return None
         geometry = np.empty((n, 3), np.float32)
         geometry[:, :2] = np.asarray(sizes, dtype=np.float64).reshape(n, 2)
         geometry[:, 2] = float(push_height)

@@ -23,11 +23,11 @@ from typing import Any
 
 import yaml
 
-from dcbf_zoo.files import file_sha256
+from dcbf_zoo.files import file_sha256, read_yaml
 from dcbf_zoo.places import CARDS, describe_search, search_path, shipped_dir, user_dir
 from dcbf_zoo.places import is_path as places_is_path
 from dcbf_zoo.runtime.filter import FilterConfig
-from dcbf_zoo.zoo.record import CARD, METADATA_KEY, NAME, NAME_RULE, WEIGHTS, BarrierRecord
+from dcbf_zoo.zoo.record import CARD, METADATA_KEY, NAME, NAME_RULE, PENDING_CARD, WEIGHTS, BarrierRecord
 
 
 class BarrierLoadError(ValueError):
@@ -116,20 +116,36 @@ def read_front_matter(card: Path) -> dict[str, Any]:
     if not text.startswith("---\n") or "\n---" not in text[4:]:
         raise BarrierLoadError(f"{card}: no YAML front matter; expected the card to open with a '---' block")
     try:
-        front = yaml.safe_load(text[4 : text.index("\n---", 4)])
-    except yaml.YAMLError as error:
-        raise BarrierLoadError(f"{card}: its front matter is not valid YAML ({_first_line(error)})") from error
+        # no aliases: a few kilobytes of them expand to gigabytes (a "billion laughs")
+        front = read_yaml(text[4 : text.index("\n---", 4)], f"{card}: its front matter")
+    except ValueError as error:  # read_yaml's one line, which names the card and what it refused
+        raise BarrierLoadError(str(error)) from None
     if not isinstance(front, dict):
         raise BarrierLoadError(f"{card}: its front matter is a {type(front).__name__}; expected a mapping")
     return front
 
 
-def card_block(folder: Path) -> dict[str, Any]:
-    """The `dcbf` mapping of a card's front matter."""
-    block = read_front_matter(folder / CARD).get("dcbf")
+def card_block(card: Path) -> dict[str, Any]:
+    """The `dcbf` mapping of a card's front matter (`card`: a card file, or a barrier's folder)."""
+    card = card / CARD if card.is_dir() else card
+    block = read_front_matter(card).get("dcbf")
     if not isinstance(block, dict):
-        raise BarrierLoadError(f"{folder / CARD}: its front matter's 'dcbf' is {type(block).__name__}; expected a mapping")
+        raise BarrierLoadError(f"{card}: its front matter's 'dcbf' is {type(block).__name__}; expected a mapping")
     return block
+
+
+def vouching_card(folder: Path, digest: str) -> dict[str, Any]:
+    """The card block whose `weights_sha256` is the weights' `digest`: the card's own, or the
+    pending card (`PENDING_CARD`) a rewrite leaves when it is killed between renaming the new
+    weights into place and renaming their card after them (`publish.write_published`). That
+    state is the new pair, complete on disk: reading it is rolling the rewrite forward."""
+    card = card_block(folder)
+    if card.get("weights_sha256") == digest:
+        return card
+    pending = folder / PENDING_CARD
+    if pending.is_file() and card_block(pending).get("weights_sha256") == digest:
+        return card_block(pending)
+    raise BarrierLoadError(f"{folder / WEIGHTS}: checksum {digest} disagrees with the card's {card.get('weights_sha256')}")
 
 
 def read_record(folder: Path) -> BarrierRecord:
@@ -195,10 +211,8 @@ def check_agreement(folder: Path, card: dict[str, Any], record: BarrierRecord) -
 
 def verified_record(folder: Path) -> BarrierRecord:
     """The weights' record, once the checksum and the card agree with it."""
-    card = card_block(folder)
-    digest = file_sha256(_require(folder / WEIGHTS))
-    if card.get("weights_sha256") != digest:
-        raise BarrierLoadError(f"{folder / WEIGHTS}: checksum {digest} disagrees with the card's {card.get('weights_sha256')}")
+    _require(folder / CARD)
+    card = vouching_card(folder, file_sha256(_require(folder / WEIGHTS)))
     record = read_record(folder)
     check_agreement(folder, card, record)
     return record
@@ -220,10 +234,24 @@ def _build(folder: Path, record: BarrierRecord):
             f"{folder / WEIGHTS}: tensors disagree with config {record.config}: "
             + ", ".join(f"{k} is {found.get(k)}, expected {expected.get(k)}" for k in differ[:4])
         )
+    check_values(folder / WEIGHTS, tensors, barrier.state_dict())
     barrier.load_state_dict(tensors)
     barrier.eval()
     barrier.record = record
     return barrier
+
+
+def check_values(path: Path, tensors: dict[str, Any], expected: dict[str, Any]) -> None:
+    """Every tensor of the dtype its parameter has (float32) and finite. `load_state_dict` would
+    convert float64, float16, int8 or bool silently into the float32 the config means, and a
+    checksum only says the file is the one its card names, not that the card's author meant it."""
+    import torch
+
+    for key, tensor in tensors.items():
+        if tensor.dtype != expected[key].dtype:
+            raise BarrierLoadError(f"{path}: tensor {key} is {str(tensor.dtype).removeprefix('torch.')}; expected {str(expected[key].dtype).removeprefix('torch.')}")
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise BarrierLoadError(f"{path}: tensor {key} holds non-finite values (NaN or infinity); expected finite weights")
 
 
 def load_barrier(reference: str | Path, cards_dir: str | Path | None = None):

@@ -11,6 +11,7 @@ one line that says what was wrong and what was expected.
 
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -19,13 +20,13 @@ from typing import Any
 from dcbf_zoo._version import __version__, stack_versions
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
-from dcbf_zoo.files import atomic_write_text, file_sha256
+from dcbf_zoo.files import atomic_write_text, crash_point, file_sha256
 from dcbf_zoo.places import SHIPPED
 from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
 from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
-from dcbf_zoo.zoo.record import CARD, NAME, NAME_RULE, WEIGHTS, BarrierRecord
+from dcbf_zoo.zoo.record import CARD, NAME, NAME_RULE, PENDING_CARD, WEIGHTS, BarrierRecord
 
 FULL = 1.0
 """Lightning's limit_train_batches / limit_val_batches for "every batch"."""
@@ -205,17 +206,37 @@ def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: An
 
 
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
-    """Weights then card, each written to a temporary name and renamed into place. The card is
-    written from the record as the weights' metadata will give it back (JSON with sorted keys), so
-    that a card regenerated from a loaded barrier is the same text."""
+    """Write the weights and their card as one pair: both or neither, whenever the writer is killed.
+
+    Two files cannot be renamed at once, so the pair is staged first: the new weights and the
+    new card are written in full, and fsync'd, under temporary names (the card as PENDING_CARD);
+    then the weights are renamed into place, then the card. Killed before the first rename, the
+    old pair is untouched; killed between the two, the weights on disk are the new ones and
+    PENDING_CARD is their card, which the loader reads when the card's checksum is the old one
+    (`load.vouching_card`), so the barrier loads, as the new pair, and the same command, rerun,
+    rewrites it whole. Keeping the old weights instead would need a third file and a rule for
+    which pair wins; rolling forward needs neither.
+
+    The card is written from the record as the weights' metadata will give it back (JSON with
+    sorted keys), so that a card regenerated from a loaded barrier is the same text."""
     from safetensors.torch import save_file
 
     record = BarrierRecord.from_json(record.to_json())
     folder.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().contiguous().clone() for k, v in barrier.state_dict().items()}
-    tmp = folder / f".{WEIGHTS}.tmp"
-    save_file(tensors, str(tmp), metadata=record.metadata())
-    tmp.chmod(0o644)  # safetensors writes owner-only files; published weights are for everyone
-    tmp.replace(folder / WEIGHTS)
-    atomic_write_text(folder / CARD, record.card(file_sha256(folder / WEIGHTS)))
+    weights = folder / f".{WEIGHTS}.tmp"
+    save_file(tensors, str(weights), metadata=record.metadata())
+    weights.chmod(0o644)  # safetensors writes owner-only files; published weights are for everyone
+    _fsync(weights)
+    atomic_write_text(folder / PENDING_CARD, record.card(file_sha256(weights)))
+    crash_point("barrier-pair-staged")
+    weights.replace(folder / WEIGHTS)
+    crash_point("barrier-weights-renamed")
+    (folder / PENDING_CARD).replace(folder / CARD)
     return folder
+
+
+def _fsync(path: Path) -> None:
+    """Flush a written file to disk, so that a power cut after its rename cannot leave it empty."""
+    with open(path, "rb") as handle:
+        os.fsync(handle.fileno())

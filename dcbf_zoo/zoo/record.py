@@ -20,6 +20,9 @@ RECORD_FORMAT = 1
 METADATA_KEY = "dcbf.record"
 WEIGHTS = "model.safetensors"
 CARD = "README.md"
+PENDING_CARD = ".README.md.pending"
+"""The card of weights being renamed into place: between the two renames of a rewrite it is the
+card of the weights on disk (`load.vouching_card`, `publish.write_published`)."""
 
 NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
 """A zoo name: what `publish` accepts and `load_barrier` looks up in the zoo's search path (`dcbf_zoo.places`)."""
