@@ -36,6 +36,13 @@ def test_every_committed_benchmark_records_the_pinned_versions(folder):
     assert f"Made with {describe(recorded)}." in (folder / "results.md").read_text()
 
 
+def test_the_committed_suite_records_the_pinned_versions():
+    suite = ROOT / "docs" / "benchmark-generalisation"
+    assert same_release(json.loads((suite / "versions.json").read_text()), pinned_versions())
+    recorded = json.loads((suite / "versions.json").read_text())
+    assert f"Made with {describe(recorded)}." in (suite / "suite.md").read_text()
+
+
 @pytest.mark.parametrize("card", CARDS, ids=lambda p: p.name)
 def test_every_card_records_the_versions_that_trained_and_measured_it(card):
     record = dcbf_zoo.load_barrier(str(card)).record

@@ -10,10 +10,13 @@ ordinary benchmark in its own folder (resumable, with its tables and pictures); 
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from dcbf_zoo._version import describe as describe_versions
+from dcbf_zoo._version import stack_versions
 from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, summarise, write_results
 from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.jobs import Executor
@@ -89,7 +92,9 @@ def suite_table(cells: list[dict[str, Any]]) -> str:
 def write_suite(cells: list[dict[str, Any]], out: Path) -> list[Path]:
     """suite.md, suite.csv and suite.png (safe-and-reach of each method in each family cell)."""
     out = Path(out)
-    (out / "suite.md").write_text(suite_table(cells) + "\n")
+    versions = stack_versions()  # one process ran every cell (each cell's folder records them too)
+    (out / "versions.json").write_text(json.dumps(versions, indent=1) + "\n")
+    (out / "suite.md").write_text(suite_table(cells) + f"\n\nMade with {describe_versions(versions)}.\n")
     keys = ["family", "objects", "density", "method", "episodes", "safe_and_reach", "safe", "stall", "final_distance"]
     with open(out / "suite.csv", "w", newline="") as handle:
         writer = csv.writer(handle)

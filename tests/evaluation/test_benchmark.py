@@ -162,6 +162,10 @@ def test_a_suite_runs_each_family_as_its_own_benchmark_and_sums_them_up(tmp_path
     written = write_suite(cells, tmp_path)
     assert all(p.is_file() for p in written)
     assert "| shelf | 50 | 40 | Do Nothing | 1 |" in (tmp_path / "suite.md").read_text()
+    from dcbf_zoo._version import describe, stack_versions
+
+    assert f"Made with {describe(stack_versions())}." in (tmp_path / "suite.md").read_text()
+    assert json.loads((tmp_path / "versions.json").read_text()) == stack_versions()
 
 
 def test_a_panda_benchmark_counts_arm_contacts_and_tracking_and_keeps_its_rows_apart(tmp_path):
