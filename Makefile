@@ -28,7 +28,7 @@ demo: setup
 	$(BIN)/dcbf demo --objects 40 --seed 3 --out demo.png --video demo.mp4
 
 test: setup
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 bench: setup
 	$(BIN)/python benchmarks/sim_throughput.py

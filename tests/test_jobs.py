@@ -29,6 +29,10 @@ from dcbf_zoo import jobs
 from dcbf_zoo.jobs import Executor, ExecutorError, ray_session, run_jobs
 from dcbf_zoo.sim import SceneConfig
 
+pytestmark = pytest.mark.xdist_group("ray")
+"""`make test` runs the suite on two workers (pytest-xdist, --dist loadgroup): the tests that start
+Ray instances share one, so that two Ray instances never start at once on two cores."""
+
 REPO = Path(__file__).resolve().parents[1]
 HAS_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(not HAS_RAY, reason='ray is not installed: pip install "dcbf_zoo[ray]" (make setup installs it)')
