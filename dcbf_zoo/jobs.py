@@ -19,10 +19,12 @@ from __future__ import annotations
 import importlib
 import json
 import logging
+import math
 import multiprocessing
 import os
 import re
 import signal
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -57,6 +59,8 @@ class Executor:
     """Ray's cluster: none starts a local Ray instance with --workers CPUs; auto or host:port (on a node of it), or ray://host:port, joins a running one."""
     retries: int = 3
     """Ray: how often a job is rerun when its worker process or node dies (a job's own error is never retried)."""
+    connect_timeout: float = 10.0
+    """Ray: seconds to wait for the cluster at --address to answer before giving up."""
 
     def __post_init__(self) -> None:
         if self.kind not in EXECUTORS:
@@ -67,11 +71,21 @@ class Executor:
             raise ValueError(f"address {self.address!r}: expected auto, ray://host:port or host:port (a running Ray cluster)")
         if not (isinstance(self.retries, int) and self.retries >= 0):
             raise ValueError(f"retries={self.retries!r}: expected a whole number >= 0")
+        timeout = self.connect_timeout
+        if not (isinstance(timeout, (int, float)) and math.isfinite(timeout) and timeout > 0):
+            raise ValueError(f"connect_timeout={timeout!r}: expected a positive number of seconds")
 
     def check(self) -> None:
         """Refuse, before any work, an executor that cannot run here (Ray asked for, not installed)."""
         if self.kind == "ray":
             _import_ray()
+
+    def connect(self, workers: int) -> None:
+        """Connect to Ray now, if this executor is Ray's: a command does so before it takes any
+        lock, since a dataset's writer lock held while waiting for a cluster blocks every other
+        writer of it. The jobs later find the session open (`ray_session`)."""
+        if self.kind == "ray":
+            ray_session(self, workers)
 
 
 def _import_ray():
@@ -176,6 +190,7 @@ def ray_session(executor: Executor, workers: int):
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         loaded = sorted(m for m in list(sys.modules) if m in PRELOADED or m.startswith("dcbf_zoo."))
         quiet = {"logging_level": logging.WARNING, "log_to_driver": True, "runtime_env": {"worker_process_setup_hook": _preload(loaded)}}
+        _check_listening(executor)
         try:
             if executor.address is None:  # "local": always a new instance, never a cluster found by chance
                 ray.init(address="local", num_cpus=workers, include_dashboard=False, **quiet)
@@ -185,6 +200,22 @@ def ray_session(executor: Executor, workers: int):
             where = executor.address or "a new local instance"
             raise ExecutorError(f"could not start Ray ({where}): {' '.join(str(error).split())[:300]}") from None
     return ray
+
+
+def _check_listening(executor: Executor) -> None:
+    """Refuse, within `connect_timeout`, a cluster address where nothing answers: `ray.init`
+    itself retries such an address for minutes. (A listener that is not Ray is left to Ray.)"""
+    if executor.address in (None, "auto"):
+        return
+    host, _, port = executor.address.removeprefix("ray://").rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=executor.connect_timeout).close()
+    except OSError as error:  # refused, unreachable, unknown host, or no answer in time
+        reason = "no answer" if isinstance(error, TimeoutError) else " ".join(str(error).split()) or type(error).__name__
+        raise ExecutorError(
+            f"could not reach Ray at {executor.address} within {executor.connect_timeout:g} s ({reason}); "
+            "expected a running Ray cluster there (start one with `ray start --head`, or raise --connect-timeout)"
+        ) from None
 
 
 def _ray_map(fn, jobs: Sequence[Any], workers: int, executor: Executor, stage) -> Iterator[Any]:

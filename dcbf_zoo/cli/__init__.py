@@ -11,12 +11,19 @@ from __future__ import annotations
 import argparse
 import sys
 
-from dcbf_zoo.cli.commands import COMMANDS
-from dcbf_zoo.data.format import DatasetError
-from dcbf_zoo.jobs import WorkerLost
-
 INTERRUPTED = 130
 """The shell's code for a process ended by SIGINT (128 + 2)."""
+LOADING_INTERRUPTED = "dcbf: interrupted; stopped before starting, nothing written"
+
+# The console script imports this module before `main` runs, and the commands (numpy, zarr,
+# mujoco behind them) take most of a second to load: Ctrl-C then is the same one line.
+try:
+    from dcbf_zoo.cli.commands import COMMANDS
+    from dcbf_zoo.data.format import DatasetError
+    from dcbf_zoo.jobs import WorkerLost
+except KeyboardInterrupt:
+    print(LOADING_INTERRUPTED, file=sys.stderr)
+    raise SystemExit(INTERRUPTED) from None
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -52,9 +59,23 @@ def one_line(error: BaseException) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        args = build_parser().parse_args(argv)
+        args = parse(argv)
+    except KeyboardInterrupt:  # before a subcommand was chosen: while parsing
+        print(LOADING_INTERRUPTED, file=sys.stderr)
+        return INTERRUPTED
+    return args if isinstance(args, int) else run(args)
+
+
+def parse(argv: list[str] | None) -> argparse.Namespace | int:
+    """The parsed command line, or the exit code when parsing ended the run (--help, a bad option)."""
+    try:
+        return build_parser().parse_args(argv)
     except SystemExit as stop:  # --help, or a bad option already reported in one line
         return stop.code if isinstance(stop.code, int) else 0 if stop.code is None else 2
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the chosen subcommand; an error or Ctrl-C is one line (unless --debug)."""
     try:
         return args.run(args)
     except KeyboardInterrupt:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo._version import stack_versions
-from dcbf_zoo.cli.options import add_fields, default_of, from_args, whole_number
+from dcbf_zoo.cli.options import add_fields, default_of, from_args, positive_number, whole_number
 from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.data.collect import CollectRequest, collect
 from dcbf_zoo.data.export import export_hf
@@ -32,6 +32,7 @@ from dcbf_zoo.data.validate import orphans, validate_dataset
 from dcbf_zoo.evaluation import benchmark as bench
 from dcbf_zoo.evaluation import video as video_module
 from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate, write_calibration
+from dcbf_zoo.evaluation.closed_loop import published_barrier
 from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
 from dcbf_zoo.evaluation.suite import SUITES, run_suite, suite_methods, suite_table, write_suite
 from dcbf_zoo.evaluation.targets import card_notes
@@ -58,13 +59,18 @@ def _workers(parser: argparse.ArgumentParser, function) -> None:
     """--workers, and where they run: --executor local|ray, --address, --retries (one `Executor`)."""
     default = default_of(function, "workers")
     parser.add_argument("--workers", type=COUNT, default=default, help=f"worker processes; with Ray, jobs at once (default {default})")
-    add_fields(parser, Executor, flags={"kind": "--executor"}, choices={"kind": EXECUTORS}, parsers={"retries": whole_number(0)})
+    add_fields(
+        parser, Executor, flags={"kind": "--executor"}, choices={"kind": EXECUTORS},
+        parsers={"retries": whole_number(0), "connect_timeout": positive_number},
+    )
 
 
 def _executor(args: argparse.Namespace) -> Executor:
-    """The parsed executor, refused now (one line) if it cannot run here, e.g. Ray not installed."""
+    """The parsed executor, refused now (one line) if it cannot run here (Ray not installed, or
+    no cluster answering at --address), and connected: before the command takes any lock."""
     executor = from_args(Executor, args)
     executor.check()
+    executor.connect(args.workers)
     return executor
 
 
@@ -169,7 +175,7 @@ def add_render(commands: Subparsers) -> None:
     parser.add_argument("--still", default=None, help="also write one frame as a PNG (shortly after the first bottle tips)")
     parser.add_argument("--width", type=whole_number(16), default=320, help="pixels per panel (default 320)")
     parser.add_argument("--height", type=whole_number(16), default=240, help="pixels per panel (default 240)")
-    parser.add_argument("--fps", type=float, default=None, help="frames per second (default: real time, one frame per control step)")
+    parser.add_argument("--fps", type=positive_number, default=None, help="frames per second (default: real time, one frame per control step)")
     parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="what pushes in a task (default sphere)")
     parser.set_defaults(run=run_render)
 
@@ -425,6 +431,8 @@ def run_refine(args: argparse.Namespace) -> int:
     config, executor = from_args(RefineConfig, args), _executor(args)
     entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet, executor=executor)
     if _already_written(args.dataset, entry):
+        if args.version is None:  # "newest" meant the version this round refined, not its own delta
+            print(f"{args.dataset}: that round refined {entry['producer']['source_version']}; to refine {entry['id']} as well, add --version {entry['id']}")
         return 0
     c = entry["counts"]
     print(
@@ -552,6 +560,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
     if args.update_cards and config.robot != "sphere":
         raise ValueError(f"--update-cards with --robot {config.robot}: the cards report the sphere benchmark; drop one of them")
+    _check_barriers(config)
     executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
     print(f"dcbf benchmark: results go to {out}", flush=True)
@@ -576,6 +585,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
 def run_suite_command(args: argparse.Namespace) -> int:
     methods = tuple(args.methods or suite_methods())
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
+    _check_barriers(config)
     executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
     _version_notes(config)
@@ -586,6 +596,20 @@ def run_suite_command(args: argparse.Namespace) -> int:
     print(f"wall time of this run: {(time.perf_counter() - started) / 60:.1f} min")
     print(f"wrote {', '.join(str(p) for p in write_suite(cells, out))}")
     return 0
+
+
+def _barriers_of(config) -> list[str]:
+    """The published barriers a benchmark's methods name (`initial`, `ours:<name>`), in order."""
+    names = [config.initial if m == bench.INITIAL else m.split(":", 1)[1] if m.startswith("ours:") else None for m in config.methods]
+    return list(dict.fromkeys(n for n in names if n))
+
+
+def _check_barriers(config) -> None:
+    """Load every barrier the methods name before any episode runs (or any folder is made): a
+    name that is not in the zoo is refused in one line that lists the zoo's barriers, rather than
+    after the episodes, when `--update-cards` would find no cells to write."""
+    for name in _barriers_of(config):
+        published_barrier(name)  # BarrierLoadError: what is wrong, and the zoo's names (loaded once: the episodes reuse it)
 
 
 def _version_notes(config) -> None:

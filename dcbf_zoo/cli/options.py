@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import ast
 import inspect
+import math
 import textwrap
 import types
 import typing
@@ -59,6 +60,17 @@ def whole_number(at_least: int) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def positive_number(text: str) -> float:
+    """An argparse type: a finite number > 0 (a rate, a timeout); anything else is refused, the bad value named."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a number > 0") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"got {text}; expected a finite number > 0")
+    return value
 
 
 def _argument(kind: Any, default: Any) -> dict[str, Any]:

@@ -7,7 +7,7 @@ from typing import Any
 
 import yaml
 
-from dcbf_zoo.files import atomic_write_text
+from dcbf_zoo.files import atomic_write_text, read_yaml
 from dcbf_zoo.data.format import CARD, FORMAT_VERSION, DatasetError
 
 
@@ -151,10 +151,10 @@ def read_card_fields(root: Path) -> dict[str, Any]:
     end = text.find("\n---", 4)
     if end < 0:
         raise DatasetError(f"{path}: YAML front matter is not closed by '---'")
-    try:
-        fields = yaml.safe_load(text[4:end])
-    except yaml.YAMLError as error:
-        raise DatasetError(f"{path}: front matter is not valid YAML ({error})") from None
+    try:  # from the opening '---' (a YAML document start), so that errors give the file's line numbers
+        fields = read_yaml(text[:end], str(path))
+    except ValueError as error:  # an alias (a "billion laughs" card), deep nesting, or not YAML
+        raise DatasetError(str(error)) from None
     if not isinstance(fields, dict):
         raise DatasetError(f"{path}: front matter is not a mapping")
     return fields

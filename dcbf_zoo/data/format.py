@@ -56,6 +56,8 @@ Face `datasets` folder (`save_to_disk`)::
 
 from __future__ import annotations
 
+import re
+
 FORMAT_NAME = "dcbf_zoo.dataset"
 FORMAT_VERSION = 3
 READABLE_VERSIONS = (1, 2, 3)
@@ -160,3 +162,27 @@ class VersionNotFoundError(DatasetError):
 
 class DatasetLockedError(DatasetError):
     """Another process is writing to the dataset."""
+
+
+class ManifestError(DatasetError):
+    """A manifest not shaped as one: `problems` lists every way, one line each (`dcbf dataset validate`
+    prints them all; a reader says the first)."""
+
+    def __init__(self, problems: list[str]) -> None:
+        more = f" (and {len(problems) - 1} more; run `dcbf dataset validate`)" if len(problems) > 1 else ""
+        super().__init__(problems[0] + more)
+        self.problems = list(problems)
+
+
+DATASET_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,80}")
+"""A dataset name: a folder name in a datasets search path (`dcbf_zoo.places`) and the card's title,
+so no path separator, no leading dot, no space or newline (the zoo's names, `zoo.record.NAME`, are
+the lower-case kind of these)."""
+DATASET_NAME_RULE = "1 to 81 letters, digits, '.', '-' or '_', starting with a letter or digit"
+
+
+def check_dataset_name(name: object) -> str:
+    """`name` if it is a plain dataset name (DATASET_NAME), else DatasetError saying the rule."""
+    if not (isinstance(name, str) and DATASET_NAME.fullmatch(name)):
+        raise DatasetError(f"dataset name {name!r}: expected {DATASET_NAME_RULE}")
+    return name

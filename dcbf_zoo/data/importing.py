@@ -10,7 +10,10 @@ need re-simulation from saved states and refuse such parts, saying why.
 The whole table is checked before anything is written (`steps.read_steps`: the first bad row
 is named with its column). A part holds one object count, so a table whose episodes have
 several becomes one part per count, in the order they first appear; each part commits as every
-part does (`store.commit_part`), and an import run again writes nothing.
+part does (`store.commit_part`), and an import run again writes nothing. Refused before anything
+is written: an output folder inside another dataset's folder, a new dataset's name that is not a
+plain name (`format.DATASET_NAME`), and an `append` under another licence than the dataset's (a
+dataset has one licence, its card's).
 """
 
 from __future__ import annotations
@@ -21,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from dcbf_zoo.data.format import BASE_ID, MANIFEST, DatasetError
+from dcbf_zoo.data.format import BASE_ID, MANIFEST, DatasetError, check_dataset_name
 from dcbf_zoo.data.steps import StepsTable, parse_steps, read_steps
 from dcbf_zoo.data.store import (
+    DEFAULT_INFO,
     PartArrays,
     commit_part,
     committed_run,
@@ -60,7 +64,10 @@ def import_steps(
     if not (isinstance(source, str) and source.strip()):
         raise DatasetError("source: expected a few words on where the steps came from (simulator, robot, lab, paper)")
     root = Path(out)
+    _refuse_inside_another_dataset(root)
     exists = (root / MANIFEST).exists()
+    if not exists:
+        _check_new_name(name, root)
     if append and not exists:
         raise DatasetError(f"{root}: --append adds deltas to an existing dataset, and there is none here; drop --append to make one")
     if not append and exists:
@@ -70,12 +77,41 @@ def import_steps(
         manifest = read_manifest(root) if exists else new_manifest(name or root.name)
         if name and exists and name != manifest["name"]:
             raise DatasetError(f"{root}: the dataset is named {manifest['name']!r}, not {name!r}; drop --name to append to it")
+        if exists:
+            _refuse_another_licence(root, manifest, license.strip())
         finish_interrupted_commit(root, manifest)
         parts = parse_steps(table, first_part=len(manifest["parts"]))
         entries = []
         for part in parts:
             entries.append(_commit_one(root, manifest["name"], part, src, license, source, table.control_period, command))
         return entries
+
+
+def _refuse_inside_another_dataset(root: Path) -> None:
+    """A dataset folder holds its own parts only: a new one inside it (under `parts/`, say) would
+    be files its manifest does not name, or take the place of one of its parts."""
+    for folder in root.resolve().parents:
+        if (folder / MANIFEST).is_file():
+            raise DatasetError(f"{root} lies inside the dataset {folder} (its {MANIFEST} is there); choose an output folder outside it")
+
+
+def _check_new_name(name: str | None, root: Path) -> None:
+    """The name of a dataset this import begins: `name`, or the folder's, if a plain dataset name."""
+    try:
+        check_dataset_name(name if name is not None else root.name)
+    except DatasetError as error:
+        hint = "" if name is not None else f" (the folder's name {root.name!r} is used when no name is given: pass one)"
+        raise DatasetError(f"{error}{hint}") from None
+
+
+def _refuse_another_licence(root: Path, manifest: dict[str, Any], license: str) -> None:
+    """A dataset has one licence (its card's `license`); steps under another would be published under it."""
+    theirs = manifest.get("info", {}).get("license", DEFAULT_INFO["license"])
+    if license != theirs:
+        raise DatasetError(
+            f"{root}: the steps' licence {license} differs from the dataset's licence {theirs}; a dataset has one licence: "
+            f"import them into a dataset of their own, or pass --license {theirs} if their terms allow it"
+        )
 
 
 def _commit_one(root: Path, name: str, part: PartArrays, src, license: str, source: str, period: float, command: str | None) -> dict[str, Any]:

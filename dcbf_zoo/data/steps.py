@@ -114,6 +114,9 @@ def check_table(table, where: str = "steps table") -> StepsTable:
             f"{where}: no column {', '.join(missing)}; expected the columns {', '.join(REQUIRED)} "
             f"(and optionally {', '.join(n for n in STEPS_COLUMNS if n not in REQUIRED)})"
         )
+    unknown = [name for name in table.column_names if name not in STEPS_COLUMNS]
+    if unknown:  # a misspelt optional column (`lables`) would otherwise be dropped without a word
+        raise StepsTableError(f"{where}: unknown column(s) {', '.join(unknown)}; the steps table's columns are {', '.join(STEPS_COLUMNS)}")
     rows = table.num_rows
     if rows == 0:
         raise StepsTableError(f"{where}: no rows; expected at least one episode of two steps")

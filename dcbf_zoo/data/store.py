@@ -1,7 +1,9 @@
 """Writing datasets: parts as Zarr v3 groups, the manifest, checksums, the writer lock.
 
-Zarr promises no atomicity across files, so every part is written under `.tmp/`, hashed, and
-renamed into `parts/` only when complete; the manifest (and the card) are then replaced with
+Zarr promises no atomicity across files, so every part is written under `.tmp/`, hashed,
+fsync'd (every file and folder) and renamed into `parts/` only when complete, and `parts/` is
+fsync'd before the manifest names it, so that a power cut cannot leave a name over missing
+bytes; the manifest (and the card) are then replaced with
 `os.replace`. A writer killed at any moment leaves the manifest naming only complete parts, so
 readers always see the last complete version. One writer at a time holds `.lock` (an flock,
 released by the kernel when the holder dies, so a crash never leaves a stale lock).
@@ -43,8 +45,9 @@ from dcbf_zoo.data.format import (
     DatasetError,
     DatasetLockedError,
     FormatVersionError,
+    ManifestError,
 )
-from dcbf_zoo.data.verify import tree_checksum
+from dcbf_zoo.data.verify import manifest_problems, tree_checksum
 from dcbf_zoo.files import atomic_write_text, crash_point
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.sim.config import SceneConfig
@@ -78,12 +81,17 @@ def read_manifest(root: Path) -> dict[str, Any]:
         raise DatasetError(f"{path}: no manifest; is {root} a dcbf_zoo dataset?")
     try:
         manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
+    except RecursionError:  # json recurses once per level: "[[[[..." 10^5 deep overflows the stack
+        raise DatasetError(f"{path}: JSON nested too deeply to be a manifest") from None
+    except ValueError as error:  # not JSON, or not UTF-8
         raise DatasetError(f"{path}: not valid JSON ({error})") from None
-    if manifest.get("format") != FORMAT_NAME:
+    if isinstance(manifest, dict) and manifest.get("format") != FORMAT_NAME:
         raise DatasetError(f"{path}: format is {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
-    if manifest.get("format_version") not in READABLE_VERSIONS:
+    if isinstance(manifest, dict) and manifest.get("format_version") not in READABLE_VERSIONS:
         raise FormatVersionError(str(path), manifest.get("format_version"))
+    problems = manifest_problems(manifest, where=str(path))
+    if problems:
+        raise ManifestError(problems)
     return manifest
 
 
@@ -259,6 +267,25 @@ def _chunks(shape: tuple[int, ...]) -> tuple[int, ...]:
     return (max(1, min(CHUNK_ROWS, shape[0])),) + tuple(max(1, s) for s in shape[1:])
 
 
+def fsync_tree(root: Path) -> None:
+    """fsync every file under `root`, then every folder, deepest first. Zarr writes without fsync,
+    and a rename is durable before the bytes it names: after a power cut, a committed part's name
+    could stand over files that were never written."""
+    for folder, _, files in os.walk(root, topdown=False):
+        for name in files:
+            fsync_path(Path(folder) / name)
+        fsync_path(Path(folder))
+
+
+def fsync_path(path: Path) -> None:
+    """fsync one file or folder (a folder's fsync makes the names in it durable)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def write_part_store(path: Path, part: PartArrays, attrs: dict[str, Any]) -> None:
     """Write a part as a Zarr v3 group at `path` (which must not exist)."""
     import zarr
@@ -396,11 +423,14 @@ def commit_part(
     try:
         write_part_store(tmp, part, attrs)
         checksum = tree_checksum(tmp)
+        fsync_tree(tmp)
         crash_point("part-written")
         final.parent.mkdir(parents=True, exist_ok=True)
         if final.exists():  # an orphan from a writer killed between rename and manifest update
             shutil.rmtree(final)
         os.rename(tmp, final)
+        fsync_path(final.parent)  # the new name, before the manifest names it
+        fsync_path(root)  # and parts/ itself, when this commit made it
         crash_point("part-renamed")
     finally:
         if tmp.exists():

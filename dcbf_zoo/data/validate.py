@@ -2,11 +2,13 @@
 
 Each problem names where it is (the card, the manifest, or a part and its array or field)
 and what was expected. The checks: card fields and their agreement with the manifest;
-manifest structure and lineage; per part: the store exists, its content checksum, format
-version and attributes, every schema array's presence, dtype and shape, readability (a
-corrupted chunk fails to decompress), finiteness, monotonic episode ends that cover every
-step, tilt in [0, pi], per-episode object counts, label overrides pointing at real earlier
-samples, and the manifest's counts.
+manifest structure and lineage; per part: the store exists and is its own files (no symbolic
+link), its content checksum, format version and attributes, every schema array's presence,
+dtype and shape, readability (a corrupted chunk fails to decompress), finiteness, monotonic
+episode ends that cover every step, tilt in [0, pi], per-episode object counts, the values
+every reader also refuses (`verify.value_problems`: sizes, masses, frictions and push heights,
+origins in earlier parts, label overrides pointing at real earlier samples), and the
+manifest's counts.
 """
 
 from __future__ import annotations
@@ -30,9 +32,10 @@ from dcbf_zoo.data.format import (
     UNRECORDED,
     schema_for,
     DatasetError,
+    ManifestError,
 )
 from dcbf_zoo.data.store import PartArrays, count_part, read_manifest
-from dcbf_zoo.data.verify import absent_hint, lineage_problems, tree_checksum
+from dcbf_zoo.data.verify import absent_hint, lineage_problems, link_problems, tree_checksum, value_problems
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 """Training cuts windows into float32: a finite float64 beyond this becomes inf there."""
@@ -46,6 +49,8 @@ def validate_dataset(path: str | Path) -> list[str]:
     root = Path(path)
     try:
         manifest = read_manifest(root)
+    except ManifestError as error:
+        return list(error.problems)
     except DatasetError as error:
         return [str(error)]
     problems = _check_manifest(manifest)
@@ -81,9 +86,10 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[tuple
     pid = entry["id"]
     where = f"part {pid}"
     path = root / entry["path"]
-    if not path.exists():
+    links = link_problems(root, entry)
+    if links or not path.exists():
         sizes.append((0, 0))
-        return [f"{where}: store {entry['path']} is missing"]
+        return links or [f"{where}: store {entry['path']} is missing"]
     problems = []
     checksum = tree_checksum(path)
     if checksum != entry["checksum"]:
@@ -224,31 +230,7 @@ def _check_values(
         )
     if np.any(arrays["episodes/n_objects"] != symbols["N"]):
         problems.append(f"{where}, array episodes/n_objects: expected every episode to have {symbols['N']} objects")
-    problems += _check_overrides(where, arrays, index, sizes)
-    return problems
-
-
-def _check_overrides(where: str, arrays: dict[str, np.ndarray], index: int, sizes: list[tuple[int, int]]) -> list[str]:
-    part, step, obj, label = (arrays[f"overrides/{n}"] for n in ("part", "step", "object", "label"))
-    if len(label) == 0:
-        return []
-    problems = []
-    if np.any((part < 0) | (part > index)):
-        problems.append(f"{where}, array overrides/part: values must name this or an earlier part (0..{index})")
-        return problems
-    if np.any((label != 0) & (label != 1)):
-        problems.append(f"{where}, array overrides/label: values must be 0 (safe) or 1 (unsafe)")
-    steps, objects = (np.array([size[k] for size in sizes[: index + 1]]) for k in (0, 1))
-    if np.any((step < 0) | (step >= steps[part])):
-        problems.append(f"{where}, array overrides/step: a step row lies outside its part's steps")
-    beyond = (obj < 0) | (obj >= objects[part])
-    if np.any(beyond):
-        k = int(np.flatnonzero(beyond)[0])
-        problems.append(
-            f"{where}, array overrides/object: {int(beyond.sum())} indices outside their part's objects "
-            f"(first: object {int(obj[k])} of part #{int(part[k])}, which has {int(objects[part[k]])}); expected 0 <= object < N"
-        )
-    return problems
+    return problems + value_problems(where, arrays, index, sizes, unrecorded)
 
 
 def _check_card(root: Path, manifest: dict[str, Any]) -> list[str]:

@@ -38,6 +38,7 @@ from dcbf_zoo.data.store import (
     read_manifest,
     run_id,
     staging_folder,
+    version_checksum,
     writer_lock,
 )
 from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
@@ -230,6 +231,28 @@ def own_overrides(part_index: int, lengths: list[int], contexts: list[int], labe
     return label_overrides(np.full(len(steps_), part_index), steps_, objects_, values_)
 
 
+def round_run(barrier_id: dict[str, str], config: RefineConfig, version: str, checksum: str) -> dict[str, Any]:
+    """What identifies a round (`store.run_id`): the barrier, the settings and the version refined."""
+    return {"barrier": barrier_id, "settings": asdict(config), "version": version, "checksum": checksum}
+
+
+def newest_is_this_round(manifest: dict[str, Any], barrier_id: dict[str, str], config: RefineConfig) -> dict[str, Any] | None:
+    """The newest part, when this same round wrote it from the version before it; else None.
+
+    Without --version a round refines the newest version, and once it has committed, the newest
+    is its own delta: asked again, the same command would take its own output for new data and
+    write r002, r003, ... Its rerun (a crash after the commit included) is the same run, so the
+    same result: nothing written. A second round on purpose names the version it refines."""
+    if not manifest["parts"]:
+        return None
+    newest, ids = manifest["parts"][-1], [p["id"] for p in manifest["parts"]]
+    source = newest["producer"].get("source_version")
+    if newest["kind"] != "refinement" or source not in ids:
+        return None
+    checksum = version_checksum(manifest["parts"][: ids.index(source) + 1])
+    return newest if newest["producer"].get("run") == run_id("refine", round_run(barrier_id, config, source, checksum)) else None
+
+
 def refine(
     root: str | Path,
     barrier_ref: str,
@@ -247,13 +270,17 @@ def refine(
     ds_version = open_dataset(root, version)
     ds_version.require_states("a refinement round")
     barrier, producer_id = load_refining_barrier(barrier_ref)
+    if executor is not None:
+        executor.connect(workers)  # before the lock: waiting for a cluster must not block the dataset's other writers
     with writer_lock(root):
         manifest = read_manifest(root)
         finish_interrupted_commit(root, manifest)
         # the barrier by name and checksum: the same checkpoint under another path is the same run
         barrier_id = {k: producer_id[k] for k in ("name", "checksum")}
-        run = {"barrier": barrier_id, "settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum}
+        run = round_run(barrier_id, config, ds_version.version, ds_version.checksum)
         done_before = committed_run(manifest, run_id("refine", run))
+        if done_before is None and version is None:
+            done_before = newest_is_this_round(manifest, barrier_id, config)
         if done_before is not None:  # this round of this version is in the dataset already
             return {**done_before, "already_committed": True}
         part_id = next_part_id(manifest)

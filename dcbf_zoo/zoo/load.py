@@ -7,10 +7,13 @@ zoo's search path (`dcbf_zoo.places`), first wins: `$DCBF_ZOO_CARDS`, the user's
 (where `dcbf publish` writes), the zoo shipped with the package; a `cards_dir` given by the
 caller replaces that path.
 
-Nothing is unpickled: weights come from safetensors, the record from its JSON metadata. The
-weights' checksum must match the card's; the card and the record must agree on everything the
-runtime uses (config, dataset, parameters, filter defaults); every tensor must have the shape
-the config implies. Whatever is wrong, loading refuses with a `BarrierLoadError` that says so.
+Nothing is unpickled: weights come from safetensors, the record from its JSON metadata, the
+card's front matter from YAML without aliases (`files.read_yaml`). The weights' checksum must
+match the card's (or, after a rewrite killed between its two renames, the pending card's: see
+`vouching_card`); the card and the record must agree on everything the runtime uses (config,
+dataset, parameters, filter defaults); every tensor must have the shape and dtype (float32) the
+config implies, and be finite. Whatever is wrong, loading refuses with a `BarrierLoadError`
+that says so.
 """
 
 from __future__ import annotations

@@ -80,8 +80,8 @@ def test_a_geometry_barrier_trains_publishes_and_loads_with_its_features(geometr
 def test_the_filter_needs_the_geometry_of_a_geometry_barrier(geometric):
     safety = SafetyFilter(geometric)
     objects = np.array([[0.05, 0.0, 0.10, 0.0], [0.5, 0.5, 0.07, 0.0]])
-    with pytest.raises(ValueError, match=r"pass sizes=\(N, 2\) radius and height \(m\) and push_height"):
-        safety.step([0.0, 0.0], objects, [0.01, 0.0])
+    u, info = safety.step([0.0, 0.0], objects, [0.01, 0.0])  # without them: the zero action, and why
+    assert np.all(u == 0.0) and "sizes" in info["untrusted"]
     u, info = safety.step([0.0, 0.0], objects, [0.01, 0.0], sizes=[[0.04, 0.2], [0.05, 0.14]], push_height=0.09)
     assert np.all(np.isfinite(u)) and info["n_objects_evaluated"] >= 1 and np.isfinite(info["b_global"])
 

@@ -47,6 +47,8 @@ def test_every_rollout_command_hands_its_executor_to_the_package(command, option
         raise Handed
 
     monkeypatch.setattr(module, name, stand_in)
+    # no cluster here to connect to: what is checked is what the command hands over
+    monkeypatch.setattr(Executor, "connect", lambda self, workers: None)
     assert main([a.format(tmp=tmp_path) for a in argv] + options) == 2  # the stand-in's "error"
     assert seen == [expected]
     assert "Handed" in capsys.readouterr().err

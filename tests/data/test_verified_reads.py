@@ -3,6 +3,7 @@ is a DatasetError naming the file, from every reader; `validate` says the same, 
 
 import json
 import shutil
+import time
 
 import numpy as np
 import pytest
@@ -152,6 +153,8 @@ def test_validate_names_a_card_that_disagrees_with_the_manifest(relabelled, fiel
 def test_a_verified_part_is_not_hashed_again_until_a_file_changes(relabelled, monkeypatch):
     from dcbf_zoo.data import verify
 
+    monkeypatch.setattr(verify, "RACY_NS", 20_000_000)
+    time.sleep(0.03)  # the copy is older than the racy window (a part changed just before is not remembered)
     open_dataset(relabelled)  # verifies and remembers
     hashed = []
     monkeypatch.setattr(verify, "tree_checksum", lambda store: hashed.append(store) or "sha256:x")

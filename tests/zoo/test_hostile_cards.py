@@ -87,7 +87,7 @@ def test_a_card_with_a_yaml_alias_is_refused(cards):
 
 
 def test_a_billion_laughs_card_is_refused_at_once(cards):
-    with_front_matter_lines(cards / NAME, billion_laughs(9) * 1)  # 10^9 strings once expanded
+    with_front_matter_lines(cards / NAME, billion_laughs(9))  # 10^9 strings once expanded
     started = time.perf_counter()
     with pytest.raises(BarrierLoadError, match=r"cards may not use aliases") as refused:
         load_barrier(NAME, cards)

@@ -141,7 +141,7 @@ def filter_defaults_not_a_mapping(folder):
 @pytest.mark.parametrize(
     "damage, reason",
     [
-        (broken_yaml, "front matter is not valid YAML"),
+        (broken_yaml, "its front matter: not valid YAML"),
         (not_a_mapping, "front matter is a list; expected a mapping"),
         (dcbf_not_a_mapping, "'dcbf' is str; expected a mapping"),
         (no_card, "README.md is missing"),
