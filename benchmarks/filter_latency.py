@@ -170,7 +170,7 @@ def main() -> None:
         started = time.perf_counter()
         _, oracle_info = oracle.step(world.robot_xy, world.object_states(), u_nom)
         as_run.append(time.perf_counter() - started)
-    from dcbf_zoo.runtime.filter import candidate_actions
+    from dcbf_zoo.runtime.candidates import candidate_actions
 
     cfg = oracle.config
     candidates = candidate_actions(u_nom, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)

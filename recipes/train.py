@@ -12,7 +12,7 @@ from dcbf_zoo.training import BarrierDataModule, BarrierModule
 class BarrierCLI(LightningCLI):
     def add_arguments_to_parser(self, parser) -> None:
         # One setting for the history length: the data's, handed to the model.
-        parser.link_arguments("data.history", "model.history")
+        parser.link_arguments("data.history", "model.barrier.history")
 
 
 def main(args=None) -> None:

@@ -32,7 +32,7 @@ def recipe_args(tmp_path, dataset, *extra) -> list[str]:
     config = REPO / "recipes" / "configs" / "bottles4_initial.yaml"
     return [
         sys.executable, str(REPO / "recipes" / "train.py"), "fit", "--config", str(config),
-        f"--data.dataset={dataset}", "--data.batch_size=256", "--model.lstm_hidden=8",
+        f"--data.dataset={dataset}", "--data.batch_size=256", "--model.barrier.lstm_hidden=8",
         f"--trainer.default_root_dir={tmp_path}", f"--trainer.logger.init_args.save_dir={tmp_path / 'runs'}",
         "--trainer.enable_progress_bar=false", *extra,
     ]

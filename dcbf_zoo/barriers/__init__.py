@@ -1,8 +1,22 @@
-"""The barrier model: configuration (light) and modeling (torch)."""
+"""The barrier: one inference interface (`inference`), kinds registered by the `type` their
+configs carry (`register_barrier`, `build_barrier`), and the paper's kind: configuration (light)
+and modeling (torch)."""
 
+from dcbf_zoo.barriers._registry import DEFAULT_TYPE, barrier_config, barrier_types, build_barrier, register_barrier
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.barriers.inference import Barrier, BarrierSpec
 
-__all__ = ["BarrierConfig", "DenseContactBarrier"]
+__all__ = [
+    "DEFAULT_TYPE",
+    "Barrier",
+    "BarrierConfig",
+    "BarrierSpec",
+    "DenseContactBarrier",
+    "barrier_config",
+    "barrier_types",
+    "build_barrier",
+    "register_barrier",
+]
 
 
 def __getattr__(name: str):

@@ -6,6 +6,7 @@ import json
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from dcbf_zoo.barriers._registry import DEFAULT_TYPE
 from dcbf_zoo.barriers.features import LEGACY, check_features, uses_geometry
 from dcbf_zoo.configs import from_known_fields
 
@@ -32,8 +33,12 @@ class BarrierConfig:
     """Hidden widths of the robot-state MLP (its last width is its output)."""
     head_hidden: tuple[int, ...] = (128, 64)
     """Hidden widths of the fusion MLP before the scalar output."""
+    type: str = DEFAULT_TYPE
+    """The barrier kind (`barriers._registry`): this config is always the paper's LSTM barrier."""
 
     def __post_init__(self) -> None:
+        if self.type != DEFAULT_TYPE:
+            raise ValueError(f"BarrierConfig.type={self.type!r}: this config is the kind {DEFAULT_TYPE!r}; build other kinds from their own config")
         object.__setattr__(self, "object_features", tuple(self.object_features))
         object.__setattr__(self, "robot_features", tuple(self.robot_features))
         object.__setattr__(self, "robot_hidden", tuple(int(v) for v in self.robot_hidden))
@@ -58,7 +63,9 @@ class BarrierConfig:
         return uses_geometry(self.object_features)
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+        """The fields as plain types; without `type`, which a dict of the default kind leaves out
+        (so records written before kinds had names read, and are written back, as they were)."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items() if k != "type"}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)

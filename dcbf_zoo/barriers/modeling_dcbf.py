@@ -12,6 +12,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from dcbf_zoo.barriers._registry import DEFAULT_TYPE, register_barrier
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.barriers.features import object_features
 
@@ -25,6 +26,7 @@ def mlp(sizes: list[int], final_activation: bool) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+@register_barrier(DEFAULT_TYPE, config=BarrierConfig)
 class DenseContactBarrier(nn.Module):
     def __init__(self, config: BarrierConfig) -> None:
         super().__init__()

@@ -1,19 +1,15 @@
-"""The controller interface shared by the baselines, the learned filter and the oracle."""
+"""The controller interface shared by the baselines, the learned filter and the oracle: a controller
+maps the world's one `Observation` (`dcbf_zoo.sim.world`, built by `ClutterWorld.observation`) to an action."""
 
 from __future__ import annotations
 
-from typing import Protocol, TypedDict
+from typing import Protocol
 
 import numpy as np
 
+from dcbf_zoo.sim.world import Observation
 
-class Observation(TypedDict):
-    robot: np.ndarray
-    """(2,) end-effector planar position, m."""
-    goal: np.ndarray
-    """(2,) goal position, m."""
-    objects: np.ndarray
-    """(N, 4) per object: x, y, z (m) and tilt (rad)."""
+__all__ = ["Controller", "Observation", "step_towards"]
 
 
 class Controller(Protocol):

@@ -74,11 +74,21 @@ def _unsafe_cell(counts: dict[str, int]) -> str:
 
 
 def render_card(manifest: dict[str, Any]) -> str:
+    """The card's text: front matter, the parts table, then what the newest version holds, how it
+    was made, where imported steps came from, how to regenerate it and how to contribute one."""
     fields = card_fields(manifest)
-    counts = fields["counts"]
     info = manifest.get("info", {})
-    balance = counts["unsafe"] / max(counts["transitions"], 1)
-    lines = [
+    lines = _header(fields, info) + _parts_table(manifest["parts"]) + _newest(fields)
+    lines += _made_with(manifest["parts"]) + _imported(fields.get("imported"))
+    if fields["regenerate"]:
+        what = info.get("regenerate_label") or "A paper-scale version (the paper's 1,200 episodes; its episodes were longer, 9.6 M pairs in all) comes from:"
+        lines += ["", what, "", "```bash", fields["regenerate"], "```"]
+    lines += CONTRIBUTING
+    return "\n".join(lines) + "\n"
+
+
+def _header(fields: dict[str, Any], info: dict[str, Any]) -> list[str]:
+    return [
         "---",
         yaml.safe_dump(fields, sort_keys=False).rstrip(),
         "---",
@@ -87,16 +97,24 @@ def render_card(manifest: dict[str, Any]) -> str:
         "",
         info.get("description") or "Object-centric robot–bottle interaction episodes for Dense Contact Barrier Functions.",
         "",
-        "| version | kind | producer | episodes | steps | transitions | unsafe |",
-        "|---|---|---|---|---|---|---|",
     ]
-    for part in manifest["parts"]:
+
+
+def _parts_table(parts: list[dict[str, Any]]) -> list[str]:
+    lines = ["| version | kind | producer | episodes | steps | transitions | unsafe |", "|---|---|---|---|---|---|---|"]
+    for part in parts:
         c = part["counts"]
         lines.append(
             f"| {part['id']} | {part['kind']} | {producer_name(part['producer'])} | {c['episodes']} | {c['steps']} | "
             f"{c['transitions']} | {_unsafe_cell(c)} |"
         )
-    lines += [
+    return lines
+
+
+def _newest(fields: dict[str, Any]) -> list[str]:
+    counts = fields["counts"]
+    balance = counts["unsafe"] / max(counts["transitions"], 1)
+    return [
         "",
         f"Newest version `{fields['version']}`: {counts['transitions']} transitions, "
         f"{counts['unsafe']} unsafe ({balance:.1%}), {counts['safe']} safe by ground truth (a transition is "
@@ -106,34 +124,38 @@ def render_card(manifest: dict[str, Any]) -> str:
         "Read it with `dcbf_zoo.open_dataset(path, version=...)`, or with plain `zarr` (each part under "
         "`parts/` is a Zarr v3 group whose attributes describe it). Check it with `dcbf dataset validate`.",
     ]
-    made = [(p["id"], p["producer"]["command"]) for p in manifest["parts"] if p["producer"].get("command")]
-    if made:
-        lines += ["", "Made with:", "", "```bash"] + [f"{command}   # {pid}" for pid, command in made] + ["```"]
-    if fields.get("imported"):
-        lines += ["", "## Imported steps", ""]
-        lines += [
-            f"- part `{p['id']}`: {p['source']} (licence {p['license']}, from `{p.get('file', '?')}`)" for p in fields["imported"]
-        ]
-        lines += [
-            "",
-            "These steps were recorded outside dcbf_zoo's simulator: they carry no MuJoCo state of our scene, so they "
-            "cannot be restored or re-simulated. They train barriers as every part does (labels by tilt one step ahead, "
-            "or the source's own labels kept as overrides), but hold labels (`dcbf relabel --hold`), refinement rounds "
-            "and replays refuse them. Their unseen properties (mass, friction) are not recorded (NaN).",
-        ]
-    if fields["regenerate"]:
-        what = info.get("regenerate_label") or "A paper-scale version (the paper's 1,200 episodes; its episodes were longer, 9.6 M pairs in all) comes from:"
-        lines += ["", what, "", "```bash", fields["regenerate"], "```"]
-    lines += [
+
+
+def _made_with(parts: list[dict[str, Any]]) -> list[str]:
+    made = [(p["id"], p["producer"]["command"]) for p in parts if p["producer"].get("command")]
+    if not made:
+        return []
+    return ["", "Made with:", "", "```bash"] + [f"{command}   # {pid}" for pid, command in made] + ["```"]
+
+
+def _imported(imported: list[dict[str, Any]] | None) -> list[str]:
+    if not imported:
+        return []
+    lines = ["", "## Imported steps", ""]
+    lines += [f"- part `{p['id']}`: {p['source']} (licence {p['license']}, from `{p.get('file', '?')}`)" for p in imported]
+    return lines + [
         "",
-        "## Contributing a dataset",
-        "",
-        "Collect it with `dcbf collect`, or import steps recorded elsewhere with `dcbf dataset import` "
-        "(`datasets/README.md` in the repository says how), run `dcbf dataset validate PATH` "
-        "until it prints `valid`, and send the folder with its card. Every contributed dataset goes through the "
-        "same validator.",
+        "These steps were recorded outside dcbf_zoo's simulator: they carry no MuJoCo state of our scene, so they "
+        "cannot be restored or re-simulated. They train barriers as every part does (labels by tilt one step ahead, "
+        "or the source's own labels kept as overrides), but hold labels (`dcbf relabel --hold`), refinement rounds "
+        "and replays refuse them. Their unseen properties (mass, friction) are not recorded (NaN).",
     ]
-    return "\n".join(lines) + "\n"
+
+
+CONTRIBUTING = [
+    "",
+    "## Contributing a dataset",
+    "",
+    "Collect it with `dcbf collect`, or import steps recorded elsewhere with `dcbf dataset import` "
+    "(`datasets/README.md` in the repository says how), run `dcbf dataset validate PATH` "
+    "until it prints `valid`, and send the folder with its card. Every contributed dataset goes through the "
+    "same validator.",
+]
 
 
 def write_card(root: Path, manifest: dict[str, Any]) -> None:

@@ -3,7 +3,7 @@
 Each finished episode is staged at once as `.staging/<run>/episode_<k>.npz` (written to a
 temporary name, then renamed), so a run killed at any moment keeps every episode it finished.
 `resume=True` reruns only the missing ones; when all are staged, they are assembled into one
-part and committed (see `store.commit_part`). Episode k of a run with seed S is built from
+part and committed (see `store.transaction`). Episode k of a run with seed S is built from
 `episode_seed(S, k)`, so a resumed run collects exactly the episodes an uninterrupted one would.
 A local worker stages its own episode; a Ray task returns it and the driver stages it (see
 `jobs.run_jobs`), so the part's bytes do not depend on the executor.
@@ -12,7 +12,6 @@ A local worker stages its own episode; a Ray task returns it and the driver stag
 from __future__ import annotations
 
 import json
-import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -20,20 +19,10 @@ from typing import Any, Callable
 import numpy as np
 
 from dcbf_zoo.control import make_controller
-from dcbf_zoo.data.format import BASE_ID, MANIFEST, STAGING_DIR, DatasetError
+from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.data.staging import load_staged, stage_record
-from dcbf_zoo.data.store import (
-    finish_interrupted_commit,
-    commit_part,
-    episodes_to_arrays,
-    new_manifest,
-    next_part_id,
-    read_manifest,
-    run_id,
-    staging_folder,
-    writer_lock,
-)
-from dcbf_zoo.jobs import RUN_FILE, Executor, Staging, StagingError, run_jobs
+from dcbf_zoo.data.store import episodes_to_arrays, open_staging, run_id, transaction
+from dcbf_zoo.jobs import RUN_FILE, Executor, Staging, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord, run_episode
 from dcbf_zoo.sim.config import SceneConfig
 
@@ -95,25 +84,27 @@ def _run_of(scene: Any, episodes: Any, policy: Any, seed: Any) -> str:
     return run_id("collect", {"scene": scene, "episodes": episodes, "policy": policy, "seed": seed})
 
 
-def _already_collected(manifest: dict[str, Any], request: CollectRequest) -> dict[str, Any] | None:
-    """The part this collection already committed. Parts written before runs were recorded are
-    recognised by the settings their producer kept."""
+def _legacy_collection(request: CollectRequest) -> Callable[[dict[str, Any]], dict[str, Any] | None]:
+    """Recognises the part this collection committed before runs were recorded, by the settings
+    its producer kept."""
     run = collection_run(request)
-    for entry in manifest["parts"]:
-        p = entry["producer"]
-        legacy = _run_of(p.get("scene_config"), p.get("episodes"), p.get("name"), p.get("seed")) if p.get("type") == "policy" else None
-        if p.get("run", legacy) == run:
-            return entry
-    return None
+
+    def recognise(manifest: dict[str, Any]) -> dict[str, Any] | None:
+        for entry in manifest["parts"]:
+            p = entry["producer"]
+            if "run" in p or p.get("type") != "policy":
+                continue
+            if _run_of(p.get("scene_config"), p.get("episodes"), p.get("name"), p.get("seed")) == run:
+                return entry
+        return None
+
+    return recognise
 
 
 def _open_staging(staging: Staging, resume: bool) -> set[int]:
     if resume and not staging.folder.exists():
         _refuse_resume_of_another(staging)
-    try:
-        return staging.open(resume)
-    except StagingError as error:
-        raise DatasetError(str(error)) from None
+    return open_staging(staging, resume)
 
 
 def _refuse_resume_of_another(staging: Staging) -> None:
@@ -150,43 +141,27 @@ def collect(
     updates the dataset-level facts of the card. `executor` runs the episodes (default: local
     worker processes); the part is the same whichever runs them.
     """
-    root = Path(root)
-    with writer_lock(root):
-        manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(root.name)
-        finish_interrupted_commit(root, manifest)
-        done_before = _already_collected(manifest, request)
-        if done_before is not None:  # a rerun, or a resume of a run killed after its commit
-            return {**done_before, "already_committed": True}
-        part_id = next_part_id(manifest)
-        staging = Staging(staging_folder(root, collection_run(request)), request.__dict__, EPISODE_FILE, what="collection")
+    with transaction(root, collection_run(request), recognise=_legacy_collection(request)) as tx:
+        if tx.committed:  # a rerun, or a resume of a run killed after its commit
+            return tx.committed
+        staging = tx.staging(request.__dict__, EPISODE_FILE, what="collection")
         done = _open_staging(staging, resume)
         jobs = [
             (request.scene, request.policy, episode_seed(request.seed, k), k, str(staging.path(k)))
             for k in range(request.episodes)
             if k not in done
         ]
-        episodes = run_jobs(_run_one, jobs, workers, progress, desc=f"collect {part_id}", done=len(done), executor=executor, stage=_stage_one)
+        episodes = run_jobs(_run_one, jobs, workers, progress, desc=f"collect {tx.part_id}", done=len(done), executor=executor, stage=_stage_one)
         for k in episodes:
             if on_episode is not None:
                 on_episode(k)
         records = [load_staged(staging.path(k))[0] for k in range(request.episodes)]
-        producer = {
-            "type": "policy",
-            "name": request.policy,
-            "seed": request.seed,
-            "episodes": request.episodes,
-            "scene_config": request.scene,
-            "run": collection_run(request),
-        }
-        if command:
-            producer["command"] = command
-        entry = commit_part(
-            root,
+        producer = {"type": "policy", "name": request.policy, "seed": request.seed, "episodes": request.episodes, "scene_config": request.scene}
+        return tx.commit(
             episodes_to_arrays(records),
-            kind="base" if part_id == BASE_ID else "episodes",
+            kind="base" if tx.begins_dataset else "episodes",
             producer=producer,
             config=request.config,
+            command=command,
             info=info,
         )
-        shutil.rmtree(staging.folder)
-        return entry

@@ -37,6 +37,10 @@ from dcbf_zoo.sim.scene import SPEC_FIELDS, SceneSpec
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
 
 
+Rows = int | slice | np.ndarray
+"""Step rows of a part: one row, a slice, or an array of rows."""
+
+
 @dataclass
 class Part:
     """One part of a dataset, opened read-only."""
@@ -135,10 +139,65 @@ class Part:
     def task(self, episode: int) -> Task:
         return Task(start=self.group["episodes/start"][episode], goal=self.group["episodes/goal"][episode])
 
-    def sim_state(self, row: int) -> np.ndarray:
-        """The full MuJoCo integration state saved at step `row`."""
+    def context_rows(self, episode: int) -> int:
+        """How many of `episode`'s first rows are context: history for its windows (a re-simulated
+        episode's stored past), never the start of a transition."""
+        return int(self.read("episodes/context")[episode])
+
+    def seed(self, episode: int) -> int:
+        """The seed `episode`'s scene and task were built from."""
+        return int(self._take("episodes/seed", episode))
+
+    # -- step rows: `rows` is a row, a slice, or an array of rows (read as one contiguous block) --
+
+    def robot(self, rows: Rows) -> np.ndarray:
+        """End-effector positions at `rows`: (R, 2), or (2,) for one row."""
+        return self._take("steps/robot", rows)
+
+    def actions(self, rows: Rows) -> np.ndarray:
+        """The moves made from `rows`: (R, 2) (zero at an episode's last step), or (2,) for one row."""
+        return self._take("steps/action", rows)
+
+    def objects(self, rows: Rows) -> np.ndarray:
+        """Object states (x, y, tilt, relative height) at `rows`: (R, N, 4), or (N, 4) for one row."""
+        return self._take("steps/objects", rows)
+
+    def sim_states(self, rows: Rows) -> np.ndarray:
+        """The full MuJoCo integration states saved at `rows`: (R, K), or (K,) for one row."""
         self.require_states("no state can be restored")
-        return self.group["steps/sim_state"][row]
+        return self._take("steps/sim_state", rows)
+
+    def sim_state(self, row: int) -> np.ndarray:
+        """The full MuJoCo integration state saved at step `row`: (K,)."""
+        return self.sim_states(row)
+
+    @property
+    def state_size(self) -> int:
+        """K, the length of a saved MuJoCo state (0 in a part that is not restorable)."""
+        return int(self.group["steps/sim_state"].shape[1])
+
+    @property
+    def records_origins(self) -> bool:
+        """Whether the part's episodes record where they branched from (format 2 on)."""
+        return self.attrs.get("format_version", 0) >= 2 and "origin_part" in self.group["episodes"]
+
+    def origin(self, episode: int) -> tuple[int, int]:
+        """(part index, step row) of the stored step a re-simulated `episode` branched from;
+        (-1, -1) for an episode that is not a branch."""
+        return int(self._take("episodes/origin_part", episode)), int(self._take("episodes/origin_step", episode))
+
+    def _take(self, name: str, rows: Rows) -> np.ndarray:
+        try:
+            array = self.group[name]
+        except KeyError:
+            raise DatasetError(f"part {self.id}: array {name} is missing") from None
+        if isinstance(rows, (slice, int, np.integer)):
+            return array[rows]
+        rows = np.asarray(rows, np.int64)
+        if len(rows) == 0:
+            return array[0:0]
+        low = int(rows.min())
+        return array[low : int(rows.max()) + 1][rows - low]  # one block: a chunk is read whole anyway
 
 
 def _open_part(root: Path, index: int, entry: dict[str, Any]) -> Part:

@@ -10,7 +10,7 @@ need re-simulation from saved states and refuse such parts, saying why.
 The whole table is checked before anything is written (`steps.read_steps`: the first bad row
 is named with its column). A part holds one object count, so a table whose episodes have
 several becomes one part per count, in the order they first appear; each part commits as every
-part does (`store.commit_part`), and an import run again writes nothing. Refused before anything
+part does (`store.transaction`), and an import run again writes nothing. Refused before anything
 is written: an output folder inside another dataset's folder, a new dataset's name that is not a
 plain name (`format.DATASET_NAME`), and an `append` under another licence than the dataset's (a
 dataset has one licence, its card's).
@@ -24,19 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from dcbf_zoo.data.format import BASE_ID, MANIFEST, DatasetError, check_dataset_name
+from dcbf_zoo.data.format import MANIFEST, DatasetError, check_dataset_name
 from dcbf_zoo.data.steps import StepsTable, parse_steps, read_steps
-from dcbf_zoo.data.store import (
-    DEFAULT_INFO,
-    PartArrays,
-    commit_part,
-    committed_run,
-    finish_interrupted_commit,
-    new_manifest,
-    next_part_id,
-    read_manifest,
-    writer_lock,
-)
+from dcbf_zoo.data.store import DEFAULT_INFO, PartArrays, transaction
 
 HOLD_LABELS_NOTE = (
     "hold labels not computed: they re-simulate from each step's saved state, which imported steps lack; "
@@ -73,18 +63,9 @@ def import_steps(
     if not append and exists:
         raise DatasetError(f"{root}: a dataset is already here; pass --append to add the steps as deltas, or choose another --out")
     table = table if table is not None else read_steps(src)  # every row checked before the lock is taken
-    with writer_lock(root):
-        manifest = read_manifest(root) if exists else new_manifest(name or root.name)
-        if name and exists and name != manifest["name"]:
-            raise DatasetError(f"{root}: the dataset is named {manifest['name']!r}, not {name!r}; drop --name to append to it")
-        if exists:
-            _refuse_another_licence(root, manifest, license.strip())
-        finish_interrupted_commit(root, manifest)
-        parts = parse_steps(table, first_part=len(manifest["parts"]))
-        entries = []
-        for part in parts:
-            entries.append(_commit_one(root, manifest["name"], part, src, license, source, table.control_period, command))
-        return entries
+    # the overrides' part index is set where each part lands, at its commit
+    parts = parse_steps(table, first_part=0)
+    return [_commit_one(root, name, exists, part, src, license.strip(), source.strip(), table.control_period, command) for part in parts]
 
 
 def _refuse_inside_another_dataset(root: Path) -> None:
@@ -114,29 +95,34 @@ def _refuse_another_licence(root: Path, manifest: dict[str, Any], license: str) 
         )
 
 
-def _commit_one(root: Path, name: str, part: PartArrays, src, license: str, source: str, period: float, command: str | None) -> dict[str, Any]:
-    manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name)
-    run = f"import-{content_hash(part)}"
-    done = committed_run(manifest, run)
-    if done is not None:
-        return {**done, "already_committed": True}
-    part.arrays["overrides/part"][:] = len(manifest["parts"])  # the table's labels override this part's own samples
-    provenance = {"source": source.strip(), "license": license.strip(), "file": Path(src).name}
-    producer = {"type": "import", "name": f"imported: {source.strip()}", "source": provenance, "run": run}
-    if command:
-        producer["command"] = command
-    part_id = next_part_id(manifest)
-    info = {"license": license.strip()} if part_id == BASE_ID else None
-    return commit_part(
-        root,
-        part,
-        kind="base" if part_id == BASE_ID else "import",
-        producer=producer,
-        config=None,
-        info=info,
-        imported={"control_period": period, "source": provenance},
-        name=name,
-    )
+def _commit_one(
+    root: Path, name: str | None, existed: bool, part: PartArrays, src, license: str, source: str, period: float, command: str | None
+) -> dict[str, Any]:
+    """Commit one part of the table (its own run: the same steps imported again write nothing).
+    `existed`: whether the dataset was there before this import."""
+    with transaction(root, f"import-{content_hash(part)}", name=name) as tx:
+        if existed:
+            _refuse_another_dataset(root, tx.manifest, name, license)
+        if tx.committed:
+            return tx.committed
+        part.arrays["overrides/part"][:] = tx.part_index  # the table's labels override this part's own samples
+        provenance = {"source": source, "license": license, "file": Path(src).name}
+        return tx.commit(
+            part,
+            kind="base" if tx.begins_dataset else "import",
+            producer={"type": "import", "name": f"imported: {source}", "source": provenance},
+            config=None,
+            command=command,
+            info={"license": license} if tx.begins_dataset else None,
+            imported={"control_period": period, "source": provenance},
+        )
+
+
+def _refuse_another_dataset(root: Path, manifest: dict[str, Any], name: str | None, license: str) -> None:
+    """Steps appended to a dataset join it under its name and its licence."""
+    if name and name != manifest["name"]:
+        raise DatasetError(f"{root}: the dataset is named {manifest['name']!r}, not {name!r}; drop --name to append to it")
+    _refuse_another_licence(root, manifest, license)
 
 
 def content_hash(part: PartArrays) -> str:

@@ -29,17 +29,7 @@ import numpy as np
 
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.format import DatasetError
-from dcbf_zoo.data.store import (
-    commit_part,
-    committed_run,
-    finish_interrupted_commit,
-    label_overrides,
-    labels_only,
-    read_manifest,
-    run_id,
-    transition_rows,
-    writer_lock,
-)
+from dcbf_zoo.data.store import label_overrides, labels_only, run_id, transaction, transition_rows
 from dcbf_zoo.data.transitions import label_grid
 from dcbf_zoo.jobs import Executor, run_jobs
 from dcbf_zoo.rollout.hold import hold_labels
@@ -58,10 +48,9 @@ class HoldLabelConfig:
 def episode_hold_labels(part, episode: int, hold: int) -> tuple[np.ndarray, np.ndarray]:
     """Hold labels of one episode: (steps (K,), labels (K, N) int8) for its transition steps."""
     rows = part.episode_rows(episode)
-    context = part.read("episodes/context")[episode]
+    context = part.context_rows(episode)
     steps = transition_rows(np.array([rows.stop - rows.start]), np.array([context])) + rows.start
-    states = part.group["steps/sim_state"][rows.start : rows.stop]
-    return steps, hold_labels(part.scene_spec(episode), part.scene_config, states[steps + 1 - rows.start], hold)
+    return steps, hold_labels(part.scene_spec(episode), part.scene_config, part.sim_states(steps + 1), hold)
 
 
 def _job(args: tuple[str, str, int, int, int]) -> tuple[int, int, np.ndarray, np.ndarray]:
@@ -87,8 +76,8 @@ def _newest_by_this_rule(manifest: dict[str, Any], config: HoldLabelConfig, vers
     return newest if p.get("source_version") == newest["parent"] else None
 
 
-def _check_newest(root: Path, version: str) -> None:
-    newest = read_manifest(root)["parts"][-1]["id"]
+def _check_newest(root: Path, manifest: dict[str, Any], version: str) -> None:
+    newest = manifest["parts"][-1]["id"]
     if newest != version:
         raise DatasetError(
             f"{root}: cannot relabel version {version!r}: a labels delta is appended after the newest "
@@ -114,13 +103,33 @@ def relabel(
     ds_version = open_dataset(root, version)
     ds_version.require_states("relabelling by hold")
     run = run_id("relabel", {"settings": asdict(config), "version": ds_version.version, "checksum": ds_version.checksum})
-    with writer_lock(root):
-        manifest = read_manifest(root)
-        finish_interrupted_commit(root, manifest)
-    done_before = committed_run(manifest, run) or _newest_by_this_rule(manifest, config, version)
-    if done_before is not None:
-        return {**done_before, "already_committed": True}
-    _check_newest(root, ds_version.version)
+    if executor is not None:
+        executor.connect(workers)  # before the transaction: waiting for a cluster must not hold the lock
+    with transaction(root, run, recognise=lambda manifest: _newest_by_this_rule(manifest, config, version)) as tx:
+        if tx.committed:
+            return tx.committed
+        _check_newest(root, tx.manifest, ds_version.version)
+        changed, unsafe, total = _changed_labels(root, ds_version, config, workers, progress, executor)
+        if len(changed["label"]) == 0:
+            return None
+        label = changed["label"]
+        producer = {
+            "type": "relabel",
+            "rule": "hold",
+            "settings": asdict(config),
+            "source_version": ds_version.version,
+            "hold_unsafe": unsafe,
+            "labelled": total,
+            "to_unsafe": int(label.sum()),
+            "to_safe": int(len(label) - label.sum()),
+        }
+        base = ds_version.parts[0]
+        return tx.commit(labels_only(_as_overrides(changed)), kind="labels", producer=producer, config=base.scene_config, command=command)
+
+
+def _changed_labels(root: Path, ds_version, config: HoldLabelConfig, workers: int, progress: bool, executor: Executor | None):
+    """The samples whose hold label differs from their label at `ds_version`, sorted by key
+    ({part, step, object, label}: (M,) each), and the numbers of hold-unsafe and labelled samples."""
     grids = current_labels(ds_version)
     jobs = [
         (str(root.absolute()), ds_version.version, part.index, episode, config.hold)
@@ -142,25 +151,8 @@ def relabel(
     part, step, obj, label = (np.concatenate(c) for c in zip(*changed))
     # episodes finish in any order (workers, executors): the delta lists its overrides by key
     order = np.lexsort((obj, step, part))
-    part, step, obj, label = part[order], step[order], obj[order], label[order]
-    if len(label) == 0:
-        return None
-    producer = {
-        "type": "relabel",
-        "rule": "hold",
-        "settings": asdict(config),
-        "source_version": ds_version.version,
-        "hold_unsafe": unsafe,
-        "labelled": total,
-        "to_unsafe": int(label.sum()),
-        "to_safe": int(len(label) - label.sum()),
-        "run": run,
-    }
-    if command:
-        producer["command"] = command
-    with writer_lock(root):
-        _check_newest(root, ds_version.version)
-        base = ds_version.parts[0]
-        return commit_part(
-            root, labels_only(label_overrides(part, step, obj, label)), kind="labels", producer=producer, config=base.scene_config
-        )
+    return {"part": part[order], "step": step[order], "object": obj[order], "label": label[order]}, unsafe, total
+
+
+def _as_overrides(changed: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return label_overrides(changed["part"], changed["step"], changed["object"], changed["label"])

@@ -7,6 +7,10 @@ bytes; the manifest (and the card) are then replaced with
 `os.replace`. A writer killed at any moment leaves the manifest naming only complete parts, so
 readers always see the last complete version. One writer at a time holds `.lock` (an flock,
 released by the kernel when the holder dies, so a crash never leaves a stale lock).
+
+Every producer (collection, relabelling, import, a refinement round) writes through
+`transaction`: the lock, the recovery of an interrupted commit, the check that the run has not
+committed already, its staging and the commit, in one place and under one locking rule.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from collections.abc import Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import mujoco
 import numpy as np
@@ -49,6 +53,7 @@ from dcbf_zoo.data.format import (
 )
 from dcbf_zoo.data.verify import manifest_problems, tree_checksum
 from dcbf_zoo.files import atomic_write_text, crash_point
+from dcbf_zoo.jobs import Staging, StagingError
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
@@ -388,7 +393,8 @@ def commit_part(
     imported: dict[str, Any] | None = None,
     name: str | None = None,
 ) -> dict[str, Any]:
-    """Write `part` as the dataset's next part and publish it. The caller holds `writer_lock`.
+    """Write `part` as the dataset's next part and publish it. The caller holds `writer_lock`
+    (a producer uses `transaction`, which does).
 
     `config` is the scene its steps were simulated in (their push height is its end effector's
     unless the part brings its own); an imported part passes None and `imported` instead (its
@@ -402,20 +408,63 @@ def commit_part(
     """
     root = Path(root)
     manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name or root.name)
+    return _commit(root, manifest, part, kind=kind, producer=producer, config=config, part_id=part_id, info=info, imported=imported)
+
+
+def _commit(
+    root: Path,
+    manifest: dict[str, Any],
+    part: PartArrays,
+    *,
+    kind: str,
+    producer: dict[str, Any],
+    config: SceneConfig | None,
+    part_id: str | None = None,
+    info: dict[str, Any] | None = None,
+    imported: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """`commit_part` onto `manifest` (the dataset's, read under the lock), which it updates."""
+    part_id = _check_next(root, manifest, part_id, kind, config, imported)
+    parent = manifest["parts"][-1]["id"] if manifest["parts"] else None
+    if "steps/push_height" not in part.arrays:
+        part.arrays["steps/push_height"] = np.full(part.n_steps, config.ee_height if config is not None else np.nan)
+    state_size = part.arrays["steps/sim_state"].shape[1]
+    attrs = part_attrs(part_id, kind, parent, producer, config, part, state_size, imported)
+    checksum = _write_part(root, part_id, part, attrs)
+    entry = {
+        "id": part_id,
+        "kind": kind,
+        "parent": parent,
+        "producer": producer,
+        "path": f"{PARTS_DIR}/{part_id}.zarr",
+        "n_objects": part.n_objects,
+        "counts": count_part(part),
+        "checksum": checksum,
+        "created": attrs["created"],
+        "versions": attrs["versions"],
+    }
+    _publish(root, manifest, entry, info)
+    return entry
+
+
+def _check_next(
+    root: Path, manifest: dict[str, Any], part_id: str | None, kind: str, config: SceneConfig | None, imported: dict[str, Any] | None
+) -> str:
+    """The id of the part about to be committed (`part_id`, if given, must be the next one), and
+    refuse a kind or origin that part cannot have."""
     expected_id = next_part_id(manifest)
     part_id = part_id or expected_id
     if part_id != expected_id:
         raise DatasetError(f"{root}: the next part must be {expected_id!r}, not {part_id!r}")
     if (kind == "base") != (part_id == BASE_ID):
         raise DatasetError(f"{root}: part {part_id!r} cannot be of kind {kind!r}")
-    parent = manifest["parts"][-1]["id"] if manifest["parts"] else None
     if (config is None) == (imported is None):
         raise DatasetError(f"{root}: a part is either simulated in a scene (config) or imported (imported), not both or neither")
-    if "steps/push_height" not in part.arrays:
-        part.arrays["steps/push_height"] = np.full(part.n_steps, config.ee_height if config is not None else np.nan)
-    state_size = part.arrays["steps/sim_state"].shape[1]
-    attrs = part_attrs(part_id, kind, parent, producer, config, part, state_size, imported)
+    return part_id
 
+
+def _write_part(root: Path, part_id: str, part: PartArrays, attrs: dict[str, Any]) -> str:
+    """Write the part under `.tmp/`, hash it, make it durable and rename it into `parts/`; its checksum."""
     tmp_root = root / TMP_DIR
     tmp_root.mkdir(parents=True, exist_ok=True)
     tmp = tmp_root / f"{part_id}-{uuid.uuid4().hex}.zarr"
@@ -435,18 +484,11 @@ def commit_part(
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
-    entry = {
-        "id": part_id,
-        "kind": kind,
-        "parent": parent,
-        "producer": producer,
-        "path": f"{PARTS_DIR}/{part_id}.zarr",
-        "n_objects": part.n_objects,
-        "counts": count_part(part),
-        "checksum": checksum,
-        "created": attrs["created"],
-        "versions": attrs["versions"],
-    }
+    return checksum
+
+
+def _publish(root: Path, manifest: dict[str, Any], entry: dict[str, Any], info: dict[str, Any] | None) -> None:
+    """Name the written part in the manifest (the commit itself: one `os.replace`), then the card."""
     manifest["parts"].append(entry)
     manifest["format_version"] = FORMAT_VERSION  # older parts stay readable as they are
     manifest.setdefault("info", {}).update(info or {})
@@ -454,4 +496,112 @@ def commit_part(
     crash_point("manifest-written")
     write_card(root, manifest)
     crash_point("card-written")
-    return entry
+
+
+# -- the write transaction --------------------------------------------------------------
+
+
+@contextmanager
+def transaction(
+    root: str | Path,
+    run: str,
+    *,
+    name: str | None = None,
+    recognise: Callable[[dict[str, Any]], dict[str, Any] | None] | None = None,
+) -> Iterator[Transaction]:
+    """One writing run of dataset `root`: every producer (collect, relabel, import, a refinement
+    round) writes through one, and says only what it writes::
+
+        with transaction(root, run_id("collect", settings)) as tx:
+            if tx.committed:                  # this run committed before: a no-op
+                return tx.committed
+            staging = tx.staging(settings, "episode_{k:06d}.npz", what="collection")
+            ...                               # the work, staged as it finishes
+            return tx.commit(part, kind=..., producer={...}, config=scene)
+
+    Entering takes the writer lock, finishes what a writer killed mid-commit left
+    (`finish_interrupted_commit`), and looks for the part `run` already committed (by its
+    recorded run, or by `recognise(manifest)`: a part from before runs were recorded, or the
+    newest part being this run's own output). `tx.commit` writes and publishes the next part
+    (`commit_part`), stamped with the run, and then removes the run's staging. A run that
+    raises inside the `with` commits nothing: the dataset stays as it was and its staging is
+    kept for a resume. `name` names a dataset this run begins (default: the folder's name).
+
+    The locking rule, the same for every producer: the lock is held for the whole transaction,
+    from the idempotency check through the work to the commit, so the manifest a run checked is
+    the one it extends, and no writer takes a lock of its own. Readers take no lock (a version
+    never changes). Waiting on something outside the dataset (connecting to a cluster) comes
+    before the `with`, so that it does not block the dataset's other writers.
+    """
+    root = Path(root)
+    with writer_lock(root):
+        manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name or root.name)
+        finish_interrupted_commit(root, manifest)
+        before = committed_run(manifest, run) or (recognise(manifest) if recognise is not None else None)
+        yield Transaction(root, run, manifest, before)
+
+
+class Transaction:
+    """A writing run inside `transaction`, holding the dataset's writer lock."""
+
+    def __init__(self, root: Path, run: str, manifest: dict[str, Any], before: dict[str, Any] | None) -> None:
+        self.root, self.run, self.manifest = root, run, manifest
+        self.committed = None if before is None else {**before, "already_committed": True}
+        """The manifest entry of the part this run committed before (marked `already_committed`:
+        what a rerun returns, having written nothing), or None."""
+        self._written = False
+
+    @property
+    def part_id(self) -> str:
+        """The id the committed part will have: `base`, then r001, r002, ..."""
+        return next_part_id(self.manifest)
+
+    @property
+    def part_index(self) -> int:
+        """The index the committed part will have in the manifest (what overrides are keyed by)."""
+        return len(self.manifest["parts"])
+
+    @property
+    def begins_dataset(self) -> bool:
+        """Whether the committed part will be the dataset's base."""
+        return not self.manifest["parts"]
+
+    @property
+    def staging_folder(self) -> Path:
+        return staging_folder(self.root, self.run)
+
+    def staging(self, settings: dict[str, Any], pattern: str, *, what: str) -> Staging:
+        """The run's staging folder (not yet opened: `open_staging`), its jobs' files named by
+        `pattern`; named by the run, so that another writer's commit never takes its place."""
+        return Staging(self.staging_folder, settings, pattern, what=what)
+
+    def commit(
+        self,
+        part: PartArrays,
+        *,
+        kind: str,
+        producer: dict[str, Any],
+        config: SceneConfig | None,
+        command: str | None = None,
+        info: dict[str, Any] | None = None,
+        imported: dict[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """Commit `part` as the dataset's next part (`commit_part`), its producer stamped with the
+        run and the `command` that asked for it; then drop the run's staging. Its manifest entry."""
+        if self.committed is not None or self._written:
+            raise DatasetError(f"{self.root}: run {self.run} has committed its part already; a run commits one part")
+        producer = {**producer, "run": self.run, **({"command": command} if command else {})}
+        entry = _commit(self.root, self.manifest, part, kind=kind, producer=producer, config=config, info=info, imported=imported)
+        self._written = True
+        if self.staging_folder.exists():
+            shutil.rmtree(self.staging_folder)
+        return entry
+
+
+def open_staging(staging: Staging, resume: bool) -> set[int]:
+    """Start a run's staging, or (with `resume`) continue one with the same settings: the indices
+    of its finished jobs. A staging that cannot be continued as asked is a DatasetError."""
+    try:
+        return staging.open(resume)
+    except StagingError as error:
+        raise DatasetError(str(error)) from None

@@ -22,7 +22,6 @@ import numpy as np
 
 from dcbf_zoo.data.card import card_fields, read_card_fields
 from dcbf_zoo.data.format import (
-    BASE_ID,
     FORMAT_NAME,
     MANIFEST,
     PARTS_DIR,
@@ -81,59 +80,26 @@ def _check_manifest(manifest: dict[str, Any]) -> list[str]:
 
 
 def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[tuple[int, int]]) -> list[str]:
-    import zarr
-
-    pid = entry["id"]
-    where = f"part {pid}"
-    path = root / entry["path"]
-    links = link_problems(root, entry)
-    if links or not path.exists():
-        sizes.append((0, 0))
-        return links or [f"{where}: store {entry['path']} is missing"]
-    problems = []
-    checksum = tree_checksum(path)
-    if checksum != entry["checksum"]:
-        problems.append(f"{where}: content checksum {checksum} disagrees with the manifest's {entry['checksum']}{absent_hint(path)}")
-    try:
-        group = zarr.open_group(store=str(path), mode="r", zarr_format=3)
-    except Exception as error:
-        sizes.append((0, 0))
-        return problems + [f"{where}: {entry['path']} is not a readable Zarr v3 group ({error})"]
-    attrs = dict(group.attrs)
-    for key in REQUIRED_PART_ATTRS:
-        if key not in attrs:
-            problems.append(f"{where}: attribute {key!r} is missing")
-    if attrs.get("format") != FORMAT_NAME:
-        problems.append(f"{where}: attribute format is {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
-    version = attrs.get("format_version")
-    if version not in READABLE_VERSIONS:
-        problems.append(f"{where}: attribute format_version is {version!r}, expected one of {list(READABLE_VERSIONS)}")
+    """Every problem of part `index`; appends its (steps, objects) to `sizes` ((0, 0) when its
+    arrays cannot be read), which later parts' overrides and origins are checked against."""
+    where = f"part {entry['id']}"
+    group, problems = _open_store(root, entry, where)
+    if group is None:
         sizes.append((0, 0))
         return problems
-    schema = schema_for(version)
-    for key, expected in (("part_id", pid), ("parent", entry["parent"])):
-        if key in attrs and attrs[key] != expected:
-            problems.append(f"{where}: attribute {key} is {attrs[key]!r}, the manifest says {expected!r}")
-
+    attrs = dict(group.attrs)
+    schema, attr_problems = _check_attrs(where, attrs, entry)
+    problems += attr_problems
+    if schema is None:
+        sizes.append((0, 0))
+        return problems
     arrays, shape_problems = _read_arrays(group, where, schema)
     problems += shape_problems
     if shape_problems:
         sizes.append((0, 0))
         return problems
-    ends = arrays["episodes/ends"]
-    symbols = {
-        "S": int(ends[-1]) if len(ends) else len(arrays["steps/robot"]),
-        "E": len(arrays["episodes/ends"]),
-        "N": attrs.get("n_objects"),
-        "K": attrs.get("state_size", arrays["steps/sim_state"].shape[1]),
-        "M": len(arrays["overrides/label"]),
-    }
-    shape_problems = []
-    for name, (_, shape) in schema.items():
-        expected = tuple(symbols[s] if isinstance(s, str) else s for s in shape)
-        if arrays[name].shape != expected:
-            rows = f"{arrays[name].shape[0]} rows" if arrays[name].ndim else "a scalar"
-            shape_problems.append(f"{where}, array {name}: shape {arrays[name].shape} ({rows}), expected {expected}")
+    symbols = _symbols(arrays, attrs)
+    shape_problems = _shape_problems(where, arrays, schema, symbols)
     sizes.append((symbols["S"], symbols["N"]))
     if shape_problems:
         return problems + shape_problems
@@ -143,6 +109,63 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[tuple
     if counts != entry["counts"]:
         differ = {k: (entry["counts"].get(k), v) for k, v in counts.items() if entry["counts"].get(k) != v}
         problems.append(f"{where}: manifest counts disagree with the arrays (field: manifest, arrays) {differ}")
+    return problems
+
+
+def _open_store(root: Path, entry: dict[str, Any], where: str) -> tuple[Any, list[str]]:
+    """The part's Zarr group (None when it is missing, a link or unreadable) and the problems
+    of its files: links, absence, a content checksum the manifest did not commit."""
+    import zarr
+
+    path = root / entry["path"]
+    links = link_problems(root, entry)
+    if links or not path.exists():
+        return None, links or [f"{where}: store {entry['path']} is missing"]
+    problems = []
+    checksum = tree_checksum(path)
+    if checksum != entry["checksum"]:
+        problems.append(f"{where}: content checksum {checksum} disagrees with the manifest's {entry['checksum']}{absent_hint(path)}")
+    try:
+        return zarr.open_group(store=str(path), mode="r", zarr_format=3), problems
+    except Exception as error:
+        return None, problems + [f"{where}: {entry['path']} is not a readable Zarr v3 group ({error})"]
+
+
+def _check_attrs(where: str, attrs: dict[str, Any], entry: dict[str, Any]) -> tuple[dict | None, list[str]]:
+    """The schema of the part's format version (None when this code cannot read it) and the
+    problems of its attributes: missing ones, format, and agreement with the manifest."""
+    problems = [f"{where}: attribute {key!r} is missing" for key in REQUIRED_PART_ATTRS if key not in attrs]
+    if attrs.get("format") != FORMAT_NAME:
+        problems.append(f"{where}: attribute format is {attrs.get('format')!r}, expected {FORMAT_NAME!r}")
+    version = attrs.get("format_version")
+    if version not in READABLE_VERSIONS:
+        problems.append(f"{where}: attribute format_version is {version!r}, expected one of {list(READABLE_VERSIONS)}")
+        return None, problems
+    for key, expected in (("part_id", entry["id"]), ("parent", entry["parent"])):
+        if key in attrs and attrs[key] != expected:
+            problems.append(f"{where}: attribute {key} is {attrs[key]!r}, the manifest says {expected!r}")
+    return schema_for(version), problems
+
+
+def _symbols(arrays: dict[str, np.ndarray], attrs: dict[str, Any]) -> dict[str, Any]:
+    """The sizes the schema's shapes name: S steps, E episodes, N objects, K state size, M overrides."""
+    ends = arrays["episodes/ends"]
+    return {
+        "S": int(ends[-1]) if len(ends) else len(arrays["steps/robot"]),
+        "E": len(arrays["episodes/ends"]),
+        "N": attrs.get("n_objects"),
+        "K": attrs.get("state_size", arrays["steps/sim_state"].shape[1]),
+        "M": len(arrays["overrides/label"]),
+    }
+
+
+def _shape_problems(where: str, arrays: dict[str, np.ndarray], schema: dict, symbols: dict[str, Any]) -> list[str]:
+    problems = []
+    for name, (_, shape) in schema.items():
+        expected = tuple(symbols[s] if isinstance(s, str) else s for s in shape)
+        if arrays[name].shape != expected:
+            rows = f"{arrays[name].shape[0]} rows" if arrays[name].ndim else "a scalar"
+            problems.append(f"{where}, array {name}: shape {arrays[name].shape} ({rows}), expected {expected}")
     return problems
 
 

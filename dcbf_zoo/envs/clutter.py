@@ -36,6 +36,8 @@ from dcbf_zoo.sim.world import ClutterWorld
 SEED_LIMIT = 2**31 - 1
 WORLD_BOUND = 100.0
 """Positions are bounded by +-100 m in the observation space: far beyond any table, but finite."""
+OBSERVATION_KEYS = ("robot", "goal", "objects", "object_sizes")
+"""The env's observation: these keys of the world's `Observation` (`dcbf_zoo.sim.world`)."""
 
 
 class ClutterEnv(gym.Env):
@@ -94,11 +96,12 @@ class ClutterEnv(gym.Env):
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self.config.control_period)}
 
     def _observe(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        """Observation and info for the current state; updates the running max tilt and safety."""
-        world, goal = self.world, self.task.goal
-        robot = world.robot_xy
-        objects = world.object_states()
-        tilt = objects[:, 3]
+        """Observation and info for the current state, both read from the world's one `Observation`
+        (its push height goes in the info: the observation space has no place for it); updates the
+        running max tilt and safety."""
+        goal = self.task.goal
+        seen = self.world.observation(goal)
+        robot, tilt = seen["robot"], seen["objects"][:, 3]
         np.maximum(self._max_tilt, tilt, out=self._max_tilt)
         self._safe = self._safe and bool(tilt.max(initial=0.0) < self._threshold)
         distance = math.hypot(float(robot[0] - goal[0]), float(robot[1] - goal[1]))
@@ -109,11 +112,10 @@ class ClutterEnv(gym.Env):
             "reached": distance <= REACH_TOLERANCE,
             "distance": distance,
             "episode_seed": self.episode_seed,
-            "time": float(world.data.time),
-            "push_height": self.config.ee_height,
+            "time": float(self.world.data.time),
+            "push_height": seen["push_height"],
         }
-        sizes = np.stack([world.spec.radius, world.spec.height], axis=1)
-        return {"robot": robot, "goal": goal.copy(), "objects": objects, "object_sizes": sizes}, info
+        return {key: seen[key] for key in OBSERVATION_KEYS}, info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Draw a new scene and task; with `seed`, episode `seed` of `make_episode`, the same every time."""

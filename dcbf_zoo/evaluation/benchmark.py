@@ -22,7 +22,7 @@ import warnings
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -97,23 +97,37 @@ class Timed:
         return u
 
 
-Job = tuple[str, int, int, str, float, str, str]
-"""method, objects, seed, the Initial barrier, control period, scene family, robot."""
+class Job(NamedTuple):
+    """One episode of one method: what a worker process (or a Ray task) is sent."""
+
+    method: str
+    """do_nothing, backstep, apf, initial, ours:<published barrier> or oracle."""
+    objects: int
+    """Bottles in the scene."""
+    seed: int
+    """The task's seed (`make_episode`)."""
+    initial: str
+    """The barrier the benchmark calls Initial."""
+    control_period: float
+    """Seconds per control step."""
+    family: str
+    """The scene family (`dcbf_zoo.sim.families`)."""
+    robot: str
+    """What pushes (`dcbf_zoo.sim.robots`)."""
 
 
 def run_job(job: Job) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    method, n_objects, seed, initial, period, family, robot = job
-    config = scene_for(n_objects, period, family)
-    controller = Timed(make_method(method, config, initial))
+    config = scene_for(job.objects, job.control_period, job.family)
+    controller = Timed(make_method(job.method, config, job.initial))
     started = time.perf_counter()
     with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
         warnings.simplefilter("ignore", EnvelopeWarning)
-        result, _ = run_episode(config, seed, controller, record_states=False, robot=robot)
+        result, _ = run_episode(config, job.seed, controller, record_states=False, robot=job.robot)
     return {
-        "method": method,
-        "objects": n_objects,
-        "seed": seed,
+        "method": job.method,
+        "objects": job.objects,
+        "seed": job.seed,
         "reached": bool(result.reached),
         "safe": bool(result.safe),
         "final_distance": float(result.final_distance),
@@ -121,10 +135,10 @@ def run_job(job: Job) -> dict[str, Any]:
         "stalled": bool(result.stalled),
         "path_length": float(result.path_length),
         "steps": int(result.steps),
-        "barrier": initial if method == INITIAL else None,
-        "control_period": period,
-        "family": family,
-        "robot": robot,
+        "barrier": job.initial if job.method == INITIAL else None,
+        "control_period": job.control_period,
+        "family": job.family,
+        "robot": job.robot,
         "arm_contact_steps": int(result.arm_contact_steps),
         "tracking_error_median": float(result.tracking_error_median),
         "tracking_error_max": float(result.tracking_error_max),
@@ -167,7 +181,7 @@ class BenchmarkConfig:
                 for method in self.methods:
                     if method == ORACLE and k >= self.oracle_episodes:
                         continue
-                    out.append((method, n, self.seed + k, self.initial, self.control_period, self.family, self.robot))
+                    out.append(Job(method, n, self.seed + k, self.initial, self.control_period, self.family, self.robot))
         return out
 
 
@@ -263,8 +277,8 @@ def is_default_period(period: float) -> bool:
 def job_key(job: Job) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
     count, seed, control period, scene family and robot."""
-    method, n, seed, initial, period, family, robot = job
-    return method, n, seed, initial if method == INITIAL else None, round(period, 9), family, robot
+    initial = job.initial if job.method == INITIAL else None
+    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot
 
 
 def row_key(row: dict[str, Any]) -> tuple:

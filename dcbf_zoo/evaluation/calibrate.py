@@ -15,12 +15,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
 from dcbf_zoo.jobs import Executor, run_jobs
 from dcbf_zoo.rollout.episode import run_episode
-from dcbf_zoo.runtime.filter import SafetyFilter
 from dcbf_zoo.zoo.load import load_barrier
 from dcbf_zoo.zoo.publish import rewrite_record
 
@@ -48,12 +47,26 @@ class CalibrationConfig:
             raise ValueError(f"counts={self.counts}: expected positive bottle counts")
 
 
-def _job(args: tuple[str, str | None, float, int, int]) -> tuple[float, int, bool, bool]:
-    name, cards_dir, margin, n, seed = args
-    config = scene_for(n)
-    controller = filtered_nominal(scene_filter(published_barrier(name, cards_dir), config, margin=margin), config)
-    result, _ = run_episode(config, seed, controller, record_states=False)
-    return margin, n, bool(result.safe), bool(result.reached)
+class CalibrationJob(NamedTuple):
+    """One validation episode: Do Nothing behind the barrier at one margin."""
+
+    barrier: str
+    """The published barrier's name or folder."""
+    cards_dir: str | None
+    """Where it is published (None: the zoo's search path)."""
+    margin: float
+    """The filter margin tried."""
+    objects: int
+    """Bottles in the scene."""
+    seed: int
+    """The task's seed."""
+
+
+def _job(job: CalibrationJob) -> tuple[float, int, bool, bool]:
+    config = scene_for(job.objects)
+    controller = filtered_nominal(scene_filter(published_barrier(job.barrier, job.cards_dir), config, margin=job.margin), config)
+    result, _ = run_episode(config, job.seed, controller, record_states=False)
+    return job.margin, job.objects, bool(result.safe), bool(result.reached)
 
 
 def sweep(
@@ -61,7 +74,7 @@ def sweep(
 ) -> list[dict[str, Any]]:
     """One row per margin: safe-and-reach and safe counts per bottle count, and the total."""
     where = str(cards_dir) if cards_dir is not None else None
-    jobs = [(name, where, m, n, config.seed + k) for m in config.margins for n in config.counts for k in range(config.episodes)]
+    jobs = [CalibrationJob(name, where, m, n, config.seed + k) for m in config.margins for n in config.counts for k in range(config.episodes)]
     tally: dict[tuple[float, int], list[int]] = {}
     for margin, n, safe, reached in run_jobs(_job, jobs, workers, progress, desc=f"calibrate {name}", executor=executor):
         cell = tally.setdefault((margin, n), [0, 0])

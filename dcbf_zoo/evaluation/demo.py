@@ -13,7 +13,6 @@ from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.evaluation.closed_loop import filtered_nominal, scene_filter
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
 from dcbf_zoo.rollout.episode import EpisodeRecord, EpisodeResult, run_episode
-from dcbf_zoo.runtime.filter import SafetyFilter
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.zoo.load import load_barrier
 

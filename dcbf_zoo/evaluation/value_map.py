@@ -8,7 +8,7 @@ import numpy as np
 
 from dcbf_zoo.control import DoNothing
 from dcbf_zoo.evaluation.closed_loop import scene_for
-from dcbf_zoo.runtime.filter import encode_window, score_actions
+from dcbf_zoo.barriers.inference import encode_window, score_actions
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import scene_geometry
 from dcbf_zoo.sim.tasks import make_episode

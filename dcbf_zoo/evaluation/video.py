@@ -166,19 +166,19 @@ def dataset_track(dataset: str | Path, episode: int, part: str = "base", version
 def _stored_steps(stored, episode: int, stop: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """An episode's MuJoCo states and tilts (deg), from its first stored state to row `stop` (default: its end)."""
     rows = stored.episode_rows(episode)
-    first = rows.start + int(stored.read("episodes/context")[episode])
+    first = rows.start + stored.context_rows(episode)
     last = rows.stop if stop is None else stop
-    return stored.group["steps/sim_state"][first:last], np.degrees(stored.group["steps/objects"][first:last][:, :, 3])
+    return stored.sim_states(slice(first, last)), np.degrees(stored.objects(slice(first, last))[:, :, 3])
 
 
 def _lead_in(opened, stored, episode: int) -> tuple[np.ndarray, np.ndarray, str]:
     """A refinement branch is a few steps from a state of an earlier episode: the states of that
     episode up to the branch point, so that the replay shows how the scene got there (none for
     an episode that is not a branch), and a phrase saying where it branched."""
-    none = np.zeros((0, stored.group["steps/sim_state"].shape[1])), np.zeros((0, stored.n_objects)), ""
-    if stored.attrs.get("format_version", 0) < 2 or "origin_part" not in stored.group["episodes"]:
+    none = np.zeros((0, stored.state_size)), np.zeros((0, stored.n_objects)), ""
+    if not stored.records_origins:
         return none
-    origin_part, origin_step = int(stored.read("episodes/origin_part")[episode]), int(stored.read("episodes/origin_step")[episode])
+    origin_part, origin_step = stored.origin(episode)
     if origin_part < 0 or origin_part >= len(opened.parts) or opened.parts[origin_part].n_steps <= origin_step:
         return none
     source = opened.parts[origin_part]

@@ -18,34 +18,22 @@ produces the same delta (selection and control are deterministic, torch runs on 
 from __future__ import annotations
 
 import math
-import shutil
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.barriers.inference import global_barrier, transition_values
 from dcbf_zoo.data.dataset import open_dataset
-from dcbf_zoo.data.format import STAGING_DIR, DatasetError
+from dcbf_zoo.data.format import DatasetError
 from dcbf_zoo.data.staging import load_staged, stage_record
-from dcbf_zoo.data.store import (
-    finish_interrupted_commit,
-    commit_part,
-    committed_run,
-    episodes_to_arrays,
-    label_overrides,
-    next_part_id,
-    read_manifest,
-    run_id,
-    staging_folder,
-    version_checksum,
-    writer_lock,
-)
+from dcbf_zoo.data.store import episodes_to_arrays, label_overrides, open_staging, run_id, transaction, version_checksum
 from dcbf_zoo.data.transitions import TransitionConfig, build_transitions
-from dcbf_zoo.jobs import Executor, Staging, StagingError, run_jobs
+from dcbf_zoo.jobs import Executor, Staging, run_jobs
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.rollout.hold import hold_labels
-from dcbf_zoo.runtime.filter import candidate_actions, global_barrier, torch_threads
+from dcbf_zoo.runtime.candidates import candidate_actions
 from dcbf_zoo.sim.scene import scene_geometry
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
@@ -103,25 +91,10 @@ def load_refining_barrier(name_or_checkpoint: str | Path):
     return barrier, reference.producer(barrier)
 
 
-def barrier_values(barrier, transitions, batch: int = 8192) -> np.ndarray:
-    """B of every sample of a TransitionSet: (B,), on one torch thread (the same numbers in every
-    worker and every rerun, so the same samples are selected)."""
-    import torch
-
-    out = np.empty(len(transitions), np.float64)
-    with torch.inference_mode(), torch_threads(1):
-        for start in range(0, len(transitions), batch):
-            which = np.arange(start, min(start + batch, len(transitions)))
-            w = transitions.windows(which)
-            geometry = torch.from_numpy(w["geometry"]) if barrier.config.uses_geometry else None
-            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"]), geometry).numpy()
-    return out
-
-
 def select_samples(version, barrier, config: RefineConfig) -> list[tuple[int, int, int]]:
     """(part index, step row, object) of the near-boundary samples to re-simulate, in a fixed order."""
     transitions = build_transitions(version, TransitionConfig(history=barrier.config.history, free_space_keep=1.0))
-    b = barrier_values(barrier, transitions)
+    b = transition_values(barrier, transitions)
     ix = transitions.index
     tilt_now = transitions.tracks[ix.track_row, 3]
     if config.mode == "both":
@@ -155,10 +128,10 @@ def resimulate(
     rows = part.episode_rows(episode)
     history = barrier.config.history
     first = max(rows.start, row - (history - 1))
-    robot = list(part.group["steps/robot"][first : row + 1])
-    objects = list(part.group["steps/objects"][first : row + 1])
-    states = list(part.group["steps/sim_state"][first : row + 1])
-    actions = list(part.group["steps/action"][first:row])
+    robot = list(part.robot(slice(first, row + 1)))
+    objects = list(part.objects(slice(first, row + 1)))
+    states = list(part.sim_states(slice(first, row + 1)))
+    actions = list(part.actions(slice(first, row)))
     spec = part.scene_spec(episode)
     world = ClutterWorld(spec, part.scene_config)
     world.set_state(states[-1])
@@ -178,7 +151,7 @@ def resimulate(
         objects.append(world.object_states())
         states.append(world.get_state())
     record = EpisodeRecord(
-        seed=int(part.group["episodes/seed"][episode]),
+        seed=part.seed(episode),
         spec=part.scene_spec(episode),
         task=part.task(episode),
         robot=np.array(robot),
@@ -199,8 +172,8 @@ def _job(args: tuple[str, str | None, str, dict, int, int, int, int, str]) -> tu
     part = open_dataset(root, version, verify=False).parts[part_index]  # the driver verified this version
     config = RefineConfig(**settings)
     branch = k % config.branches
-    robot = part.group["steps/robot"][row]
-    target = part.group["steps/objects"][row, obj, :2]
+    robot = part.robot(row)
+    target = part.objects(row)[obj, :2]
     first = branch_action(robot, target, branch, config.branches, part.scene_config.max_step)
     record, context = resimulate(part, row, barrier, config, first_action=first)
     extra = {"context": np.int64(context), "origin": np.array([part_index, row], np.int64)}
@@ -271,52 +244,21 @@ def refine(
     ds_version.require_states("a refinement round")
     barrier, producer_id = load_refining_barrier(barrier_ref)
     if executor is not None:
-        executor.connect(workers)  # before the lock: waiting for a cluster must not block the dataset's other writers
-    with writer_lock(root):
-        manifest = read_manifest(root)
-        finish_interrupted_commit(root, manifest)
-        # the barrier by name and checksum: the same checkpoint under another path is the same run
-        barrier_id = {k: producer_id[k] for k in ("name", "checksum")}
-        run = round_run(barrier_id, config, ds_version.version, ds_version.checksum)
-        done_before = committed_run(manifest, run_id("refine", run))
-        if done_before is None and version is None:
-            done_before = newest_is_this_round(manifest, barrier_id, config)
-        if done_before is not None:  # this round of this version is in the dataset already
-            return {**done_before, "already_committed": True}
-        part_id = next_part_id(manifest)
+        executor.connect(workers)  # before the transaction: waiting for a cluster must not block the dataset's other writers
+    # the barrier by name and checksum: the same checkpoint under another path is the same run
+    barrier_id = {k: producer_id[k] for k in ("name", "checksum")}
+    run = round_run(barrier_id, config, ds_version.version, ds_version.checksum)
+    recognise = None if version is not None else (lambda manifest: newest_is_this_round(manifest, barrier_id, config))
+    with transaction(root, run_id("refine", run), recognise=recognise) as tx:
+        if tx.committed:  # this round of this version is in the dataset already
+            return tx.committed
         selected = select_samples(ds_version, barrier, config)
         if not selected:  # before any staging: a refused round leaves nothing behind
             raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
-        staging = Staging(staging_folder(root, run_id("refine", run)), run, RESIM_FILE, what="refinement round")
-        try:
-            done = staging.open(resume=True)  # a rerun of the same round finishes it
-        except StagingError as error:
-            raise DatasetError(str(error)) from None
-        # job k re-simulates selected state k // branches, branch k % branches
-        total = len(selected) * config.branches
-        jobs = [
-            (str(root.absolute()), ds_version.version, str(barrier_ref), asdict(config), k, *selected[k // config.branches], str(staging.path(k)))
-            for k in range(total)
-            if k not in done
-        ]
-        for _ in run_jobs(_job, jobs, workers, progress, desc=f"refine {part_id}", done=len(done), executor=executor, stage=_stage):
-            pass
-        records, contexts, origins, holds = [], [], [], []
-        base = ds_version.parts[0]
-        for k in range(total):
-            record, extra = load_staged(staging.path(k))
-            # Context rows never start a transition and are never restored: their windows need
-            # the object states, not the MuJoCo state, which is most of a row's bytes.
-            record.states[: int(extra["context"])] = 0.0
-            records.append(record)
-            contexts.append(int(extra["context"]))
-            origins.append(tuple(int(v) for v in extra["origin"]))
-            if config.hold:
-                holds.append(extra["hold_labels"])
-        overrides = None
-        if config.hold:
-            lengths = [len(r.robot) for r in records]
-            overrides = own_overrides(len(manifest["parts"]), lengths, contexts, holds)
+        staging = tx.staging(run, RESIM_FILE, what="refinement round")
+        source = (str(root.absolute()), ds_version.version, str(barrier_ref), asdict(config))
+        _resimulate_all(staging, source, selected, config, workers, progress, executor, desc=f"refine {tx.part_id}")
+        records, contexts, origins, overrides = _staged_round(staging, len(selected) * config.branches, config, tx.part_index)
         producer = {
             "type": "barrier",
             "name": producer_id["name"],
@@ -324,14 +266,41 @@ def refine(
             "settings": asdict(config),
             "source_version": ds_version.version,
             "selected": len(selected),
-            "run": run_id("refine", run),
         }
-        entry = commit_part(
-            root,
+        return tx.commit(
             episodes_to_arrays(records, origins=origins, contexts=contexts, overrides=overrides),
             kind="refinement",
             producer=producer,
-            config=base.scene_config,
+            config=ds_version.parts[0].scene_config,
         )
-        shutil.rmtree(staging.folder)
-        return entry
+
+
+def _resimulate_all(
+    staging: Staging, source: tuple, selected: list[tuple[int, int, int]], config: RefineConfig, workers: int, progress: bool, executor, desc: str
+) -> None:
+    """Run and stage the round's re-simulations not staged yet. `source`: (dataset folder, version,
+    barrier, settings) that every job reads; job k re-simulates selected state k // branches,
+    branch k % branches."""
+    done = open_staging(staging, resume=True)  # a rerun of the same round finishes it
+    total = len(selected) * config.branches
+    jobs = [(*source, k, *selected[k // config.branches], str(staging.path(k))) for k in range(total) if k not in done]
+    for _ in run_jobs(_job, jobs, workers, progress, desc=desc, done=len(done), executor=executor, stage=_stage):
+        pass
+
+
+def _staged_round(staging: Staging, total: int, config: RefineConfig, part_index: int):
+    """The `total` staged re-simulations, in job order: their records, context rows, origins
+    (part, step) and, for a hold round, the label overrides of the new part (`part_index`)."""
+    records, contexts, origins, holds = [], [], [], []
+    for k in range(total):
+        record, extra = load_staged(staging.path(k))
+        # Context rows never start a transition and are never restored: their windows need
+        # the object states, not the MuJoCo state, which is most of a row's bytes.
+        record.states[: int(extra["context"])] = 0.0
+        records.append(record)
+        contexts.append(int(extra["context"]))
+        origins.append(tuple(int(v) for v in extra["origin"]))
+        if config.hold:
+            holds.append(extra["hold_labels"])
+    overrides = own_overrides(part_index, [len(r.robot) for r in records], contexts, holds) if config.hold else None
+    return records, contexts, origins, overrides

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dcbf_zoo.control.base import Controller
+from dcbf_zoo.control.base import Controller, Observation
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.scene import SceneSpec
@@ -69,6 +69,43 @@ class EpisodeRecord:
     """(T + 1, S) full MuJoCo integration states, or None when not recorded."""
 
 
+@dataclass
+class _Trace:
+    """What an episode records as it runs: one entry per observation, one per action."""
+
+    states: list[np.ndarray] | None
+    """Full MuJoCo states, or None when not recorded."""
+    robot: list[np.ndarray] = field(default_factory=list)
+    objects: list[np.ndarray] = field(default_factory=list)
+    actions: list[np.ndarray] = field(default_factory=list)
+    arm_contacts: int = 0
+    tracking: list[float] = field(default_factory=list)
+    reached: bool = False
+    stalled: bool = False
+
+    def observe(self, observation: Observation, world) -> None:
+        self.robot.append(observation["robot"])
+        self.objects.append(observation["objects"])
+        if self.states is not None:
+            self.states.append(world.get_state())
+
+    def applied(self, action: np.ndarray, world) -> None:
+        self.actions.append(action)
+        self.arm_contacts += world.last_arm_contact
+        self.tracking.append(world.last_tracking_error)
+
+    def record(self, seed: int, spec: SceneSpec, task: Task) -> EpisodeRecord:
+        return EpisodeRecord(
+            seed=seed,
+            spec=spec,
+            task=task,
+            robot=np.array(self.robot),
+            actions=np.array(self.actions).reshape(-1, 2),
+            objects=np.array(self.objects),
+            states=np.array(self.states) if self.states is not None else None,
+        )
+
+
 def run_episode(
     config: SceneConfig,
     seed: int,
@@ -80,66 +117,66 @@ def run_episode(
     """Run `controller` on the scene and task of `seed`, pushing with `robot` (`dcbf_zoo.sim.robots`),
     and record the episode."""
     spec, task = make_episode(config, seed)
+    world = _start(robot, spec, config, task, controller)
+    limit = default_max_steps(task, config) if max_steps is None else max_steps
+    started = time.perf_counter()
+    trace = _drive(world, controller, task.goal, limit, record_states)
+    wall = time.perf_counter() - started
+    record = trace.record(seed, spec, task)
+    return _result(record, trace, wall), record
+
+
+def _start(robot: str, spec: SceneSpec, config: SceneConfig, task: Task, controller: Controller):
+    """The world of `spec` at the task's start, and the controller reset (and bound to the world)."""
     world = make_world(robot, spec, config)
     world.reset(task.start)
     controller.reset()
     if hasattr(controller, "bind"):  # controllers that look inside the simulator (the physics oracle)
         controller.bind(world)
-    limit = default_max_steps(task, config) if max_steps is None else max_steps
-    threshold = math.radians(SAFETY_THRESHOLD_DEG)
+    return world
 
-    robots, actions, objects, states = [world.robot_xy], [], [world.object_states()], []
-    if record_states:
-        states.append(world.get_state())
-    started = time.perf_counter()
-    reached = stalled = False
-    arm_contacts, tracking = 0, []
-    bottle_qvel = world.data.qvel[: 6 * spec.n_objects]
-    sizes = np.stack([spec.radius, spec.height], axis=1)
+
+def _drive(world, controller: Controller, goal: np.ndarray, limit: int, record_states: bool) -> _Trace:
+    """Step the controller until the goal is reached, the robot stalls, or `limit` control steps."""
+    trace = _Trace(states=[] if record_states else None)
+    bottle_qvel = world.data.qvel[: 6 * world.n_objects]
+    observation = world.observation(goal)
+    trace.observe(observation, world)
     for _ in range(limit):
-        observation = {"robot": robots[-1], "goal": task.goal.copy(), "objects": objects[-1], "object_sizes": sizes, "push_height": config.ee_height}
-        actions.append(world.step(controller.act(observation)))
-        arm_contacts += world.last_arm_contact
-        tracking.append(world.last_tracking_error)
-        robots.append(world.robot_xy)
-        objects.append(world.object_states())
-        if record_states:
-            states.append(world.get_state())
-        if np.linalg.norm(robots[-1] - task.goal) <= REACH_TOLERANCE:
-            reached = True
+        trace.applied(world.step(controller.act(observation)), world)
+        observation = world.observation(goal)
+        trace.observe(observation, world)
+        if np.linalg.norm(observation["robot"] - goal) <= REACH_TOLERANCE:
+            trace.reached = True
             break
-        if (
-            len(robots) > STALL_WINDOW
-            and np.linalg.norm(robots[-1] - robots[-1 - STALL_WINDOW]) < STALL_MOTION
-            and np.max(np.abs(bottle_qvel)) < REST_SPEED
-        ):
-            stalled = True
+        if _stalled(trace.robot, bottle_qvel):
+            trace.stalled = True
             break
-    wall = time.perf_counter() - started
+    return trace
 
-    robot = np.array(robots)
-    obj = np.array(objects)
-    max_tilt = obj[:, :, 3].max(axis=0)
-    result = EpisodeResult(
-        reached=reached,
-        safe=bool(np.all(max_tilt < threshold)),
-        final_distance=float(np.linalg.norm(robot[-1] - task.goal)),
+
+def _stalled(robot: list[np.ndarray], bottle_qvel: np.ndarray) -> bool:
+    """Moved less than STALL_MOTION over the last STALL_WINDOW steps, every bottle at rest."""
+    return (
+        len(robot) > STALL_WINDOW
+        and np.linalg.norm(robot[-1] - robot[-1 - STALL_WINDOW]) < STALL_MOTION
+        and np.max(np.abs(bottle_qvel)) < REST_SPEED
+    )
+
+
+def _result(record: EpisodeRecord, trace: _Trace, wall: float) -> EpisodeResult:
+    """What the recorded episode achieved."""
+    max_tilt = record.objects[:, :, 3].max(axis=0)
+    return EpisodeResult(
+        reached=trace.reached,
+        safe=bool(np.all(max_tilt < math.radians(SAFETY_THRESHOLD_DEG))),
+        final_distance=float(np.linalg.norm(record.robot[-1] - record.task.goal)),
         max_tilt_deg=np.degrees(max_tilt),
-        steps=len(actions),
-        stalled=stalled,
-        path_length=float(np.sum(np.linalg.norm(np.diff(robot, axis=0), axis=1))),
+        steps=len(record.actions),
+        stalled=trace.stalled,
+        path_length=float(np.sum(np.linalg.norm(np.diff(record.robot, axis=0), axis=1))),
         wall_time=wall,
-        arm_contact_steps=int(arm_contacts),
-        tracking_error_median=float(np.median(tracking)) if tracking else 0.0,
-        tracking_error_max=float(np.max(tracking, initial=0.0)),
+        arm_contact_steps=int(trace.arm_contacts),
+        tracking_error_median=float(np.median(trace.tracking)) if trace.tracking else 0.0,
+        tracking_error_max=float(np.max(trace.tracking, initial=0.0)),
     )
-    record = EpisodeRecord(
-        seed=seed,
-        spec=spec,
-        task=task,
-        robot=robot,
-        actions=np.array(actions).reshape(-1, 2),
-        objects=obj,
-        states=np.array(states) if record_states else None,
-    )
-    return result, record

@@ -1,6 +1,7 @@
 """The runtime: a published barrier as a safety filter, on our scenes, any MuJoCo model, or Gymnasium."""
 
-from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter, candidate_actions, choose
+from dcbf_zoo.runtime.candidates import candidate_actions, choose
+from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter
 from dcbf_zoo.runtime.wrappers import FilteredController, SafetyFilterWrapper
 
 __all__ = ["FilterConfig", "FilteredController", "SafetyFilter", "SafetyFilterWrapper", "candidate_actions", "choose"]

@@ -20,26 +20,18 @@ step and restored after, so the filter neither fights a busy core nor changes th
 from __future__ import annotations
 
 import math
-import warnings
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.barriers.inference import Barrier, encode_window, score_actions, torch_threads
 from dcbf_zoo.configs import from_known_fields
-from dcbf_zoo.runtime.envelope import (
-    Envelope,
-    EnvelopeError,
-    EnvelopeWarning,
-    geometry_problem,
-    is_close,
-    period_problem,
-    push_height_problem,
-    speed_problem,
-)
+from dcbf_zoo.runtime.candidates import candidate_actions, choose, clip_to
+from dcbf_zoo.runtime.envelope import Envelope, is_close
+from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
 from dcbf_zoo.runtime.history import MATCH, ObjectHistory
+from dcbf_zoo.runtime.inputs import geometry_of, missing_geometry, read_extras, read_input, read_inputs
 
 
 @dataclass(frozen=True)
@@ -113,132 +105,6 @@ class FilterConfig:
         return asdict(self)
 
 
-BOUND = 1e4
-"""Inputs beyond this many metres are treated as corrupt (they would also overflow float32)."""
-
-
-def _plausible(values: np.ndarray) -> bool:
-    return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= BOUND))
-
-
-ROBOT_LAYOUT = "(2,): the end effector's planar x, y in metres"
-ACTION_LAYOUT = "(2,): a planar step in metres"
-OBJECTS_LAYOUT = "(N, 4): x, y, z, tilt per object"
-
-
-def _is_pair(shape: tuple[int, ...]) -> bool:
-    return shape == (2,)
-
-
-def _is_object_table(shape: tuple[int, ...]) -> bool:
-    # (0,) is how `[]` and an empty array arrive: no objects, which is valid
-    return (len(shape) == 2 and shape[1] == 4) or shape == (0,)
-
-
-def read_array(value: Any, name: str, shape_ok: Callable[[tuple[int, ...]], bool], layout: str) -> tuple[np.ndarray | None, str | None]:
-    """`value` as a float64 array when it is real numbers of an accepted shape; else None and why."""
-    try:
-        array = np.asarray(value)
-    except Exception as error:  # ragged sequences and objects numpy cannot convert: a reason, not a crash
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        return None, f"{name} cannot be read as one array ({reason}); expected {layout}"
-    if array.dtype.kind not in "iuf":  # bools, complex, strings, objects: not coordinates
-        return None, f"{name} has dtype {array.dtype}; expected real numbers of shape {layout}"
-    if not shape_ok(array.shape):
-        return None, f"{name} has shape {array.shape}; expected {layout}"
-    return array.astype(np.float64), None
-
-
-INPUTS = {
-    "robot_xy": (_is_pair, ROBOT_LAYOUT, f"robot position is not a finite (2,) vector within {BOUND:g} m"),
-    "objects": (_is_object_table, OBJECTS_LAYOUT, f"an object state is not finite or lies beyond {BOUND:g} m"),
-    "u_nom": (_is_pair, ACTION_LAYOUT, f"nominal action is not a finite (2,) vector within {BOUND:g} m"),
-}
-"""Each input of a step, by name: its accepted shapes, its layout, and the reason given when it is out of bounds."""
-
-
-def read_input(value: Any, name: str) -> tuple[np.ndarray | None, str | None]:
-    """The step input `name` as a float64 array and None, or None and why it cannot be read or trusted."""
-    shape_ok, layout, implausible = INPUTS[name]
-    array, reason = read_array(value, name, shape_ok, layout)
-    if reason is None and not _plausible(array):
-        return None, implausible
-    return array, reason
-
-
-def read_inputs(robot_xy: Any, objects: Any, u_nom: Any) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, str | None]:
-    """(robot (2,), objects (N, 4), u_nom (2,)) as float64 arrays and None; or None and the first
-    reason one of them cannot be read or trusted."""
-    arrays = []
-    for value, name in zip((robot_xy, objects, u_nom), INPUTS):
-        array, reason = read_input(value, name)
-        if reason is not None:
-            return None, reason
-        arrays.append(array)
-    robot, table, u = arrays
-    return (robot, table.reshape(-1, 4), u), None
-
-
-def _read_extras(time: Any, sizes: Any, push_height: Any, n_objects: int) -> str | None:
-    """Why the optional inputs of a step cannot be read, or None."""
-    for name, value in (("time", time), ("push_height", push_height)):
-        if value is not None and not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)):
-            return f"{name}={value!r}; expected a finite number of {'seconds' if name == 'time' else 'metres'}"
-    if sizes is not None:
-        array, reason = read_array(sizes, "sizes", lambda shape: shape == (n_objects, 2) or (n_objects == 0 and shape == (0,)), f"({n_objects}, 2): radius, height per object")
-        if reason is not None:
-            return reason
-        if not (np.all(np.isfinite(array)) and np.all(array >= 0) and np.all(array <= BOUND)):
-            return f"sizes must be finite, non-negative metres; expected ({n_objects}, 2): radius, height per object"
-    return None
-
-
-@contextmanager
-def torch_threads(threads: int) -> Iterator[None]:
-    """Run the block on `threads` torch threads, then restore the caller's count.
-
-    The count is process-wide in torch, so torch work on another Python thread during the block
-    runs on this count too."""
-    import torch
-
-    before = torch.get_num_threads()
-    if before == threads:  # the common case, nested calls included: nothing to set or restore
-        yield
-        return
-    torch.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
-
-
-def clip_to(u: np.ndarray, max_step: float) -> np.ndarray:
-    """Scale (..., 2) actions down to length max_step where longer."""
-    norm = np.linalg.norm(u, axis=-1, keepdims=True)
-    return u * np.minimum(1.0, max_step / np.maximum(norm, 1e-12))
-
-
-def candidate_actions(u_nom: np.ndarray, directions: int, lengths: int, max_step: float) -> np.ndarray:
-    """(C, 2) candidates: u_nom, the zero action, then a grid of `directions` headings (the first
-    along u_nom) times `lengths` step lengths up to max_step. C = 2 + directions * lengths."""
-    heading = math.atan2(u_nom[1], u_nom[0]) if np.any(u_nom) else 0.0
-    angles = heading + np.arange(directions) * (2 * np.pi / directions)
-    steps = max_step * np.arange(1, lengths + 1) / lengths
-    grid = (steps[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]).reshape(-1, 2)
-    return np.vstack([u_nom[None], np.zeros((1, 2)), grid])
-
-
-def choose(candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray, margin: float = 0.0) -> tuple[int, bool]:
-    """Index of the safe candidate (b >= margin) nearest u_nom, or of the safest one; and whether it fell back.
-
-    candidates (C, 2), b (C,) global barrier values."""
-    safe = b >= margin
-    if np.any(safe):
-        distance = np.where(safe, np.linalg.norm(candidates - u_nom, axis=1), np.inf)
-        return int(np.argmin(distance)), False
-    return int(np.argmax(b)), True
-
-
 class SafetyFilter:
     """Filters a nominal planar action through a learned barrier composed over objects by a min.
 
@@ -246,10 +112,10 @@ class SafetyFilter:
     histories are kept at P from time-stamped states, and a move u commanded for a period p < P
     is judged as the robot's travel over P at that speed, u P / p, limited to the barrier's
     largest step; the returned action is scaled back to p. Called every P (the default), this is
-    exactly the paper's filter.
+    exactly the paper's filter. Any barrier kind that implements `barriers.inference.Barrier` filters.
     """
 
-    def __init__(self, barrier, config: FilterConfig | None = None, **overrides: Any) -> None:
+    def __init__(self, barrier: Barrier, config: FilterConfig | None = None, **overrides: Any) -> None:
         self.barrier = barrier
         record = getattr(barrier, "record", None)
         defaults = record.filter_defaults if record is not None else {}
@@ -258,6 +124,7 @@ class SafetyFilter:
         self.history_length = barrier.config.history
         self._uses_geometry = bool(getattr(barrier.config, "uses_geometry", False))
         self._objects = ObjectHistory(self.history_length, self.envelope.control_period)
+        self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
         self.reset()
 
     def reset(self) -> None:
@@ -266,11 +133,8 @@ class SafetyFilter:
         self._history: np.ndarray | None = None  # (T, N, 4) the barrier's window, oldest first
         self._steps = 0
         self._measured = self.envelope.control_period
-        self._warned: set[str] = set()
-        self._checked_period, self._checked_step = -1.0, -1.0  # a period and step length found inside
-        self._sizes_seen: np.ndarray | None = None
-        self._object_geometry: np.ndarray | None = None
-        self._sizes_verdict: str | None = None
+        self._watch.reset()
+        self._object_geometry: np.ndarray | None = None  # (N, 3), for a barrier that reads geometry
 
     # -- history and period --------------------------------------------------------------
 
@@ -339,13 +203,15 @@ class SafetyFilter:
         taken at) and `envelope` (this step's ways outside the barrier's envelope; [] inside)."""
         inputs, reason = read_inputs(robot_xy, objects, u_nom)
         if reason is None:
-            reason = _read_extras(time, sizes, push_height, len(inputs[1])) or self._missing_geometry(sizes, push_height, len(inputs[1]))
+            reason = read_extras(time, sizes, push_height, len(inputs[1]))
+        if reason is None and self._uses_geometry:
+            reason = missing_geometry(self.barrier.config.object_features, sizes, push_height, len(inputs[1]))
         if reason is not None:
             return np.zeros(2), self._info(untrusted=reason, history_reset=self._keep_history(objects, time))
         robot, objects, u_raw = inputs
-        self._object_geometry = self._geometry_of(sizes, push_height, len(objects))
+        self._object_geometry = geometry_of(sizes, push_height, len(objects)) if self._uses_geometry else None
         restarted, period = self._push(self._stamp(time), objects)
-        envelope = self._check_envelope(period, u_raw, sizes, push_height)
+        envelope = self._watch.check(period, u_raw, sizes, push_height)
         # called faster than the barrier's period P: judge P of travel at the commanded speed
         scale = 1.0 if is_close(period, self.envelope.control_period) else max(1.0, self.envelope.control_period / period)
         u = clip_to(u_raw * scale, self.config.max_step)
@@ -370,68 +236,15 @@ class SafetyFilter:
             encoding, origin = self._encode(which)
             return self._score(encoding, origin, robot, actions).min(axis=0)
 
-    def _missing_geometry(self, sizes: Any, push_height: float | None, n: int) -> str | None:
-        """Why a barrier that reads each object's geometry cannot judge this step, or None: a
-        missing input is untrusted input, so the step gives the zero action rather than raising.
-        With no objects there is nothing to judge, and nothing is missing."""
-        if not self._uses_geometry or n == 0 or (sizes is not None and push_height is not None):
-            return None
-        missing = " and ".join(name for name, value in (("sizes", sizes), ("push_height", push_height)) if value is None)
-        return (
-            f"{missing} not given; this barrier reads each object's geometry (features {tuple(self.barrier.config.object_features)}): "
-            "expected sizes=(N, 2) radius and height (m) and push_height (m above the table)"
-        )
-
-    def _geometry_of(self, sizes: Any, push_height: float | None, n: int) -> np.ndarray | None:
-        """(N, 3) radius, height and push height of each object, for a barrier that reads them
-        (None without objects: there is nothing to encode)."""
-        if not self._uses_geometry or n == 0:
-            return None
-        geometry = np.empty((n, 3), np.float32)
-        geometry[:, :2] = np.asarray(sizes, dtype=np.float64).reshape(n, 2)
-        geometry[:, 2] = float(push_height)
-        return geometry
-
-    def _geometry(self, sizes: np.ndarray) -> str | None:
-        """The sizes' verdict, kept while the same sizes come back (they rarely change in an episode)."""
-        if self._sizes_seen is None or self._sizes_seen.shape != sizes.shape or not np.array_equal(self._sizes_seen, sizes):
-            self._sizes_seen, self._sizes_verdict = sizes.copy(), geometry_problem(self.envelope, sizes)
-        return self._sizes_verdict
-
     def _keep_history(self, objects: Any, time: Any) -> bool:
         """On an untrusted step: readable object states at a readable time still extend the
         histories (a bad action or robot position says nothing against them); otherwise the step
         is missing from every history, which starts over. True when it started over."""
         table, reason = read_input(objects, "objects")
-        if reason is None and _read_extras(time, None, None, 0) is None:
+        if reason is None and read_extras(time, None, None, 0) is None:
             return self._push(self._stamp(time), table.reshape(-1, 4))[0]
         self._objects.reset()
         return True
-
-    def _check_envelope(self, period: float, u: np.ndarray, sizes: Any, push_height: float | None) -> list[str]:
-        """This step's ways outside the envelope; each kind warned once per episode (or raised when strict).
-
-        The speed is the commanded step as the filter takes it (clipped to its largest step, as
-        at any period) per period: at the barrier's period a longer command is only clipped."""
-        step = min(math.hypot(float(u[0]), float(u[1])), self.config.max_step)
-        found: dict[str, str | None] = {}
-        if not (is_close(period, self._checked_period) and step <= self._checked_step):
-            found["period"] = period_problem(self.envelope, period)
-            found["speed"] = speed_problem(self.envelope, step, period)
-            if not (found["period"] or found["speed"]):  # remember a period and step found inside
-                same = is_close(period, self._checked_period)
-                self._checked_period, self._checked_step = period, max(step, self._checked_step) if same else step
-        if sizes is not None:
-            found["geometry"] = self._geometry(np.asarray(sizes, dtype=np.float64))
-        found["push_height"] = push_height_problem(self.envelope, push_height)
-        problems = {kind: text for kind, text in found.items() if text}
-        for kind, text in problems.items():
-            if self.config.strict:
-                raise EnvelopeError(f"outside the barrier's envelope: {text}")
-            if kind not in self._warned:
-                self._warned.add(kind)
-                warnings.warn(f"dcbf_zoo filter outside the barrier's envelope: {text}", EnvelopeWarning, stacklevel=3)
-        return list(problems.values())
 
     def _decide(self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool) -> tuple[np.ndarray, dict[str, Any]]:
         """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the safest)."""
@@ -476,36 +289,3 @@ class SafetyFilter:
         judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)
         return score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
 
-
-def encode_window(barrier, window: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None):
-    """Encodings (M, E) of M objects' histories `window` (T, M, 4), oldest first, each in the frame
-    of its oldest planar position; and those origins (M, 2). `geometry` (M, 3) radius, height and
-    push height, for a barrier that reads them. Runs on `threads` torch threads."""
-    import torch
-
-    hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
-    origin = hist[:, 0, :2].copy()
-    hist[:, :, :2] -= origin[:, None, :]
-    with torch_threads(threads), torch.inference_mode():
-        if geometry is None:
-            return barrier.encode(torch.from_numpy(hist)), origin
-        return barrier.encode(torch.from_numpy(hist), torch.from_numpy(np.asarray(geometry, np.float32))), origin
-
-
-def score_actions(barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
-    """B of every (object, action) pair, the robot at r + action in each object's frame: (M, C).
-    Runs on `threads` torch threads."""
-    import torch
-
-    robots = (robot[None, None, :] + actions[None, :, :] - origin[:, None, :]).astype(np.float32)
-    with torch_threads(threads), torch.inference_mode():
-        return barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
-
-
-def global_barrier(barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None) -> np.ndarray:
-    """B_global(r + u) = min over the window's objects, for each of (C, 2) actions: (C,)."""
-    if window.shape[1] == 0:
-        return np.full(len(actions), np.inf)
-    with torch_threads(threads):
-        encoding, origin = encode_window(barrier, window, threads, geometry)
-        return score_actions(barrier, encoding, origin, robot, actions, threads).min(axis=0)

@@ -2,7 +2,8 @@
 
 It reads the end effector's planar position (a body or a site) and the objects' states (x,
 y, z of each body and its tilt, the angle between its z axis and world z) from `MjData`,
-which must be up to date (after `mj_forward` or `mj_step`), then filters the nominal action.
+which must be up to date (after `mj_forward` or `mj_step`), as the package's one `Observation`
+(`dcbf_zoo.sim.world`), then filters the nominal action.
 The time of each call (`data.time`) gives the control period the filter adapts to; each
 object's geometry (`object_sizes`: from its collision geoms) and the end effector's height
 above the table (the lowest object bottom at the episode's first call) are checked against
@@ -17,7 +18,8 @@ import mujoco
 import numpy as np
 
 from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter
-from dcbf_zoo.sim.world import tilt_from_quat
+from dcbf_zoo.runtime.wrappers import filter_step
+from dcbf_zoo.sim.world import Observation, tilt_from_quat
 
 
 def resolve_objects(model, objects: str | list[str]) -> list[int]:
@@ -79,11 +81,13 @@ class MujocoSafetyFilter:
         out[:, 3] = tilt_from_quat(self.data.xquat[ids])
         return out
 
+    def observation(self) -> Observation:
+        """The `Observation` of the world in `data` (no goal: the user's task is not ours to know)."""
+        return {"robot": self.robot_xy(), "objects": self.object_states(), "object_sizes": self.sizes, "push_height": self.push_height()}
+
     def filter(self, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """The safe planar action for this control step, and the filter's info."""
-        return self.safety.step(
-            self.robot_xy(), self.object_states(), u_nom, time=float(self.data.time), sizes=self.sizes, push_height=self.push_height()
-        )
+        return filter_step(self.safety, self.observation(), u_nom, time=float(self.data.time))
 
 
 def object_geometry(model, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

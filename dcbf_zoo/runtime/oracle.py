@@ -23,7 +23,9 @@ from typing import Any
 import numpy as np
 
 from dcbf_zoo.rollout.hold import hold_peaks
-from dcbf_zoo.runtime.filter import FilterConfig, candidate_actions, clip_to, read_input
+from dcbf_zoo.runtime.candidates import candidate_actions, clip_to
+from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.runtime.inputs import read_input
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 

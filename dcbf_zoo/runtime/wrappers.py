@@ -1,13 +1,40 @@
-"""Putting a filter between a controller and the world: a controller and a Gymnasium wrapper."""
+"""Putting a filter between a controller and the world: a controller and a Gymnasium wrapper.
+
+Both hand the filter the world's one `Observation` (`dcbf_zoo.sim.world`) through `filter_step`,
+as `MujocoSafetyFilter` does: the robot, the objects' states, their sizes and the push height.
+Whether the barrier reads the geometry is the filter's own question (its barrier's config says).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from dcbf_zoo.runtime.filter import SafetyFilter
+from dcbf_zoo.sim.world import Observation
+
+
+def filter_step(safety, observation: Mapping[str, Any], u_nom: np.ndarray, time: float | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    """u_safe and the filter's info for `u_nom` given an `Observation`, the one place an observation
+    reaches a filter (`safety`: a SafetyFilter or anything with its `step`). A user's env may give no
+    `object_sizes` or `push_height`: a barrier that reads them then gets the zero action, told why."""
+    return safety.step(
+        observation["robot"],
+        observation["objects"],
+        u_nom,
+        time=time,
+        sizes=observation.get("object_sizes"),
+        push_height=observation.get("push_height"),
+    )
+
+
+def env_observation(observation: Mapping[str, Any], info: Mapping[str, Any]) -> Observation:
+    """The `Observation` behind a Gymnasium step: the package's envs keep the push height in the
+    info (their observation space has no place for it)."""
+    return {**observation, "push_height": info.get("push_height")}
 
 
 class FilteredController:
@@ -28,10 +55,8 @@ class FilteredController:
         if hasattr(self.safety, "bind"):
             self.safety.bind(world)
 
-    def act(self, observation) -> np.ndarray:
-        u_nom = self.nominal.act(observation)
-        sizes, push_height = observation.get("object_sizes"), observation.get("push_height")
-        u, self.last_info = self.safety.step(observation["robot"], observation["objects"], u_nom, sizes=sizes, push_height=push_height)
+    def act(self, observation: Observation) -> np.ndarray:
+        u, self.last_info = filter_step(self.safety, observation, self.nominal.act(observation))
         return u
 
 
@@ -50,23 +75,20 @@ class SafetyFilterWrapper(gym.Wrapper):
         if not {"robot", "objects"} <= set(keys):
             raise ValueError(f"SafetyFilterWrapper needs observation keys 'robot' and 'objects'; this env has {sorted(keys)}")
         self.safety = SafetyFilter(barrier, **filter_settings)
-        self._observation = None
+        self._seen: Observation | None = None
 
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
         self.safety.reset()
-        self._observation, self._time, self._push = observation, info.get("time"), info.get("push_height")
+        self._seen, self._time = env_observation(observation, info), info.get("time")
         return observation, info
 
     def step(self, action):
-        if self._observation is None:
+        if self._seen is None:
             raise RuntimeError("call reset() before step()")
-        seen = self._observation
-        u, filter_info = self.safety.step(
-            seen["robot"], seen["objects"], action, time=self._time, sizes=seen.get("object_sizes"), push_height=self._push
-        )
+        u, filter_info = filter_step(self.safety, self._seen, action, time=self._time)
         observation, reward, terminated, truncated, info = self.env.step(u)
-        self._observation, self._time, self._push = observation, info.get("time"), info.get("push_height")
+        self._seen, self._time = env_observation(observation, info), info.get("time")
         info = dict(info)
         info["filter"] = filter_info
         info["nominal_action"] = np.asarray(action, dtype=np.float64)

@@ -10,6 +10,7 @@ integration state, which `get_state` / `set_state` save and restore exactly.
 from __future__ import annotations
 
 import math
+from typing import NotRequired, TypedDict
 
 import mujoco
 import numpy as np
@@ -18,6 +19,24 @@ from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import SceneSpec, scene_mjcf
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class Observation(TypedDict):
+    """What a controller and a safety filter see at one control step, built in one place
+    (`ClutterWorld.observation`) so that the Gymnasium env, the episode runner and the filter
+    wrappers read the same thing. An object is what can be seen of it (DESIGN §5b): its state and
+    its geometry, and where the pusher meets it; its mass and friction stay unseen."""
+
+    robot: np.ndarray
+    """(2,) end-effector planar position, m."""
+    goal: NotRequired[np.ndarray]
+    """(2,) the task's goal, m; absent where no task sets one (a user's own model behind `MujocoSafetyFilter`)."""
+    objects: np.ndarray
+    """(N, 4) per object: x, y, z (m) and tilt (rad)."""
+    object_sizes: np.ndarray
+    """(N, 2) per object: radius and height, m."""
+    push_height: float | None
+    """The end effector's height above the table, m (None where unknown: a scene without objects)."""
 
 
 class ActionError(ValueError):
@@ -94,6 +113,16 @@ class ClutterWorld:
     def tilts(self) -> np.ndarray:
         """(N,) tilt of every bottle, radians."""
         return tilt_from_quat(self._qpos_bottles[:, 3:7])
+
+    def observation(self, goal: np.ndarray) -> Observation:
+        """What a controller heading for `goal` (2,) sees now (every array a copy)."""
+        return {
+            "robot": self.robot_xy,
+            "goal": np.array(goal),
+            "objects": self.object_states(),
+            "object_sizes": np.stack([self.spec.radius, self.spec.height], axis=1),
+            "push_height": self.config.ee_height,
+        }
 
     # -- episode control ---------------------------------------------------------------
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.barriers import build_barrier
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -36,10 +36,8 @@ def module_from_checkpoint(checkpoint: dict[str, Any]):
 
 
 def barrier_from_checkpoint(checkpoint: dict[str, Any]):
-    """The bare DenseContactBarrier of a checkpoint, in eval mode."""
-    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier  # torch: loaded when a checkpoint is
-
-    barrier = DenseContactBarrier(BarrierConfig.from_dict(checkpoint["dcbf"]["barrier_config"]))
+    """The bare barrier of a checkpoint (of the kind its config names), in eval mode."""
+    barrier = build_barrier(checkpoint["dcbf"]["barrier_config"])
     prefix = "barrier."
     barrier.load_state_dict({k[len(prefix) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)})
     return barrier.eval()

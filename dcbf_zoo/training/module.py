@@ -1,4 +1,5 @@
-"""BarrierModule: trains a DenseContactBarrier with the paper's losses (Sec. V-B).
+"""BarrierModule: trains a barrier of any registered kind (`barriers.register_barrier`; the paper's
+DenseContactBarrier by default) with the paper's losses (Sec. V-B).
 
     L_s = mean over safe samples of [-B(x)]_+
     L_u = mean over unsafe samples of [B(x)]_+
@@ -12,27 +13,47 @@ at which validation pairs violate the discrete CBF condition B(x_{t+1}) >= (1 - 
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import lightning as L
 import torch
 from torch.nn import functional as F
 
 from dcbf_zoo._version import stack_versions
-from dcbf_zoo.barriers.configuration_dcbf import OBJECT_FEATURES, BarrierConfig
-from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
+from dcbf_zoo.barriers import BarrierConfig, barrier_config, build_barrier
 
 
 VAL_METRICS = ("loss", "loss_s", "loss_u", "loss_d", "acc_safe", "acc_unsafe", "cbf_violation_rate")
 
 
+LEGACY_FIELDS = ("history", "lstm_hidden", "lstm_layers", "robot_hidden", "head_hidden", "object_features")
+"""The barrier's settings as this module once took them, flat beside the losses' (checkpoints and
+cards written before it took the config itself hold them so)."""
+
+
+DEFAULT_BARRIER = BarrierConfig()
+"""The paper's barrier at its default sizes. Frozen, so one instance can be every module's default;
+a default and not None because LightningCLI links the data's history into the config's own field."""
+
+
+def module_config(barrier: Any, legacy: dict[str, Any]):
+    """The barrier's config from what `BarrierModule` was given: a config of any registered kind,
+    its dict (a checkpoint's), or the flat settings of older checkpoints and cards."""
+    unknown = sorted(set(legacy) - set(LEGACY_FIELDS))
+    if unknown:
+        raise TypeError(f"BarrierModule got unexpected arguments {unknown}; the barrier's settings go in `barrier`")
+    if legacy:
+        if barrier is not DEFAULT_BARRIER:
+            raise TypeError(f"BarrierModule got {sorted(legacy)} beside `barrier`; give the barrier's settings in `barrier` only")
+        return BarrierConfig.from_dict(legacy)
+    return barrier_config(barrier) if isinstance(barrier, Mapping) else barrier
+
+
 class BarrierModule(L.LightningModule):
     def __init__(
         self,
-        history: int = 10,
-        lstm_hidden: int = 64,
-        lstm_layers: int = 1,
-        robot_hidden: tuple[int, ...] = (64, 64),
-        head_hidden: tuple[int, ...] = (128, 64),
+        barrier: BarrierConfig = DEFAULT_BARRIER,
         eta_s: float = 1.0,
         eta_u: float = 1.0,
         eta_d: float = 1.0,
@@ -41,15 +62,13 @@ class BarrierModule(L.LightningModule):
         lr: float = 1e-3,
         weight_decay: float = 0.0,
         fit_normalisation: bool = True,
-        object_features: tuple[str, ...] = OBJECT_FEATURES,
+        **legacy: Any,
     ) -> None:
         """
         Args:
-            history: T, the history length (linked to the data's in the recipe).
-            lstm_hidden: LSTM width.
-            lstm_layers: LSTM depth.
-            robot_hidden: widths of the robot MLP.
-            head_hidden: widths of the fusion MLP.
+            barrier: the barrier's config (its `history` linked to the data's in the recipe): the
+                paper's LSTM barrier (`BarrierConfig`, the default), or any kind registered with
+                `dcbf_zoo.barriers.register_barrier` (a config, or its dict with its `type`).
             eta_s: weight of L_s.
             eta_u: weight of L_u.
             eta_d: weight of L_d.
@@ -59,31 +78,21 @@ class BarrierModule(L.LightningModule):
             weight_decay: AdamW weight decay.
             fit_normalisation: fit the input statistics on the training data at the start of fit
                 (off when fine-tuning a barrier whose statistics must stay as they are).
-            object_features: what the barrier reads of each object (`dcbf_zoo.barriers.features`):
-                the paper's ["x", "y", "z", "tilt"], or with geometry ["x", "y", "dz", "tilt", "radius", "height", "push"].
+            legacy: the barrier's settings given flat (`LEGACY_FIELDS`), as checkpoints and cards
+                written before `barrier` hold them.
         """
         super().__init__()
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma={gamma}: expected a rate in (0, 1]")
         if sigma < 0:
             raise ValueError(f"sigma={sigma}: expected a margin >= 0")
-        self.save_hyperparameters()
-        self.barrier = DenseContactBarrier(self.barrier_config)
+        self.barrier_config = module_config(barrier, legacy)
+        barrier = self.barrier_config.to_dict()  # saved as its dict: plain types load with torch.load(weights_only=True)
+        self.save_hyperparameters(ignore=list(LEGACY_FIELDS))  # Lightning spreads **legacy flat: they live in `barrier`
+        self.barrier = build_barrier(self.barrier_config)
         self.data_record: dict = {}
         self.throughput = {"train_seconds": 0.0, "train_samples": 0}
         self._val_sums: dict[str, list[float]] = {}
-
-    @property
-    def barrier_config(self) -> BarrierConfig:
-        hp = self.hparams
-        return BarrierConfig(
-            history=hp.history,
-            lstm_hidden=hp.lstm_hidden,
-            lstm_layers=hp.lstm_layers,
-            robot_hidden=tuple(hp.robot_hidden),
-            head_hidden=tuple(hp.head_hidden),
-            object_features=tuple(hp.get("object_features", OBJECT_FEATURES)),
-        )
 
     # -- the losses ----------------------------------------------------------------------
 
@@ -122,7 +131,7 @@ class BarrierModule(L.LightningModule):
         if datamodule is None:
             return
         self.data_record = datamodule.record()
-        if self.hparams.fit_normalisation:
+        if self.hparams.fit_normalisation and hasattr(self.barrier, "fit_normalisation"):
             history, robot, geometry = datamodule.normalisation_sample()
             geometry = self._geometry({"geometry": geometry}, "geometry")
             self.barrier.fit_normalisation(history.to(self.device), robot.to(self.device), None if geometry is None else geometry.to(self.device))

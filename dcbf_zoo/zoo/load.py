@@ -26,6 +26,7 @@ from typing import Any
 
 import yaml
 
+from dcbf_zoo.barriers import build_barrier
 from dcbf_zoo.files import file_sha256, read_yaml
 from dcbf_zoo.places import CARDS, describe_search, search_path, shipped_dir, user_dir
 from dcbf_zoo.places import is_path as places_is_path
@@ -225,9 +226,7 @@ def _build(folder: Path, record: BarrierRecord):
     """The barrier the record describes, holding the weights, once every tensor's shape fits."""
     from safetensors.torch import load_file
 
-    from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier  # torch: loaded with the first barrier
-
-    barrier = DenseContactBarrier(record.barrier_config)
+    barrier = build_barrier(record.barrier_config)  # of the kind the record names; torch loads with the first
     tensors = load_file(str(folder / WEIGHTS))
     expected = {k: tuple(v.shape) for k, v in barrier.state_dict().items()}
     found = {k: tuple(v.shape) for k, v in tensors.items()}

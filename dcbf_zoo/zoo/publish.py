@@ -171,7 +171,7 @@ def publish(
         datasets=[{k: r[k] for k in ("name", "path", "version", "checksum")} for r in data.get("datasets", [])],
         training=training,
         metrics=metrics,
-        parameters=barrier.num_parameters(),
+        parameters=sum(p.numel() for p in barrier.parameters()),
         code_version=__version__,
         summary=summary,
         limitations=list(limitations or []),

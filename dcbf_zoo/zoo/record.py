@@ -12,7 +12,7 @@ from typing import Any
 import yaml
 
 from dcbf_zoo._version import describe as describe_versions
-from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
+from dcbf_zoo.barriers import BarrierSpec, barrier_config
 from dcbf_zoo.runtime.envelope import Envelope, describe
 from dcbf_zoo.runtime.filter import FilterConfig
 
@@ -41,7 +41,8 @@ METRIC_NAMES = {
 class BarrierRecord:
     name: str
     config: dict[str, Any]
-    """BarrierConfig as a dict."""
+    """The barrier's config as a dict; its `type` names the kind (`barriers.build_barrier`), the
+    paper's LSTM barrier when it names none (every record written before kinds had names)."""
     dataset: dict[str, Any]
     """name, path, version and checksum of the training data (the first, when there were several)."""
     training: dict[str, Any]
@@ -84,8 +85,9 @@ class BarrierRecord:
         return self.datasets or [self.dataset]
 
     @property
-    def barrier_config(self) -> BarrierConfig:
-        return BarrierConfig.from_dict(self.config)
+    def barrier_config(self) -> BarrierSpec:
+        """The config of the kind the record names."""
+        return barrier_config(self.config)
 
     @property
     def filter_config(self) -> FilterConfig:

@@ -21,10 +21,12 @@ trainer:
         save_last: true
         filename: "best-{epoch:02d}"
 model:
-  lstm_hidden: 64
-  lstm_layers: 1
-  robot_hidden: [64, 64]
-  head_hidden: [128, 64]
+  barrier:  # its history is the data's (linked in recipes/train.py)
+    type: dcbf-lstm
+    lstm_hidden: 64
+    lstm_layers: 1
+    robot_hidden: [64, 64]
+    head_hidden: [128, 64]
   eta_s: 1.0
   eta_u: 1.0
   eta_d: 1.0

@@ -27,17 +27,19 @@ trainer:
         save_last: true
         filename: "best-{epoch:02d}"
 model:
-  lstm_hidden: 64
-  lstm_layers: 1
-  robot_hidden: [64, 64]
-  head_hidden: [128, 64]
+  barrier:  # its history is the data's (linked in recipes/train.py)
+    type: dcbf-lstm
+    lstm_hidden: 64
+    lstm_layers: 1
+    robot_hidden: [64, 64]
+    head_hidden: [128, 64]
+    object_features: [x, y, dz, tilt, radius, height, push]
   eta_s: 1.0
   eta_u: 1.0
   eta_d: 1.0
   gamma: 0.1
   sigma: 0.01
   lr: 0.001
-  object_features: [x, y, dz, tilt, radius, height, push]
 data:
   dataset: datasets/mixed-6
   version: r006

@@ -58,7 +58,7 @@ def geometric_folder(mixed_dataset, tmp_path_factory):
     folder = tmp_path_factory.mktemp("geometric")
     L.seed_everything(0)
     dm = BarrierDataModule(dataset=str(mixed_dataset), history=6, batch_size=256, val_fraction=0.25)
-    module = BarrierModule(history=6, object_features=GEOMETRY, **TINY)
+    module = BarrierModule(BarrierConfig(history=6, object_features=GEOMETRY, **TINY))
     trainer = L.Trainer(max_epochs=1, accelerator="cpu", logger=False, default_root_dir=folder, enable_progress_bar=False, enable_model_summary=False)
     trainer.fit(module, datamodule=dm)
     trainer.save_checkpoint(folder / "geometric.ckpt")
@@ -118,7 +118,7 @@ def test_geometry_features_refuse_data_without_push_heights(mixed_dataset, tmp_p
     pq.write_table(steps, str(written))
     import_steps(written, tmp_path / "unknown-push", license="cc-by-4.0", source="a table without push heights")
     dm = BarrierDataModule(dataset=str(tmp_path / "unknown-push"), history=6, batch_size=256, val_fraction=0.25)
-    module = BarrierModule(history=6, object_features=GEOMETRY, **TINY)
+    module = BarrierModule(BarrierConfig(history=6, object_features=GEOMETRY, **TINY))
     trainer = L.Trainer(max_epochs=1, accelerator="cpu", logger=False, default_root_dir=tmp_path, enable_progress_bar=False, enable_model_summary=False)
     with pytest.raises(ValueError, match="some samples do not record them"):
         trainer.fit(module, datamodule=dm)

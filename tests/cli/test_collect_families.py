@@ -33,4 +33,4 @@ def test_the_geometry_recipe_config_parses_with_its_features():
         capture_output=True, text=True, cwd=REPO, timeout=120,
     )
     assert done.returncode == 0, done.stderr[-1500:]
-    assert "object_features:\n  - x\n  - y\n  - dz\n  - tilt\n  - radius\n  - height\n  - push" in done.stdout
+    assert "  barrier:\n    object_features:\n    - x\n    - y\n    - dz\n    - tilt\n    - radius\n    - height\n    - push" in done.stdout

@@ -13,38 +13,16 @@ import pytest
 import zarr
 
 from dcbf_zoo.cli import main
-from dcbf_zoo.data import DatasetError, TransitionConfig, build_transitions, open_dataset
+from dcbf_zoo.data import open_dataset
 from dcbf_zoo.data import verify
 from dcbf_zoo.data.card import write_card
 from dcbf_zoo.data.collect import collect
-from dcbf_zoo.data.export import export_hf
-from dcbf_zoo.data.info import format_info
-from dcbf_zoo.data.relabel import HoldLabelConfig, relabel
 from dcbf_zoo.data.steps import write_steps
 from dcbf_zoo.data.store import commit_part, label_overrides, labels_only, writer_lock
 from dcbf_zoo.data.validate import validate_dataset
-from dcbf_zoo.training.datamodule import BarrierDataModule
 
 from factories import tiny_request
-
-
-def readers(root):
-    """Every way the package reads a dataset: open it, cut its transitions, show, export, relabel, train."""
-    return {
-        "open_dataset": lambda: open_dataset(root),
-        "build_transitions": lambda: build_transitions(open_dataset(root), TransitionConfig(history=4)),
-        "info": lambda: format_info(root),
-        "export-hf": lambda: export_hf(root, root.parent / "export", config=TransitionConfig(history=4)),
-        "relabel": lambda: relabel(root, HoldLabelConfig(hold=3), progress=False),
-        "training": lambda: BarrierDataModule(dataset=str(root), history=4).setup("fit"),
-    }
-
-
-def every_reader_refuses(root, match):
-    for name, read in readers(root).items():
-        with pytest.raises(DatasetError, match=match):
-            read()
-        assert not (root.parent / "export").exists(), name
+from readers import assert_every_reader_refuses
 
 
 def validate_says(root, capsys, text):
@@ -78,7 +56,7 @@ def test_a_chunk_replaced_at_its_size_with_its_mtime_restored_is_hashed_again(da
     victim.write_bytes(bytes(data))
     os.utime(victim, ns=(before.st_atime_ns, before.st_mtime_ns))  # `touch -r`: size and mtime as they were
     assert (victim.stat().st_size, victim.stat().st_mtime_ns) == (before.st_size, before.st_mtime_ns)
-    every_reader_refuses(dataset, r"part base .*content checksum .* disagrees with the manifest's")
+    assert_every_reader_refuses(dataset, r"part base .*content checksum .* disagrees with the manifest's")
 
 
 def test_a_part_changed_within_the_racy_window_is_not_remembered(dataset):
@@ -115,7 +93,7 @@ def test_a_part_linked_out_of_the_dataset_folder_is_refused(dataset, tmp_path, c
     where = link(dataset, tmp_path / "elsewhere")
     message = f"part base: {where} is a symbolic link (to {tmp_path / 'elsewhere'})"
     validate_says(dataset, capsys, message)
-    every_reader_refuses(dataset, rf"part base: {where} is a symbolic link")
+    assert_every_reader_refuses(dataset, rf"part base: {where} is a symbolic link")
 
 
 # -- 3. forged values behind fixed checksums ----------------------------------------------
@@ -155,7 +133,7 @@ def test_forged_values_with_fixed_checksums_are_refused(dataset, capsys, case):
     name, change, expected = FORGED[case]
     forge(dataset, "base", name, change)
     validate_says(dataset, capsys, f"part base, array {name}: {expected}")
-    every_reader_refuses(dataset, rf"part base .*array {name}: {expected[:12]}")
+    assert_every_reader_refuses(dataset, rf"part base .*array {name}: {expected[:12]}")
 
 
 def test_a_label_override_of_object_minus_one_is_not_read_as_the_last_object(dataset, capsys):
@@ -164,7 +142,7 @@ def test_a_label_override_of_object_minus_one_is_not_read_as_the_last_object(dat
         commit_part(dataset, labels_only(label_overrides([0], [5], [-1], [1])), kind="labels",
                     producer={"type": "labels", "name": "hand-made"}, config=config)
     validate_says(dataset, capsys, "part r001, array overrides/object: 1 indices outside their part's objects (first: object -1 of part #0")
-    every_reader_refuses(dataset, r"part r001 .*array overrides/object: 1 indices outside their part's objects \(first: object -1")
+    assert_every_reader_refuses(dataset, r"part r001 .*array overrides/object: 1 indices outside their part's objects \(first: object -1")
 
 
 # -- 4. malformed manifests ---------------------------------------------------------------
@@ -206,13 +184,13 @@ def test_a_malformed_manifest_is_listed_not_a_crash(dataset, capsys, case):
     change(manifest)
     (dataset / "manifest.json").write_text(json.dumps(manifest))
     validate_says(dataset, capsys, message)
-    every_reader_refuses(dataset, message.split(": ", 1)[1][:30].replace("[", r"\[").replace("(", r"\("))
+    assert_every_reader_refuses(dataset, message.split(": ", 1)[1][:30].replace("[", r"\[").replace("(", r"\("))
 
 
 def test_a_manifest_nested_deeply_is_listed_not_a_crash(dataset, capsys):
     (dataset / "manifest.json").write_text("[" * 100_000 + "]" * 100_000)
     validate_says(dataset, capsys, "manifest.json: JSON nested too deeply")
-    every_reader_refuses(dataset, "JSON nested too deeply")
+    assert_every_reader_refuses(dataset, "JSON nested too deeply")
 
 
 # -- 5. a YAML alias bomb in the card -----------------------------------------------------

@@ -110,3 +110,19 @@ def test_a_second_writer_is_kept_out(dataset):
 def test_not_a_dataset(tmp_path):
     with pytest.raises(DatasetError, match="no manifest"):
         open_dataset(tmp_path)
+
+
+def test_part_accessors_read_the_rows_asked_for(dataset):
+    part = open_dataset(dataset).part("base")
+    group = zarr.open_group(str(dataset / "parts" / "base.zarr"), mode="r")
+    rows = part.episode_rows(1)
+    picked = np.array([rows.start + 5, rows.start + 1, rows.start + 5])  # any order, repeats allowed
+    for accessor, name in ((part.robot, "steps/robot"), (part.actions, "steps/action"), (part.objects, "steps/objects"), (part.sim_states, "steps/sim_state")):
+        whole = group[name][...]
+        np.testing.assert_array_equal(accessor(rows), whole[rows])
+        np.testing.assert_array_equal(accessor(rows.start + 2), whole[rows.start + 2])
+        np.testing.assert_array_equal(accessor(picked), whole[picked])
+        assert accessor(np.zeros(0, np.int64)).shape == (0,) + whole.shape[1:]
+    assert part.state_size == group["steps/sim_state"].shape[1]
+    assert part.seed(1) == int(group["episodes/seed"][1])
+    assert part.records_origins and part.origin(1) == (-1, -1) and part.context_rows(1) == 0  # collected, not branched

@@ -5,10 +5,11 @@ import json
 import shutil
 import time
 
-import numpy as np
 import pytest
 import yaml
 import zarr
+
+from readers import assert_every_reader_refuses
 
 from dcbf_zoo.data import DatasetError, TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.data.export import export_hf
@@ -44,25 +45,6 @@ def manifest_of(root):
 
 def write_manifest(root, manifest):
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2))
-
-
-def readers(root):
-    """Every reader of the package, each a thunk that reads the newest version."""
-    return {
-        "open_dataset": lambda: open_dataset(root),
-        "build_transitions": lambda: build_transitions(open_dataset(root), TransitionConfig(history=4)),
-        "info": lambda: format_info(root),
-        "export-hf": lambda: export_hf(root, root.parent / "export", config=TransitionConfig(history=4)),
-        "relabel": lambda: relabel(root, HoldLabelConfig(hold=3), progress=False),
-        "training": lambda: BarrierDataModule(dataset=str(root), history=4).setup("fit"),
-    }
-
-
-def assert_every_reader_refuses(root, match):
-    for name, read in readers(root).items():
-        with pytest.raises(DatasetError, match=match):
-            read()
-        assert not (root.parent / "export").exists(), name
 
 
 def test_a_deleted_chunk_is_named_by_every_reader(relabelled):

@@ -28,6 +28,20 @@ def test_spaces_and_observation_keys():
     assert info["tilt_deg"].shape == (6,)
 
 
+def test_the_observation_and_the_push_height_in_info_are_the_worlds_one_observation():
+    env = gym.make("dcbf/Clutter-v0", n_objects=4)
+    obs, info = env.reset(seed=3)
+    for _ in range(3):
+        world = env.unwrapped.world
+        seen = world.observation(env.unwrapped.task.goal)
+        assert set(seen) - set(obs) == {"push_height"}
+        for key in obs:
+            np.testing.assert_array_equal(obs[key], seen[key])
+        assert info["push_height"] == seen["push_height"] == env.unwrapped.config.ee_height
+        assert env.observation_space.contains(obs)
+        obs, _, _, _, info = env.step(np.clip(obs["goal"] - obs["robot"], -0.01, 0.01))
+
+
 def rollout(seed: int, steps: int = 40):
     env = gym.make("dcbf/Clutter-v0", n_objects=5)
     obs, _ = env.reset(seed=seed)

@@ -4,6 +4,7 @@ import pytest
 
 from dcbf_zoo.evaluation.benchmark import (
     BenchmarkConfig,
+    Job,
     attach_to_card,
     markdown_table,
     plot_rates,
@@ -24,6 +25,18 @@ def test_wilson_interval():
 def test_scenes_keep_the_density_beyond_40_bottles():
     assert scene_for(40).area == (1.0, 1.0)
     assert scene_for(160).area == (2.0, 2.0) and scene_for(160).n_objects == 160
+
+
+def test_jobs_name_their_fields_and_travel_to_workers_unchanged():
+    import pickle
+
+    config = BenchmarkConfig(methods=("do_nothing", "initial"), counts=(4, 10), episodes=2, family="mixed", robot="panda")
+    jobs = config.jobs()
+    assert all(isinstance(job, Job) for job in jobs) and len(jobs) == 8
+    first = jobs[0]
+    assert first == Job(method="do_nothing", objects=4, seed=10_000, initial=config.initial, control_period=config.control_period, family="mixed", robot="panda")
+    assert pickle.loads(pickle.dumps(jobs)) == jobs and isinstance(pickle.loads(pickle.dumps(first)), Job)
+    assert [(j.method, j.objects, j.seed) for j in jobs[:4]] == [("do_nothing", 4, 10_000), ("initial", 4, 10_000), ("do_nothing", 4, 10_001), ("initial", 4, 10_001)]
 
 
 def test_a_small_benchmark_runs_resumes_and_summarises(tmp_path):
@@ -69,15 +82,15 @@ def test_benchmark_cells_go_into_a_card(tmp_path):
 
 
 def test_results_of_another_initial_barrier_are_not_reused():
-    from dcbf_zoo.evaluation.benchmark import job_key, row_key
+    from dcbf_zoo.evaluation.benchmark import Job, job_key, row_key
 
     old = {"method": "initial", "objects": 4, "seed": 10_000}  # written before rows named their barrier
-    assert row_key(old) == job_key(("initial", 4, 10_000, "bottles4-initial", 0.04, "bottles", "sphere"))
-    assert row_key(old) != job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "bottles", "sphere"))
+    assert row_key(old) == job_key(Job("initial", 4, 10_000, "bottles4-initial", 0.04, "bottles", "sphere"))
+    assert row_key(old) != job_key(Job("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "bottles", "sphere"))
     new = {**old, "barrier": "bottles4-hold10-initial"}
-    assert row_key(new) == job_key(("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "bottles", "sphere"))
+    assert row_key(new) == job_key(Job("initial", 4, 10_000, "bottles4-hold10-initial", 0.04, "bottles", "sphere"))
     baseline = {"method": "apf", "objects": 4, "seed": 10_000, "barrier": None}
-    assert row_key(baseline) == job_key(("apf", 4, 10_000, "whatever-initial", 0.04, "bottles", "sphere"))
+    assert row_key(baseline) == job_key(Job("apf", 4, 10_000, "whatever-initial", 0.04, "bottles", "sphere"))
 
 
 def test_default_methods_take_the_refined_barriers_of_the_initial_one():
@@ -137,12 +150,12 @@ def test_a_fresh_run_folder_never_reuses_an_earlier_one(tmp_path):
 
 
 def test_rows_of_another_control_period_are_not_reused():
-    from dcbf_zoo.evaluation.benchmark import job_key, row_key
+    from dcbf_zoo.evaluation.benchmark import Job, job_key, row_key
 
     old = {"method": "do_nothing", "objects": 4, "seed": 10_000}  # written before periods were recorded: 40 ms
-    assert row_key(old) == job_key(("do_nothing", 4, 10_000, "x", 0.04, "bottles", "sphere"))
-    assert row_key(old) != job_key(("do_nothing", 4, 10_000, "x", 0.02, "bottles", "sphere"))
-    assert row_key({**old, "control_period": 0.02}) == job_key(("do_nothing", 4, 10_000, "x", 0.02, "bottles", "sphere"))
+    assert row_key(old) == job_key(Job("do_nothing", 4, 10_000, "x", 0.04, "bottles", "sphere"))
+    assert row_key(old) != job_key(Job("do_nothing", 4, 10_000, "x", 0.02, "bottles", "sphere"))
+    assert row_key({**old, "control_period": 0.02}) == job_key(Job("do_nothing", 4, 10_000, "x", 0.02, "bottles", "sphere"))
 
 
 def test_a_suite_runs_each_family_as_its_own_benchmark_and_sums_them_up(tmp_path):

@@ -3,7 +3,6 @@ rerun here, whatever MuJoCo, torch and NumPy are installed (the exact tests skip
 stack; this one never does)."""
 
 import json
-import shutil
 from pathlib import Path
 
 from dcbf_zoo._version import describe, stack_versions

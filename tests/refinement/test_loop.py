@@ -8,7 +8,7 @@ from huggingface_hub import ModelCard
 
 from dcbf_zoo.data import open_dataset
 from dcbf_zoo.jobs import Executor
-from dcbf_zoo.refinement.loop import LoopConfig, run_loop
+from dcbf_zoo.refinement.loop import run_loop
 from dcbf_zoo.refinement.publishing import publish_best
 from dcbf_zoo.refinement.recipe import parse
 from dcbf_zoo.zoo import load_barrier
@@ -83,3 +83,17 @@ def test_the_best_round_is_the_best_in_closed_loop_then_on_the_boundary_then_the
     assert max(rounds, key=selection_key)["round"] == 3
     rounds[2]["boundary_balanced_acc"] = 0.90
     assert max(rounds, key=selection_key)["round"] == 2
+
+
+def test_the_loop_keeps_its_state_and_leaves_training_and_measuring_to_their_homes():
+    """Fine-tuning lives in `training.finetune`, the measurements in `evaluation.rounds`: the loop
+    imports neither Lightning nor zarr nor the value map."""
+    import ast
+
+    import dcbf_zoo.refinement.loop as loop
+
+    tree = ast.parse(Path(loop.__file__).read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not {m for m in imported if m.split(".")[0] in ("lightning", "zarr") or m == "dcbf_zoo.evaluation.value_map"}
+    assert loop.FinetuneConfig.__module__ == "dcbf_zoo.training.finetune" and loop.EvalConfig.__module__ == "dcbf_zoo.evaluation.rounds"

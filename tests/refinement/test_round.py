@@ -7,7 +7,8 @@ from toy_barriers import DiscBarrier
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.data.validate import validate_dataset
 from dcbf_zoo.refinement import RefineConfig, refine, resimulate
-from dcbf_zoo.runtime.filter import candidate_actions, global_barrier
+from dcbf_zoo.barriers.inference import global_barrier
+from dcbf_zoo.runtime.candidates import candidate_actions
 from dcbf_zoo.sim import ClutterWorld
 
 

@@ -52,3 +52,33 @@ def test_a_robot_that_does_not_move_stalls(small_config):
 
     result, _ = run_episode(small_config, seed=0, controller=Still())
     assert result.stalled and not result.reached and result.steps < 50
+
+
+def test_controllers_see_the_worlds_one_observation_and_the_record_keeps_it(small_config):
+    from dcbf_zoo.sim import ClutterWorld
+
+    class Watching:
+        name = "watching"
+
+        def reset(self):
+            self.seen = []
+
+        def act(self, observation):
+            self.seen.append(observation)
+            return DoNothing().act(observation)
+
+    controller = Watching()
+    result, record = run_episode(small_config, seed=2, controller=controller)
+    first = controller.seen[0]
+    assert set(first) == {"robot", "goal", "objects", "object_sizes", "push_height"}
+    spec, task = make_episode(small_config, 2)
+    world = ClutterWorld(spec, small_config)
+    world.reset(task.start)
+    expected = world.observation(task.goal)
+    for key in ("robot", "goal", "objects", "object_sizes"):
+        np.testing.assert_array_equal(first[key], expected[key])
+    assert first["push_height"] == small_config.ee_height
+    np.testing.assert_array_equal(first["object_sizes"], np.stack([spec.radius, spec.height], axis=1))
+    assert len(controller.seen) == result.steps
+    np.testing.assert_array_equal(np.array([o["robot"] for o in controller.seen]), record.robot[:-1])
+    np.testing.assert_array_equal(np.array([o["objects"] for o in controller.seen]), record.objects[:-1])

@@ -58,6 +58,55 @@ def test_mujoco_filter_reads_a_foreign_model(foreign):
     np.testing.assert_allclose(by_names.robot_xy(), [0.3, -0.2])
 
 
+def test_mujoco_filter_reads_the_one_observation_and_hands_it_to_the_filter(foreign):
+    model, data = foreign
+    mf = MujocoSafetyFilter(DiscBarrier(clearance=0.05), model, data, end_effector="tool_tip", objects="crate_")
+    seen = mf.observation()
+    assert set(seen) == {"robot", "objects", "object_sizes", "push_height"}  # no goal: the user's task is not ours
+    np.testing.assert_array_equal(seen["robot"], mf.robot_xy())
+    np.testing.assert_array_equal(seen["objects"], mf.object_states())
+    np.testing.assert_array_equal(seen["object_sizes"], mf.sizes)
+    assert seen["push_height"] == mf.push_height()
+    u, _ = mf.filter(np.array([0.01, 0.0]))
+    reference = SafetyFilter(DiscBarrier(clearance=0.05)).step(
+        seen["robot"], seen["objects"], [0.01, 0.0], time=float(data.time), sizes=seen["object_sizes"], push_height=seen["push_height"]
+    )
+    np.testing.assert_array_equal(u, reference[0])
+
+
+def test_the_controller_and_the_wrapper_give_the_filter_the_whole_observation():
+    from dcbf_zoo.runtime.wrappers import FilteredController, env_observation
+
+    class Recording:
+        def reset(self):
+            self.calls = []
+
+        def step(self, robot_xy, objects, u_nom, **extras):
+            self.calls.append(extras)
+            return np.asarray(u_nom, float), {}
+
+    class Still:
+        name = "still"
+
+        def reset(self):
+            pass
+
+        def act(self, observation):
+            return np.zeros(2)
+
+    env = gym.make("dcbf/Clutter-v0", n_objects=3)
+    obs, info = env.reset(seed=1)
+    seen = env_observation(obs, info)
+    assert seen["push_height"] == info["push_height"] and seen["object_sizes"] is obs["object_sizes"]
+    recording = Recording()
+    controller = FilteredController(Still(), recording)
+    controller.reset()
+    controller.act(env.unwrapped.world.observation(env.unwrapped.task.goal))
+    extras = recording.calls[0]
+    np.testing.assert_array_equal(extras["sizes"], obs["object_sizes"])
+    assert extras["push_height"] == info["push_height"] and extras["time"] is None
+
+
 def test_mujoco_filter_with_the_published_barrier_runs_in_a_control_loop(foreign):
     model, data = foreign
     mf = MujocoSafetyFilter(dcbf_zoo.load_barrier("bottles4-initial"), model, data, end_effector="tool_tip", objects="crate_")

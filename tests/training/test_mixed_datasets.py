@@ -12,6 +12,7 @@ import yaml
 
 from factories import recipe_args
 
+from dcbf_zoo.barriers import BarrierConfig
 from dcbf_zoo.data import build_transitions, open_dataset
 from dcbf_zoo.data.importing import import_steps
 from dcbf_zoo.data.steps import write_steps
@@ -53,7 +54,7 @@ def test_a_mix_holds_every_sample_of_each_and_splits_each_by_its_own_episodes(da
 def test_a_barrier_fitted_on_ours_plus_an_imported_dataset_lists_both_on_its_card(dataset, imported, tmp_path):
     L.seed_everything(0)
     dm = BarrierDataModule(dataset=[str(dataset), str(imported)], history=6, batch_size=256, val_fraction=0.25)
-    module = BarrierModule(history=6, lstm_hidden=8, robot_hidden=(8,), head_hidden=(16,))
+    module = BarrierModule(BarrierConfig(history=6, lstm_hidden=8, robot_hidden=(8,), head_hidden=(16,)))
     trainer = L.Trainer(max_epochs=1, accelerator="cpu", logger=False, default_root_dir=tmp_path, enable_progress_bar=False, enable_model_summary=False)
     trainer.fit(module, datamodule=dm)
     trainer.save_checkpoint(tmp_path / "mixed.ckpt")

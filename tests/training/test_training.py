@@ -2,7 +2,6 @@ import csv
 import os
 import socket
 import subprocess
-import sys
 from pathlib import Path
 
 import lightning as L
@@ -12,6 +11,7 @@ import torch
 
 from factories import recipe_args
 
+from dcbf_zoo.barriers import BarrierConfig
 from dcbf_zoo.data import open_dataset
 from dcbf_zoo.training import BarrierDataModule, BarrierModule
 from dcbf_zoo.training.datamodule import balanced_order, episode_keys, split_by_episode
@@ -59,7 +59,7 @@ def test_balanced_epochs_hold_as_many_unsafe_as_safe_samples(dataset):
 def test_a_tiny_training_run_lowers_the_loss_and_beats_chance(dataset):
     L.seed_everything(0)
     dm = BarrierDataModule(dataset=str(dataset), history=6, batch_size=256, val_fraction=0.25)
-    module = BarrierModule(history=6, lr=3e-3, **TINY_MODEL)
+    module = BarrierModule(BarrierConfig(history=6, **TINY_MODEL), lr=3e-3)
     trainer = L.Trainer(max_epochs=8, accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False)
     dm.setup("fit")
     first = trainer.validate(module, datamodule=dm, verbose=False)[0]
@@ -90,7 +90,7 @@ def test_recipe_saves_its_resolved_config_and_takes_overrides(tmp_path, dataset)
     logged = {k for r in rows for k, v in r.items() if v}
     assert {"val/loss_s", "val/loss_u", "val/loss_d", "val/acc_safe", "val/acc_unsafe", "val/cbf_violation_rate"} <= logged
     ckpt = torch.load(run / "checkpoints" / "last.ckpt", weights_only=True)
-    assert ckpt["hyper_parameters"]["history"] == 4  # linked from data.history
+    assert ckpt["hyper_parameters"]["barrier"]["history"] == 4  # linked from data.history into the config
     assert ckpt["dcbf"]["data"]["transitions"]["free_space_keep"] == 0.1
 
 
@@ -136,3 +136,18 @@ def test_two_node_data_parallel_training_as_the_readme_runs_it(tmp_path, dataset
     assert "Starting with 2 processes" in outputs[0][1]
     assert (tmp_path / "node0" / "runs" / "bottles4-initial").is_dir()  # rank 0 logs; the other node does not
     assert not (tmp_path / "node1" / "runs").exists()
+
+
+def test_the_module_takes_the_barrier_config_and_still_reads_the_flat_settings_of_older_cards():
+    config = BarrierConfig(history=6, **TINY_MODEL)
+    module = BarrierModule(config, sigma=0.02)
+    assert module.barrier_config == config and module.hparams["barrier"] == config.to_dict() and module.hparams["sigma"] == 0.02
+    assert "history" not in module.hparams  # one place for the barrier's settings
+    again = BarrierModule(**{k: v for k, v in module.hparams.items() if not k.startswith("_")})  # as a checkpoint rebuilds it
+    assert again.barrier_config == config and dict(again.hparams) == dict(module.hparams)
+    flat = BarrierModule(history=6, sigma=0.02, **TINY_MODEL)  # the hyperparameters of cards published before
+    assert flat.barrier_config == config and dict(flat.hparams) == dict(module.hparams)
+    with pytest.raises(TypeError, match="beside `barrier`"):
+        BarrierModule(config, history=6)
+    with pytest.raises(TypeError, match=r"unexpected arguments \['widths'\]"):
+        BarrierModule(widths=3)

@@ -3,6 +3,7 @@
 import lightning as L
 import pytest
 
+from dcbf_zoo.barriers import BarrierConfig
 from dcbf_zoo.training import BarrierDataModule, BarrierModule
 from dcbf_zoo.zoo import publish
 
@@ -11,7 +12,7 @@ def fit_checkpoint(dataset, folder, **trainer_settings):
     """Fit a tiny barrier with these Trainer settings and save its checkpoint; (path, module)."""
     L.seed_everything(0)
     dm = BarrierDataModule(dataset=str(dataset), history=6, batch_size=256, val_fraction=0.25)
-    module = BarrierModule(history=6, lstm_hidden=8, robot_hidden=(8,), head_hidden=(16,))
+    module = BarrierModule(BarrierConfig(history=6, lstm_hidden=8, robot_hidden=(8,), head_hidden=(16,)))
     settings = dict(accelerator="cpu", logger=False, default_root_dir=folder, enable_progress_bar=False, enable_model_summary=False)
     trainer = L.Trainer(**{**settings, **trainer_settings})
     trainer.fit(module, datamodule=dm)

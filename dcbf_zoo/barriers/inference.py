@@ -1,0 +1,124 @@
+"""Asking a barrier for B: the one interface every barrier kind implements, and the inference the
+filter, refinement and the value map share (paper Sec. V-A; DESIGN §5c).
+
+A barrier is asked in two halves: `encode` a batch of object histories once, then `score` many
+robot positions against each encoding (the history's encoding does not depend on the candidate
+action). Positions are object-centric: each history is put in the frame of its oldest planar
+position, and robot positions in that object's frame. B >= 0 means safe; B_global is the min
+over objects.
+
+Inference runs on a given number of torch threads, set for the call and restored after
+(`torch_threads`). torch itself loads when a barrier is first asked, not with this module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any, Protocol
+
+import numpy as np
+
+
+class BarrierSpec(Protocol):
+    """What the runtime reads of a barrier's config (every kind's config is a frozen dataclass)."""
+
+    type: str
+    """The kind's registered name (`register_barrier`)."""
+    history: int
+    """T, object states per history window (oldest first)."""
+
+    @property
+    def uses_geometry(self) -> bool:
+        """Whether `encode` needs each object's radius, height and the push height."""
+        ...
+
+
+class Barrier(Protocol):
+    """A barrier the filter can ask: its config, and the two halves of B(r, O).
+
+    Trainable kinds are also `torch.nn.Module`s whose `forward(robot (B, 2), history (B, T, 4),
+    geometry (B, 3) or None) -> (B,)` is `score(encode(history, geometry), robot)`, and may have
+    `fit_normalisation(history, robot, geometry)` to set input statistics from training data."""
+
+    config: BarrierSpec
+
+    def encode(self, history: Any, geometry: Any = None) -> Any:
+        """(M, T, 4) object-centric histories, float32 (and (M, 3) radius, height, push height,
+        for a kind that reads them) -> encodings, one per history (a tensor of M rows)."""
+        ...
+
+    def score(self, encoding: Any, robot: Any) -> Any:
+        """B of robot positions against encodings: robot (M, 2) -> (M,), or (M, C, 2) -> (M, C)."""
+        ...
+
+
+@contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """Run the block on `threads` torch threads, then restore the caller's count.
+
+    The count is process-wide in torch, so torch work on another Python thread during the block
+    runs on this count too."""
+    import torch
+
+    before = torch.get_num_threads()
+    if before == threads:  # the common case, nested calls included: nothing to set or restore
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def encode_window(barrier: Barrier, window: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None):
+    """Encodings (M, E) of M objects' histories `window` (T, M, 4), oldest first, each in the frame
+    of its oldest planar position; and those origins (M, 2). `geometry` (M, 3) radius, height and
+    push height, for a barrier that reads them. Runs on `threads` torch threads."""
+    import torch
+
+    hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
+    origin = hist[:, 0, :2].copy()
+    hist[:, :, :2] -= origin[:, None, :]
+    with torch_threads(threads), torch.inference_mode():
+        if geometry is None:
+            return barrier.encode(torch.from_numpy(hist)), origin
+        return barrier.encode(torch.from_numpy(hist), torch.from_numpy(np.asarray(geometry, np.float32))), origin
+
+
+def score_actions(barrier: Barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
+    """B of every (object, action) pair, the robot at r + action in each object's frame: (M, C).
+    Runs on `threads` torch threads."""
+    import torch
+
+    robots = (robot[None, None, :] + actions[None, :, :] - origin[:, None, :]).astype(np.float32)
+    with torch_threads(threads), torch.inference_mode():
+        return barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
+
+
+def global_barrier(
+    barrier: Barrier, window: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None
+) -> np.ndarray:
+    """B_global(r + u) = min over the window's objects, for each of (C, 2) actions: (C,)."""
+    if window.shape[1] == 0:
+        return np.full(len(actions), np.inf)
+    with torch_threads(threads):
+        encoding, origin = encode_window(barrier, window, threads, geometry)
+        return score_actions(barrier, encoding, origin, robot, actions, threads).min(axis=0)
+
+
+def transition_values(barrier: Barrier, transitions, batch: int = 8192) -> np.ndarray:
+    """B of every sample of a TransitionSet (anything with `len` and `windows(indices)` giving
+    robot (B, 2), history (B, T, 4) and geometry (B, 3)): (B,), in batches, on one torch thread
+    (the same numbers in every worker and every rerun, so the same samples are selected)."""
+    import torch
+
+    out = np.empty(len(transitions), np.float64)
+    with torch.inference_mode(), torch_threads(1):
+        for start in range(0, len(transitions), batch):
+            which = np.arange(start, min(start + batch, len(transitions)))
+            w = transitions.windows(which)
+            geometry = torch.from_numpy(w["geometry"]) if barrier.config.uses_geometry else None
+            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"]), geometry).numpy()
+    return out
