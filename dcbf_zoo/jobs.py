@@ -202,20 +202,28 @@ def ray_session(executor: Executor, workers: int):
     return ray
 
 
-def _check_listening(executor: Executor) -> None:
+def _check_listening(executor: Executor, retry_every: float = 0.25) -> None:
     """Refuse, within `connect_timeout`, a cluster address where nothing answers: `ray.init`
-    itself retries such an address for minutes. (A listener that is not Ray is left to Ray.)"""
+    itself retries such an address for minutes. A refused connection is tried again until the
+    timeout (a head started a moment ago may not listen yet); a listener that is not Ray is left
+    to Ray."""
     if executor.address in (None, "auto"):
         return
     host, _, port = executor.address.removeprefix("ray://").rpartition(":")
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=executor.connect_timeout).close()
-    except OSError as error:  # refused, unreachable, unknown host, or no answer in time
-        reason = "no answer" if isinstance(error, TimeoutError) else " ".join(str(error).split()) or type(error).__name__
-        raise ExecutorError(
-            f"could not reach Ray at {executor.address} within {executor.connect_timeout:g} s ({reason}); "
-            "expected a running Ray cluster there (start one with `ray start --head`, or raise --connect-timeout)"
-        ) from None
+    deadline = time.monotonic() + executor.connect_timeout
+    while True:
+        try:
+            left = max(deadline - time.monotonic(), 0.01)
+            socket.create_connection((host.strip("[]"), int(port)), timeout=left).close()
+            return
+        except OSError as error:  # refused, unreachable, unknown host, or no answer in time
+            if time.monotonic() + retry_every >= deadline or isinstance(error, (TimeoutError, socket.gaierror)):
+                reason = "no answer" if isinstance(error, TimeoutError) else " ".join(str(error).split()) or type(error).__name__
+                raise ExecutorError(
+                    f"could not reach Ray at {executor.address} within {executor.connect_timeout:g} s ({reason}); "
+                    "expected a running Ray cluster there (start one with `ray start --head`, or raise --connect-timeout)"
+                ) from None
+            time.sleep(retry_every)
 
 
 def _ray_map(fn, jobs: Sequence[Any], workers: int, executor: Executor, stage) -> Iterator[Any]:

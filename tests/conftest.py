@@ -57,3 +57,13 @@ def dataset(template_dataset, tmp_path) -> Path:
     root = tmp_path / "tiny"
     shutil.copytree(template_dataset, root)
     return root
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests that start Ray run one after another on one worker (`xdist_group("ray")`,
+    `make test`'s --dist loadgroup): run them first, so that their chain of a few minutes runs
+    beside the rest of the suite rather than after it."""
+    def in_ray_group(item) -> bool:
+        return any(mark.args == ("ray",) for mark in item.iter_markers("xdist_group"))
+
+    items.sort(key=lambda item: not in_ray_group(item))  # stable: the order within each side is kept

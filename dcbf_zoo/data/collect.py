@@ -141,6 +141,8 @@ def collect(
     updates the dataset-level facts of the card. `executor` runs the episodes (default: local
     worker processes); the part is the same whichever runs them.
     """
+    if executor is not None:
+        executor.connect(workers)  # before the transaction: waiting for a cluster must not hold the lock
     with transaction(root, collection_run(request), recognise=_legacy_collection(request)) as tx:
         if tx.committed:  # a rerun, or a resume of a run killed after its commit
             return tx.committed
