@@ -60,10 +60,10 @@ def dataset(template_dataset, tmp_path) -> Path:
 
 
 def pytest_collection_modifyitems(config, items):
-    """The tests that start Ray run one after another on one worker (`xdist_group("ray")`,
-    `make test`'s --dist loadgroup): run them first, so that their chain of a few minutes runs
-    beside the rest of the suite rather than after it."""
+    """The tests that start Ray run in two groups, each one test after another on one worker
+    (`xdist_group`, `make test`'s --dist loadgroup): run them first, so that their chains of a
+    minute or two run beside the rest of the suite rather than after it."""
     def in_ray_group(item) -> bool:
-        return any(mark.args == ("ray",) for mark in item.iter_markers("xdist_group"))
+        return any(str(mark.args[0]).startswith("ray") for mark in item.iter_markers("xdist_group") if mark.args)
 
     items.sort(key=lambda item: not in_ray_group(item))  # stable: the order within each side is kept

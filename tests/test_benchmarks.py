@@ -58,7 +58,7 @@ def test_every_benchmark_script_has_tiny_arguments_here():
     assert SCRIPTS == sorted(TINY)
 
 
-@pytest.mark.parametrize("script", [pytest.param(s, marks=pytest.mark.xdist_group("ray")) if s.startswith("ray") else s for s in SCRIPTS])
+@pytest.mark.parametrize("script", [pytest.param(s, marks=pytest.mark.xdist_group("ray-script")) if s.startswith("ray") else s for s in SCRIPTS])
 def test_the_script_runs_with_tiny_arguments(script, tmp_path, dataset):
     if script == "behaviour_fingerprint.py":  # it compares benchmark rows with the committed ones, field by field
         exact_on_pinned_stack("the behaviour fingerprint", recorded_versions(ROOT / "docs" / "benchmark"))

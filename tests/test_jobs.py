@@ -30,8 +30,9 @@ from dcbf_zoo.jobs import Executor, ExecutorError, ray_session, run_jobs
 from dcbf_zoo.sim import SceneConfig
 
 pytestmark = pytest.mark.xdist_group("ray")
-"""`make test` runs the suite on two workers (pytest-xdist, --dist loadgroup): the tests that start
-Ray instances share one, so that two Ray instances never start at once on two cores."""
+"""`make test` runs the suite on two workers (pytest-xdist, --dist loadgroup): these tests, which
+start Ray instances and kill its workers, run one after another on one worker (and first:
+tests/conftest.py), beside at most one other Ray instance (benchmarks/ray_throughput.py's)."""
 
 REPO = Path(__file__).resolve().parents[1]
 HAS_RAY = importlib.util.find_spec("ray") is not None
