@@ -10,7 +10,7 @@ PYTHON ?= python3
 VENV ?= .venv
 TORCH_SPEC ?= torch==2.13.0
 CONSTRAINTS ?= constraints.txt
-TEST_WORKERS ?= 2
+TEST_WORKERS ?= 3  # pytest-xdist workers: 3 keep two cores busy while some tests wait on subprocesses
 BIN := $(VENV)/bin
 
 .PHONY: demo test setup clean bench lock
