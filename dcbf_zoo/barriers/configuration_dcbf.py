@@ -8,6 +8,7 @@ from typing import Any
 
 from dcbf_zoo.barriers._registry import DEFAULT_TYPE
 from dcbf_zoo.barriers.features import LEGACY, check_features, uses_geometry
+from dcbf_zoo.barriers.frames import check_frame
 from dcbf_zoo.configs import from_known_fields
 
 OBJECT_FEATURES = LEGACY
@@ -33,6 +34,10 @@ class BarrierConfig:
     """Hidden widths of the robot-state MLP (its last width is its output)."""
     head_hidden: tuple[int, ...] = (128, 64)
     """Hidden widths of the fusion MLP before the scalar output."""
+    frame: str = "translate"
+    """How each object's history and the robot are placed (`barriers.frames`): `translate`, the
+    paper's (positions relative to the object's oldest one), or `canonical`, also turned to the
+    direction of the robot and freed of mirror images, so that B does not depend on heading."""
     type: str = DEFAULT_TYPE
     """The barrier kind (`barriers._registry`): this config is always the paper's LSTM barrier."""
 
@@ -46,6 +51,7 @@ class BarrierConfig:
         if not (isinstance(self.history, int) and 1 <= self.history <= 1000):
             raise ValueError(f"BarrierConfig.history={self.history!r}: expected an integer in [1, 1000]")
         check_features(self.object_features)
+        check_frame(self.frame)
         if self.robot_features != ROBOT_FEATURES:
             raise ValueError(f"BarrierConfig.robot_features={self.robot_features}: this version reads {ROBOT_FEATURES}")
         for name in ("lstm_hidden", "lstm_layers"):
@@ -62,10 +68,17 @@ class BarrierConfig:
         """Whether the barrier needs each object's radius, height and the push height."""
         return uses_geometry(self.object_features)
 
+    @property
+    def canonical(self) -> bool:
+        """Whether the barrier reads its objects in the canonical frame (and so needs the robot's position now)."""
+        return self.frame == "canonical"
+
     def to_dict(self) -> dict[str, Any]:
-        """The fields as plain types; without `type`, which a dict of the default kind leaves out
-        (so records written before kinds had names read, and are written back, as they were)."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items() if k != "type"}
+        """The fields as plain types; without `type` and `frame` at their defaults, which a dict
+        leaves out (so records written before kinds and frames had names read, and are written
+        back, as they were)."""
+        defaults = {"type": DEFAULT_TYPE, "frame": "translate"}
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items() if defaults.get(k, object()) != v}
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)

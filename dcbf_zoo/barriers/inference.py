@@ -4,8 +4,9 @@ filter, refinement and the value map share (paper Sec. V-A; DESIGN §5c).
 A barrier is asked in two halves: `encode` a batch of object histories once, then `score` many
 robot positions against each encoding (the history's encoding does not depend on the candidate
 action). Positions are object-centric: each history is put in the frame of its oldest planar
-position, and robot positions in that object's frame. B >= 0 means safe; B_global is the min
-over objects.
+position, and robot positions in that object's frame; a barrier whose config names the
+`canonical` frame (`barriers.frames`) also turns that frame to the robot's position now, which it
+is given with the histories (`reference`). B >= 0 means safe; B_global is the min over objects.
 
 Inference runs on a given number of torch threads, set for the call and restored after
 (`torch_threads`). torch itself loads when a barrier is first asked, not with this module.
@@ -43,9 +44,10 @@ class Barrier(Protocol):
 
     config: BarrierSpec
 
-    def encode(self, history: Any, geometry: Any = None) -> Any:
+    def encode(self, history: Any, geometry: Any = None, reference: Any = None) -> Any:
         """(M, T, 4) object-centric histories, float32 (and (M, 3) radius, height, push height,
-        for a kind that reads them) -> encodings, one per history (a tensor of M rows)."""
+        for a kind that reads them; (M, 2) the robot now, object-centric, for a kind in the
+        canonical frame) -> encodings, one per history (a tensor of M rows)."""
         ...
 
     def score(self, encoding: Any, robot: Any) -> Any:
@@ -72,19 +74,33 @@ def torch_threads(threads: int) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
-def encode_window(barrier: Barrier, window: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None):
+def reads_reference(barrier: Barrier) -> bool:
+    """Whether the barrier's frame turns to the robot's position now (`barriers.frames`)."""
+    return getattr(barrier.config, "frame", "translate") != "translate"
+
+
+def encode_window(
+    barrier: Barrier, window: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None, robot: np.ndarray | None = None
+):
     """Encodings (M, E) of M objects' histories `window` (T, M, 4), oldest first, each in the frame
     of its oldest planar position; and those origins (M, 2). `geometry` (M, 3) radius, height and
-    push height, for a barrier that reads them. Runs on `threads` torch threads."""
+    push height, for a barrier that reads them; `robot` (2,) where the robot is now (or (M, 2),
+    one per history), for a barrier in the canonical frame. Runs on `threads` torch threads."""
     import torch
 
     hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
     origin = hist[:, 0, :2].copy()
     hist[:, :, :2] -= origin[:, None, :]
+    inputs = [torch.from_numpy(hist)]
+    if geometry is not None:
+        inputs.append(torch.from_numpy(np.asarray(geometry, np.float32)))
+    if reads_reference(barrier):
+        if robot is None:
+            raise ValueError("this barrier's frame turns to the robot: pass where the robot is now (robot=(2,))")
+        reference = (np.asarray(robot, np.float64) - origin).astype(np.float32)
+        inputs.extend([None] * (2 - len(inputs)) + [torch.from_numpy(np.ascontiguousarray(reference.reshape(len(hist), 2)))])
     with torch_threads(threads), torch.inference_mode():
-        if geometry is None:
-            return barrier.encode(torch.from_numpy(hist)), origin
-        return barrier.encode(torch.from_numpy(hist), torch.from_numpy(np.asarray(geometry, np.float32))), origin
+        return barrier.encode(*inputs), origin
 
 
 def score_actions(barrier: Barrier, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray, threads: int = 1) -> np.ndarray:
@@ -104,13 +120,13 @@ def global_barrier(
     if window.shape[1] == 0:
         return np.full(len(actions), np.inf)
     with torch_threads(threads):
-        encoding, origin = encode_window(barrier, window, threads, geometry)
+        encoding, origin = encode_window(barrier, window, threads, geometry, robot)
         return score_actions(barrier, encoding, origin, robot, actions, threads).min(axis=0)
 
 
 def transition_values(barrier: Barrier, transitions, batch: int = 8192) -> np.ndarray:
     """B of every sample of a TransitionSet (anything with `len` and `windows(indices)` giving
-    robot (B, 2), history (B, T, 4) and geometry (B, 3)): (B,), in batches, on one torch thread
+    robot (B, 2), history (B, T, 4), geometry (B, 3) and reference (B, 2)): (B,), in batches, on one torch thread
     (the same numbers in every worker and every rerun, so the same samples are selected)."""
     import torch
 
@@ -120,5 +136,6 @@ def transition_values(barrier: Barrier, transitions, batch: int = 8192) -> np.nd
             which = np.arange(start, min(start + batch, len(transitions)))
             w = transitions.windows(which)
             geometry = torch.from_numpy(w["geometry"]) if barrier.config.uses_geometry else None
-            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"]), geometry).numpy()
+            extra = (torch.from_numpy(w["reference"]),) if reads_reference(barrier) else ()
+            out[which] = barrier(torch.from_numpy(w["robot"]), torch.from_numpy(w["history"]), geometry, *extra).numpy()
     return out

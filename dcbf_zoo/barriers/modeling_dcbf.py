@@ -15,6 +15,7 @@ from torch.nn import functional as F
 from dcbf_zoo.barriers._registry import DEFAULT_TYPE, register_barrier
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.barriers.features import object_features
+from dcbf_zoo.barriers.frames import FRAME_WIDTH, canonical_frame, planar_in_frame
 
 
 def mlp(sizes: list[int], final_activation: bool) -> nn.Sequential:
@@ -31,7 +32,9 @@ class DenseContactBarrier(nn.Module):
     def __init__(self, config: BarrierConfig) -> None:
         super().__init__()
         self.config = config
-        n_obj, n_rob = len(config.object_features), len(config.robot_features)
+        # the canonical frame reads each planar (x, y) as (along, |across|, across * sign): one more input
+        extra = 1 if config.canonical else 0
+        n_obj, n_rob = len(config.object_features) + extra, len(config.robot_features) + extra
         self.register_buffer("object_mean", torch.zeros(n_obj))
         self.register_buffer("object_std", torch.ones(n_obj))
         self.register_buffer("robot_mean", torch.zeros(n_rob))
@@ -40,27 +43,51 @@ class DenseContactBarrier(nn.Module):
         self.robot_encoder = mlp([n_rob, *config.robot_hidden], final_activation=True)
         self.head = mlp([config.lstm_hidden + config.robot_hidden[-1], *config.head_hidden, 1], final_activation=False)
 
-    def features(self, history: torch.Tensor, geometry: torch.Tensor | None = None) -> torch.Tensor:
+    def features(self, history: torch.Tensor, geometry: torch.Tensor | None = None, frame: torch.Tensor | None = None) -> torch.Tensor:
         """(B, T, 4) states and (B, 3) radius, height, push height -> (B, T, F) the features the
-        config names (`barriers.features`); the paper's features need no geometry."""
-        return object_features(history, geometry, self.config.object_features)
+        config names (`barriers.features`); the paper's features need no geometry. In the
+        canonical frame (`frame` (B, 3)) the planar position becomes three columns."""
+        values = object_features(history, geometry, self.config.object_features)
+        if frame is None:
+            return values
+        return torch.cat([planar_in_frame(values[..., :2], frame), values[..., 2:]], dim=-1)
+
+    def frame(self, history: torch.Tensor, reference: torch.Tensor | None) -> torch.Tensor | None:
+        """(B, 3) each object's canonical frame (None in the translate frame): history (B, T, 4)
+        object-centric, reference (B, 2) the robot now, in the same coordinates."""
+        if not self.config.canonical:
+            return None
+        if reference is None:
+            raise ValueError("this barrier reads objects in the canonical frame: pass the robot's position now as `reference` (B, 2), object-centric")
+        return canonical_frame(history, reference)
+
+    def robot_inputs(self, robot: torch.Tensor, frame: torch.Tensor | None) -> torch.Tensor:
+        """Robot positions (B, 2) or (B, C, 2) as the robot encoder reads them (in the object's frame)."""
+        return robot if frame is None else planar_in_frame(robot, frame)
 
     @torch.no_grad()
-    def fit_normalisation(self, history: torch.Tensor, robot: torch.Tensor, geometry: torch.Tensor | None = None) -> None:
-        """Set the input statistics from training samples: history (B, T, 4), robot (B, 2), geometry (B, 3)."""
-        history = self.features(history, geometry)
+    def fit_normalisation(
+        self, history: torch.Tensor, robot: torch.Tensor, geometry: torch.Tensor | None = None, reference: torch.Tensor | None = None
+    ) -> None:
+        """Set the input statistics from training samples: history (B, T, 4), robot (B, 2),
+        geometry (B, 3), reference (B, 2) (the robot now, for the canonical frame)."""
+        frame = self.frame(history, reference)
+        history = self.features(history, geometry, frame)
+        robot = self.robot_inputs(robot, frame)
         flat = history.reshape(-1, history.shape[-1]).double()
         self.object_mean.copy_(flat.mean(0).float())
         self.object_std.copy_(flat.std(0).clamp_min(1e-6).float())
         self.robot_mean.copy_(robot.double().mean(0).float())
         self.robot_std.copy_(robot.double().std(0).clamp_min(1e-6).float())
 
-    def encode(self, history: torch.Tensor, geometry: torch.Tensor | None = None) -> torch.Tensor:
-        """(B, T, 4) object-centric histories (and (B, 3) geometry, for a barrier that uses it) ->
-        (B, lstm_hidden) encodings."""
-        x = (self.features(history, geometry) - self.object_mean) / self.object_std
+    def encode(self, history: torch.Tensor, geometry: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, T, 4) object-centric histories (and (B, 3) geometry, for a barrier that uses it; (B,
+        2) the robot now, for the canonical frame) -> (B, lstm_hidden) encodings, with the frame
+        appended (B, lstm_hidden + 3) in the canonical frame."""
+        frame = self.frame(history, reference)
+        x = (self.features(history, geometry, frame) - self.object_mean) / self.object_std
         _, (h, _) = self.history_encoder(x)
-        return h[-1]
+        return h[-1] if frame is None else torch.cat([h[-1], frame], dim=-1)
 
     def score(self, encoding: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
         """Barrier values of robot positions against encodings.
@@ -68,7 +95,10 @@ class DenseContactBarrier(nn.Module):
         encoding (B, E) with robot (B, 2) -> (B,); or encoding (B, E) with robot (B, C, 2) ->
         (B, C): C candidate robot positions scored against each history.
         """
-        r = self.robot_encoder((robot - self.robot_mean) / self.robot_std)
+        frame = None
+        if self.config.canonical:
+            encoding, frame = encoding[:, :-FRAME_WIDTH], encoding[:, -FRAME_WIDTH:]
+        r = self.robot_encoder((self.robot_inputs(robot, frame) - self.robot_mean) / self.robot_std)
         # The fusion MLP's first layer acts on [encoding, r]; split it so the encoding's share is
         # computed once per history rather than once per candidate.
         first = self.head[0]
@@ -79,9 +109,12 @@ class DenseContactBarrier(nn.Module):
         hidden = F.linear(r, first.weight[:, width:], first.bias) + from_history
         return self.head[1:](hidden).squeeze(-1)
 
-    def forward(self, robot: torch.Tensor, history: torch.Tensor, geometry: torch.Tensor | None = None) -> torch.Tensor:
-        """B(r, O): robot (B, 2), history (B, T, 4), geometry (B, 3) or None -> (B,)."""
-        return self.score(self.encode(history, geometry), robot)
+    def forward(
+        self, robot: torch.Tensor, history: torch.Tensor, geometry: torch.Tensor | None = None, reference: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """B(r, O): robot (B, 2), history (B, T, 4), geometry (B, 3) or None, reference (B, 2) the
+        robot now (canonical frame) or None -> (B,)."""
+        return self.score(self.encode(history, geometry, reference), robot)
 
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

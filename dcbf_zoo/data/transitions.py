@@ -100,19 +100,19 @@ def window_rows(track_row: np.ndarray, start_row: np.ndarray, history: int) -> t
 
 def cut_windows(
     tracks: np.ndarray, robot: np.ndarray, track_row: np.ndarray, start_row: np.ndarray, robot_row: np.ndarray, history: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Object-centric windows.
 
-    tracks (R, 4), robot (S, 2) -> robot_next (B, 2), history (B, T, 4), mask (B, T): the robot
-    at t + 1 and the object states over the window, planar positions relative to the object's
-    position at the window's oldest step.
+    tracks (R, 4), robot (S, 2) -> robot_next (B, 2), history (B, T, 4), mask (B, T), reference
+    (B, 2): the robot at t + 1, the object states over the window and the robot at t (where it
+    is when the move is judged: the canonical frame's reference, `barriers.frames`), planar
+    positions relative to the object's position at the window's oldest step.
     """
     rows, mask = window_rows(track_row, start_row, history)
     hist = tracks[rows]
     origin = hist[:, 0, :2].copy()
     hist[:, :, :2] -= origin[:, None, :]
-    robot_next = robot[robot_row + 1] - origin
-    return robot_next, hist, mask
+    return robot[robot_row + 1] - origin, hist, mask, robot[robot_row] - origin
 
 
 def _moving_cumsum(tracks: np.ndarray, motion: float, tilt: float) -> np.ndarray:
@@ -153,27 +153,29 @@ class TransitionSet:
         """Samples `which` (indices into this set) and their successors, as float32 / int arrays.
 
         robot (B, 2), history (B, T, 4), mask (B, T), geometry (B, 3) radius, height and the push
-        height at the robot's next position, next_robot, next_history, next_mask, next_geometry,
-        label (B,) int8, has_next (B,) bool.
+        height at the robot's next position, reference (B, 2) the robot at t, next_robot,
+        next_history, next_mask, next_geometry, next_reference, label (B,) int8, has_next (B,) bool.
         """
         ix = self.index
         t, s, r = ix.track_row[which], ix.start_row[which], ix.robot_row[which]
         h = self.config.history
-        robot, hist, mask = cut_windows(self.tracks, self.robot, t, s, r, h)
+        robot, hist, mask, reference = cut_windows(self.tracks, self.robot, t, s, r, h)
         # The successor of the last transition would read past the episode; clamp, it is masked by has_next.
         has_next = ix.has_next[which]
         t1 = np.where(has_next, t + 1, t)
         r1 = np.where(has_next, r + 1, r)
-        next_robot, next_hist, next_mask = cut_windows(self.tracks, self.robot, t1, s, r1, h)
+        next_robot, next_hist, next_mask, next_reference = cut_windows(self.tracks, self.robot, t1, s, r1, h)
         return {
             "robot": robot,
             "history": hist,
             "mask": mask,
             "geometry": self._geometry(t, r),
+            "reference": reference,
             "next_robot": next_robot,
             "next_history": next_hist,
             "next_mask": next_mask,
             "next_geometry": self._geometry(t1, r1),
+            "next_reference": next_reference,
             "label": ix.label[which],
             "has_next": has_next,
         }

@@ -233,7 +233,7 @@ class SafetyFilter:
         if len(which) == 0:
             return np.full(len(actions), np.inf)
         with torch_threads(self.config.threads):
-            encoding, origin = self._encode(which)
+            encoding, origin = self._encode(which, robot)
             return self._score(encoding, origin, robot, actions).min(axis=0)
 
     def _keep_history(self, objects: Any, time: Any) -> bool:
@@ -249,7 +249,7 @@ class SafetyFilter:
     def _decide(self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool) -> tuple[np.ndarray, dict[str, Any]]:
         """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the safest)."""
         zero = np.zeros(2)
-        encoding, origin = self._encode(which)  # once per step, shared by every candidate
+        encoding, origin = self._encode(which, robot)  # once per step, shared by every candidate
         scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
         if not np.all(np.isfinite(scores)):
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
@@ -281,9 +281,9 @@ class SafetyFilter:
             history_reset=restarted,
         )
 
-    def _encode(self, which: np.ndarray):
+    def _encode(self, which: np.ndarray, robot: np.ndarray):
         geometry = None if self._object_geometry is None else self._object_geometry[which]
-        return encode_window(self.barrier, self._history[:, which], self.config.threads, geometry)
+        return encode_window(self.barrier, self._history[:, which], self.config.threads, geometry, robot)
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
         judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)

@@ -180,12 +180,13 @@ class BarrierDataModule(L.LightningDataModule):
             "val_unsafe": int(labels[self.val_idx].sum()),
         }
 
-    def normalisation_sample(self, n: int = 65536) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Training windows for fitting input statistics: history (n, T, 4), robot (n, 2), geometry (n, 3)."""
+    def normalisation_sample(self, n: int = 65536) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Training windows for fitting input statistics: history (n, T, 4), robot (n, 2), geometry
+        (n, 3), reference (n, 2) the robot now."""
         rng = np.random.default_rng(self.hparams.seed)
         rows = rng.choice(self.train_idx, size=min(n, len(self.train_idx)), replace=False)
         w = self.transitions.windows(rows)
-        return torch.from_numpy(w["history"]), torch.from_numpy(w["robot"]), torch.from_numpy(w["geometry"])
+        return torch.from_numpy(w["history"]), torch.from_numpy(w["robot"]), torch.from_numpy(w["geometry"]), torch.from_numpy(w["reference"])
 
     def train_dataloader(self) -> DataLoader:
         return DataLoader(self.train_batches, batch_size=None, shuffle=False)

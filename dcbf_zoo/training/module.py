@@ -99,8 +99,9 @@ class BarrierModule(L.LightningModule):
     def terms(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         hp = self.hparams
         geometry, next_geometry = self._geometry(batch, "geometry"), self._geometry(batch, "next_geometry")
-        b = self.barrier(batch["robot"], batch["history"], geometry)
-        b_next = self.barrier(batch["next_robot"], batch["next_history"], next_geometry)
+        reference, next_reference = self._reference(batch, "reference"), self._reference(batch, "next_reference")
+        b = self.barrier(batch["robot"], batch["history"], geometry, *reference)
+        b_next = self.barrier(batch["next_robot"], batch["next_history"], next_geometry, *next_reference)
         unsafe = batch["label"].bool()
         pairs = batch["has_next"]
         zero = b.sum() * 0.0
@@ -124,6 +125,10 @@ class BarrierModule(L.LightningModule):
             )
         return geometry
 
+    def _reference(self, batch: dict[str, torch.Tensor], key: str) -> tuple[torch.Tensor, ...]:
+        """(the robot now,) for a barrier in the canonical frame, else (): the extra argument it takes."""
+        return (batch[key],) if getattr(self.barrier_config, "canonical", False) else ()
+
     # -- Lightning hooks -----------------------------------------------------------------
 
     def on_fit_start(self) -> None:
@@ -132,9 +137,12 @@ class BarrierModule(L.LightningModule):
             return
         self.data_record = datamodule.record()
         if self.hparams.fit_normalisation and hasattr(self.barrier, "fit_normalisation"):
-            history, robot, geometry = datamodule.normalisation_sample()
+            history, robot, geometry, reference = datamodule.normalisation_sample()
             geometry = self._geometry({"geometry": geometry}, "geometry")
-            self.barrier.fit_normalisation(history.to(self.device), robot.to(self.device), None if geometry is None else geometry.to(self.device))
+            extra = tuple(r.to(self.device) for r in self._reference({"reference": reference}, "reference"))
+            self.barrier.fit_normalisation(
+                history.to(self.device), robot.to(self.device), None if geometry is None else geometry.to(self.device), *extra
+            )
 
     def on_train_epoch_start(self) -> None:
         datamodule = getattr(self.trainer, "datamodule", None)

@@ -15,7 +15,7 @@ def test_window_rows_clip_at_the_episode_start():
 def test_cut_windows_uses_the_oldest_position_of_the_window_as_origin():
     tracks = np.array([[1.0, 2.0, 0.1, 0.0], [1.5, 2.0, 0.1, 0.1], [2.0, 3.0, 0.1, 0.2]], np.float32)
     robot = np.array([[0.0, 0.0], [5.0, 5.0], [6.0, 7.0]], np.float32)
-    robot_next, hist, mask = cut_windows(tracks, robot, np.array([1]), np.array([0]), np.array([1]), history=2)
+    robot_next, hist, mask, _ = cut_windows(tracks, robot, np.array([1]), np.array([0]), np.array([1]), history=2)
     np.testing.assert_allclose(hist[0], [[0, 0, 0.1, 0.0], [0.5, 0, 0.1, 0.1]])
     np.testing.assert_allclose(robot_next[0], [6.0 - 1.0, 7.0 - 2.0])  # robot at t + 1, same frame
     assert mask.all()
