@@ -23,12 +23,42 @@ def candidate_actions(u_nom: np.ndarray, directions: int, lengths: int, max_step
     return np.vstack([u_nom[None], np.zeros((1, 2)), grid])
 
 
-def choose(candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray, margin: float = 0.0) -> tuple[int, bool]:
-    """Index of the safe candidate (b >= margin) nearest u_nom, or of the safest one; and whether it fell back.
+TIES = ("grid", "barrier")
+"""How two safe candidates equally near u_nom are told apart: by their order in the grid (the rule
+the zoo's first cards were published with) or by their B, the larger first, so that a turned or
+mirrored scene gets the turned or mirrored choice (a mirror reverses the grid's order)."""
+FALLBACKS = ("safest", "no-retreat")
+"""The move when no candidate meets the margin: the safest of all (the paper's), or the safest of
+those that leave the robot no farther from where u_nom would take it than standing still,
+|u - u_nom| <= |u_nom| (the zero move is always one). That disc lies inside every disc about a goal
+on u_nom's line at or beyond r + u_nom, so such a move never takes the robot farther from its goal
+than stopping would: the filter may stop a robot, it never makes it run."""
+NEAR = 1e-9
+"""m: candidates whose distances to u_nom differ by less than this are equally near (the grid's
+mirror pairs differ by float error only)."""
 
-    candidates (C, 2), b (C,) global barrier values."""
+
+def choose(
+    candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray, margin: float = 0.0, ties: str = "grid", fallback: str = "safest"
+) -> tuple[int, bool]:
+    """Index of the safe candidate (b >= margin) nearest u_nom, or of the best fallback; and
+    whether it fell back. candidates (C, 2), b (C,) global barrier values; `ties` and
+    `fallback` name the rules (`TIES`, `FALLBACKS`)."""
+    distance = np.linalg.norm(candidates - u_nom, axis=1)
     safe = b >= margin
     if np.any(safe):
-        distance = np.where(safe, np.linalg.norm(candidates - u_nom, axis=1), np.inf)
-        return int(np.argmin(distance)), False
-    return int(np.argmax(b)), True
+        if ties == "grid":
+            return int(np.argmin(np.where(safe, distance, np.inf))), False
+        nearest = safe & (distance <= np.min(distance[safe]) + NEAR)
+        return _best(b, distance, nearest), False
+    if fallback == "safest":
+        return (int(np.argmax(b)) if ties == "grid" else _best(b, distance, np.ones(len(b), bool))), True
+    allowed = distance <= np.linalg.norm(u_nom) + NEAR
+    return _best(b, distance, allowed), True
+
+
+def _best(b: np.ndarray, distance: np.ndarray, among: np.ndarray) -> int:
+    """The candidate of largest B among `among`; of equal B, the nearest u_nom; then the first."""
+    top = np.max(b[among])
+    best = among & (b >= top)
+    return int(np.argmin(np.where(best, distance, np.inf)))

@@ -27,7 +27,7 @@ import numpy as np
 
 from dcbf_zoo.barriers.inference import Barrier, encode_window, score_actions, torch_threads
 from dcbf_zoo.configs import from_known_fields
-from dcbf_zoo.runtime.candidates import candidate_actions, choose, clip_to
+from dcbf_zoo.runtime.candidates import FALLBACKS, TIES, candidate_actions, choose, clip_to
 from dcbf_zoo.runtime.envelope import Envelope, is_close
 from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
 from dcbf_zoo.runtime.history import MATCH, ObjectHistory
@@ -72,6 +72,13 @@ class FilterConfig:
     without one, taken to be the barrier's own (its card's envelope)."""
     strict: bool = False
     """Raise `EnvelopeError` when used outside the barrier's envelope, instead of warning once per episode."""
+    ties: str = "barrier"
+    """Two safe candidates equally near u_nom: the one of larger B (`barrier`), or the first in the
+    grid (`grid`, the rule of cards that do not name one) (`runtime.candidates.TIES`)."""
+    fallback: str = "no-retreat"
+    """When no candidate meets the margin: the safest move that ends no farther from where u_nom
+    would take the robot than standing still (`no-retreat`), or the safest of all (`safest`, the
+    paper's and the rule of cards that do not name one) (`runtime.candidates.FALLBACKS`)."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -93,16 +100,26 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.control_period={period!r}: expected None or seconds in [0.0001, 10]")
         if not isinstance(self.strict, bool):
             raise ValueError(f"FilterConfig.strict={self.strict!r}: expected True or False")
+        if self.ties not in TIES:
+            raise ValueError(f"FilterConfig.ties={self.ties!r}: expected one of {TIES}")
+        if self.fallback not in FALLBACKS:
+            raise ValueError(f"FilterConfig.fallback={self.fallback!r}: expected one of {FALLBACKS}")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
-        """The settings a card's `filter_defaults` hold, with `overrides` (unknown override names refused)."""
+        """The settings a card's `filter_defaults` hold, with `overrides` (unknown override names
+        refused). A card that names no choice rules was published under the paper's (`CARD_RULES`)."""
         known = {f.name for f in fields(cls)}
-        return from_known_fields(cls, {**{k: v for k, v in defaults.items() if k in known}, **overrides})
+        return from_known_fields(cls, {**CARD_RULES, **{k: v for k, v in defaults.items() if k in known}, **overrides})
 
     def to_card(self) -> dict[str, Any]:
         """Every setting, as a card's `filter_defaults`."""
         return asdict(self)
+
+
+CARD_RULES = {"ties": "grid", "fallback": "safest"}
+"""The choice rules of a card whose `filter_defaults` name none: the zoo's first cards were measured
+under them, and keep behaving as they were measured."""
 
 
 class SafetyFilter:
@@ -118,8 +135,9 @@ class SafetyFilter:
     def __init__(self, barrier: Barrier, config: FilterConfig | None = None, **overrides: Any) -> None:
         self.barrier = barrier
         record = getattr(barrier, "record", None)
-        defaults = record.filter_defaults if record is not None else {}
-        self.config = config or FilterConfig.from_card(defaults, **overrides)
+        if config is None:
+            config = FilterConfig.from_card(record.filter_defaults, **overrides) if record is not None else from_known_fields(FilterConfig, overrides)
+        self.config = config
         self.envelope = Envelope.from_dict(getattr(record, "envelope", None))
         self.history_length = barrier.config.history
         self._uses_geometry = bool(getattr(barrier.config, "uses_geometry", False))
@@ -270,7 +288,7 @@ class SafetyFilter:
         if not np.all(np.isfinite(scores)):
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b = scores.min(axis=0)
-        best, fallback = choose(candidates, b, u, cfg.margin)
+        best, fallback = choose(candidates, b, u, cfg.margin, cfg.ties, cfg.fallback)
         return candidates[best], self._info(
             b_global=float(b[best]),
             b_nominal=b_nominal,

@@ -50,12 +50,22 @@ def test_replaces_an_unsafe_nominal_with_the_nearest_safe_candidate():
     assert barrier.score_shapes[-1] == (1, 66, 2)  # every (object, candidate) pair in one call
 
 
-def test_falls_back_to_the_safest_candidate_when_none_is_safe():
+def test_falls_back_to_the_safest_candidate_when_none_is_safe_under_the_papers_rule():
     barrier = DiscBarrier(clearance=0.5)
-    f = SafetyFilter(barrier)
+    f = SafetyFilter(barrier, fallback="safest")
     u, info = f.step([0, 0], [UPRIGHT(0.05, 0)], [0.01, 0])
     assert info["fallback"] and not info["nominal_kept"]
     assert u[0] < 0 and np.isclose(np.linalg.norm(u), 0.01)  # straight away from the object
+
+
+def test_by_default_a_fallback_never_retreats_from_the_nominals_intent():
+    # the same scene: the safest move overall runs away; the default rule stops instead
+    f = SafetyFilter(DiscBarrier(clearance=0.5))
+    u_nom = np.array([0.01, 0.0])
+    u, info = f.step([0, 0], [UPRIGHT(0.05, 0)], u_nom)
+    assert info["fallback"]
+    assert np.linalg.norm(u - u_nom) <= np.linalg.norm(u_nom) + 1e-12  # no farther from r + u_nom than standing still
+    assert np.allclose(u, 0.0)  # every allowed move nears the object; the zero move is the safest of them
 
 
 def test_evaluates_only_near_or_moving_objects_and_ignores_jitter():
