@@ -26,6 +26,23 @@ from dcbf_zoo.data.dataset import DatasetVersion
 from dcbf_zoo.data.store import transition_rows
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 
+FREE_DISTANCE = 0.1
+"""m: a sample is in free space when the robot's next position is at least this far from the
+object's centre and the object was still over its window (`TransitionSet.windows`' `free`)."""
+STILL_MOTION = 0.002
+"""m: an object is still when no state of its window lies farther than this from its oldest ..."""
+STILL_TILT_DEG = 1.0
+"""... and its tilt stays under this, degrees (the filter's own tolerances for "moved" and "tilted")."""
+
+
+def free_space(robot_next: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """(B,) bool: the robot's next position (B, 2) is FREE_DISTANCE or more from the object's
+    newest centre and the object's history (B, T, 4), object-centric, is still."""
+    far = np.hypot(*(robot_next - history[:, -1, :2]).T) >= FREE_DISTANCE
+    still = np.max(np.hypot(history[..., 0], history[..., 1]), axis=1) <= STILL_MOTION
+    upright = np.max(history[..., 3], axis=1) < np.radians(STILL_TILT_DEG)
+    return far & still & upright
+
 
 @dataclass(frozen=True)
 class TransitionConfig:
@@ -149,12 +166,15 @@ class TransitionSet:
     def __len__(self) -> int:
         return len(self.index)
 
-    def windows(self, which: np.ndarray) -> dict[str, np.ndarray]:
+    def windows(self, which: np.ndarray, delay: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """Samples `which` (indices into this set) and their successors, as float32 / int arrays.
 
         robot (B, 2), history (B, T, 4), mask (B, T), geometry (B, 3) radius, height and the push
         height at the robot's next position, reference (B, 2) the robot at t, next_robot,
-        next_history, next_mask, next_geometry, next_reference, label (B,) int8, has_next (B,) bool.
+        next_history, next_mask, next_geometry, next_reference, label (B,) int8, has_next (B,) bool,
+        free (B,) bool (`free_space`, of the exact states: perception noise is added after).
+        `delay` (B,) whole steps: each sample's object history as seen that many steps late (the
+        robot and the label stay those of the step itself).
         """
         ix = self.index
         t, s, r = ix.track_row[which], ix.start_row[which], ix.robot_row[which]
@@ -165,6 +185,11 @@ class TransitionSet:
         t1 = np.where(has_next, t + 1, t)
         r1 = np.where(has_next, r + 1, r)
         next_robot, next_hist, next_mask, next_reference = cut_windows(self.tracks, self.robot, t1, s, r1, h)
+        if delay is not None:  # what a late perception shows: the object histories `delay` steps old, the robot now
+            late = cut_windows(self.tracks, self.robot, np.maximum(t - delay, s), s, r, h)
+            late_next = cut_windows(self.tracks, self.robot, np.maximum(t1 - delay, s), s, r1, h)
+            robot, hist, mask, reference = late
+            next_robot, next_hist, next_mask, next_reference = late_next
         return {
             "robot": robot,
             "history": hist,
@@ -178,6 +203,7 @@ class TransitionSet:
             "next_reference": next_reference,
             "label": ix.label[which],
             "has_next": has_next,
+            "free": free_space(robot, hist),
         }
 
     def _geometry(self, track_row: np.ndarray, robot_row: np.ndarray) -> np.ndarray:

@@ -66,7 +66,7 @@ def sign_errors(barrier, boundary: BoundarySamples) -> dict[str, float]:
     """False-safe (B >= 0 on unsafe) and false-unsafe (B < 0 on safe) rates on the boundary samples."""
     t = boundary.transitions
     # the samples alone, scored in batches of their own (as every loop before scored them)
-    sub = TransitionSet(t.tracks, t.robot, t.index.take(boundary.which), t.config, {})
+    sub = TransitionSet(t.tracks, t.robot, t.index.take(boundary.which), t.config, {}, sizes=t.sizes, push=t.push)
     b = transition_values(barrier, sub)
     unsafe = sub.index.label == 1
     return {

@@ -8,7 +8,7 @@ import numpy as np
 
 from dcbf_zoo.control import DoNothing
 from dcbf_zoo.evaluation.closed_loop import scene_for
-from dcbf_zoo.barriers.inference import encode_window, score_actions
+from dcbf_zoo.barriers.inference import encode_window, reads_reference, score_actions, torch_threads
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.scene import scene_geometry
 from dcbf_zoo.sim.tasks import make_episode
@@ -27,12 +27,36 @@ def value_map(
     xs = np.linspace(-extent[0] / 2, extent[0] / 2, grid)
     ys = np.linspace(-extent[1] / 2, extent[1] / 2, grid)
     points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    if reads_reference(barrier):
+        return xs, ys, _standing_values(barrier, window, points, geometry).reshape(grid, grid)
     encoding, origin = encode_window(barrier, window, geometry=geometry)
     values = np.full(len(points), np.inf)
     for start in range(0, len(points), 2048):  # bounded memory: N x 2048 scores at a time
         chunk = points[start : start + 2048]
         values[start : start + len(chunk)] = score_actions(barrier, encoding, origin, np.zeros(2), chunk).min(axis=0)
     return xs, ys, values.reshape(grid, grid)
+
+
+def _standing_values(barrier, window: np.ndarray, points: np.ndarray, geometry: np.ndarray | None, chunk: int = 128) -> np.ndarray:
+    """(P,) B_global of the robot standing at each of (P, 2) points, for a barrier whose frame
+    turns to where the robot is (`barriers.frames`): every object is encoded once per point."""
+    import torch
+
+    n = window.shape[1]
+    values = np.full(len(points), np.inf)
+    if n == 0:
+        return values
+    for start in range(0, len(points), chunk):
+        part = points[start : start + chunk]
+        reps = len(part)
+        tiled = np.repeat(window, reps, axis=1)  # (T, N * P): object k's copies at k * P .. k * P + P - 1
+        robots = np.tile(part, (n, 1))
+        geo = None if geometry is None else np.repeat(geometry, reps, axis=0)
+        encoding, origin = encode_window(barrier, tiled, geometry=geo, robot=robots)
+        with torch_threads(1), torch.inference_mode():
+            b = barrier.score(encoding, torch.from_numpy((robots - origin).astype(np.float32))).numpy()
+        values[start : start + reps] = b.reshape(n, reps).min(axis=0)
+    return values
 
 
 def scene_objects_geometry(barrier, config: SceneConfig, seed: int) -> np.ndarray | None:

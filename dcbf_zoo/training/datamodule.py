@@ -16,6 +16,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.transitions import TransitionConfig, TransitionSet, build_transitions, concat_transitions
+from dcbf_zoo.training.augment import Perturbation
 
 
 def episode_keys(transitions: TransitionSet, version) -> np.ndarray:
@@ -80,8 +81,18 @@ def balanced_order(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 class TransitionBatches(Dataset):
     """Map-style dataset whose item i is batch i of the current epoch (DataLoader batch_size=None)."""
 
-    def __init__(self, transitions: TransitionSet, which: np.ndarray, batch_size: int, balance: bool, shuffle: bool, seed: int) -> None:
+    def __init__(
+        self,
+        transitions: TransitionSet,
+        which: np.ndarray,
+        batch_size: int,
+        balance: bool,
+        shuffle: bool,
+        seed: int,
+        perturbation: Perturbation | None = None,
+    ) -> None:
         self.transitions = transitions
+        self.perturbation = perturbation if perturbation is not None and perturbation.active else None
         self.which = which
         self.batch_size = batch_size
         self.balance = balance
@@ -96,13 +107,20 @@ class TransitionBatches(Dataset):
         else:
             order = rng.permutation(self.which) if self.shuffle else self.which
         self.order = order
+        self.epoch = epoch
 
     def __len__(self) -> int:
         return math.ceil(len(self.order) / self.batch_size)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         rows = self.order[i * self.batch_size : (i + 1) * self.batch_size]
-        return {k: torch.from_numpy(v) for k, v in self.transitions.windows(rows).items()}
+        if self.perturbation is None:
+            batch = self.transitions.windows(rows)
+        else:  # the same perturbation of batch i in every run of the same epoch
+            rng = np.random.default_rng([self.seed, self.epoch, i, 7])
+            delay, chosen = self.perturbation.delays(len(rows), rng)
+            batch = self.perturbation.apply(self.transitions.windows(rows, delay), chosen, rng)
+        return {k: torch.from_numpy(v) for k, v in batch.items()}
 
 
 def dataset_sources(dataset: str | list[str], version: str | list[str | None] | None) -> list[tuple[str, str | None]]:
@@ -131,6 +149,11 @@ class BarrierDataModule(L.LightningDataModule):
         batch_size: int = 1024,
         balance: bool = True,
         seed: int = 0,
+        noise_pos: float = 0.0,
+        noise_tilt_deg: float = 0.0,
+        delay_steps: int = 0,
+        perturb_fraction: float = 0.5,
+        turn: bool = False,
     ) -> None:
         """
         Args:
@@ -142,9 +165,15 @@ class BarrierDataModule(L.LightningDataModule):
             batch_size: samples per batch.
             balance: give each epoch as many unsafe as safe samples.
             seed: seed of the split, the subsampling and the epoch order.
+            noise_pos: training batches see object positions through Gaussian noise of a std drawn up to this, m (`training.augment`).
+            noise_tilt_deg: ... and tilts through noise of a std drawn up to this, degrees.
+            delay_steps: ... and object histories late by up to this many steps.
+            perturb_fraction: share of training samples seen through that noise and delay (the others exact).
+            turn: turn and mirror every training sample by a random angle (exact; a no-op for a barrier in the canonical frame).
         """
         super().__init__()
         self.save_hyperparameters()
+        self.perturbation = Perturbation(noise_pos, noise_tilt_deg, delay_steps, perturb_fraction, turn)
         self.transitions: TransitionSet | None = None
 
     def setup(self, stage: str | None = None) -> None:
@@ -163,7 +192,7 @@ class BarrierDataModule(L.LightningDataModule):
             {"name": v.name, "path": str(path), "version": v.version, "checksum": v.checksum} for v, (path, _) in zip(self.versions, sources)
         ]
         self.dataset_ref = self.dataset_refs[0]
-        self.train_batches = TransitionBatches(self.transitions, self.train_idx, hp.batch_size, hp.balance, True, hp.seed)
+        self.train_batches = TransitionBatches(self.transitions, self.train_idx, hp.batch_size, hp.balance, True, hp.seed, self.perturbation)
 
     def record(self) -> dict:
         """What a trained barrier must remember of its data: the dataset id and how samples were cut."""
@@ -178,6 +207,7 @@ class BarrierDataModule(L.LightningDataModule):
             "val_samples": int(len(self.val_idx)),
             "train_unsafe": int(labels[self.train_idx].sum()),
             "val_unsafe": int(labels[self.val_idx].sum()),
+            **({"perception": self.perturbation.to_dict()} if self.perturbation.active else {}),
         }
 
     def normalisation_sample(self, n: int = 65536) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -62,6 +62,7 @@ class BarrierModule(L.LightningModule):
         lr: float = 1e-3,
         weight_decay: float = 0.0,
         fit_normalisation: bool = True,
+        free_margin: float = 0.0,
         **legacy: Any,
     ) -> None:
         """
@@ -78,6 +79,9 @@ class BarrierModule(L.LightningModule):
             weight_decay: AdamW weight decay.
             fit_normalisation: fit the input statistics on the training data at the start of fit
                 (off when fine-tuning a barrier whose statistics must stay as they are).
+            free_margin: on safe samples in free space (the robot's next position at least
+                `data.transitions.FREE_DISTANCE` from a still object) L_s asks B >= this instead of
+                B >= 0, so that a filter whose margin is below it keeps the nominal there (0: the paper's L_s).
             legacy: the barrier's settings given flat (`LEGACY_FIELDS`), as checkpoints and cards
                 written before `barrier` hold them.
         """
@@ -86,6 +90,8 @@ class BarrierModule(L.LightningModule):
             raise ValueError(f"gamma={gamma}: expected a rate in (0, 1]")
         if sigma < 0:
             raise ValueError(f"sigma={sigma}: expected a margin >= 0")
+        if not 0.0 <= free_margin <= 10.0:
+            raise ValueError(f"free_margin={free_margin}: expected a value of B in [0, 10]")
         self.barrier_config = module_config(barrier, legacy)
         barrier = self.barrier_config.to_dict()  # saved as its dict: plain types load with torch.load(weights_only=True)
         self.save_hyperparameters(ignore=list(LEGACY_FIELDS))  # Lightning spreads **legacy flat: they live in `barrier`
@@ -105,7 +111,8 @@ class BarrierModule(L.LightningModule):
         unsafe = batch["label"].bool()
         pairs = batch["has_next"]
         zero = b.sum() * 0.0
-        loss_s = F.relu(-b[~unsafe]).mean() if (~unsafe).any() else zero
+        target = hp.free_margin * batch["free"].float() if hp.free_margin > 0 and "free" in batch else 0.0
+        loss_s = F.relu(target - b)[~unsafe].mean() if (~unsafe).any() else zero
         loss_u = F.relu(b[unsafe]).mean() if unsafe.any() else zero
         decrease = (1 - hp.gamma) * b[pairs] - b_next[pairs]
         loss_d = F.relu(decrease + hp.sigma).mean() if pairs.any() else zero
