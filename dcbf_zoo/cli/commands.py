@@ -10,6 +10,7 @@ it into one line. A command that leaves something worth keeping when interrupted
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 import time
@@ -32,8 +33,12 @@ from dcbf_zoo.data.validate import orphans, validate_dataset
 from dcbf_zoo.evaluation import benchmark as bench
 from dcbf_zoo.evaluation import video as video_module
 from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate, write_calibration
-from dcbf_zoo.evaluation.closed_loop import published_barrier
+from dcbf_zoo.evaluation.closed_loop import make_perception, published_barrier, scene_for
+from dcbf_zoo.evaluation.rerun_view import rerun_sdk, write_recording
 from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
+from dcbf_zoo.evaluation import explain as explaining
+from dcbf_zoo.evaluation.explain_plot import plot_step_map, plot_story
+from dcbf_zoo.evaluation.recorded_steps import read_recorded
 from dcbf_zoo.evaluation.suite import SUITES, run_suite, suite_methods, suite_table, write_suite
 from dcbf_zoo.evaluation.targets import card_notes
 from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
@@ -42,6 +47,7 @@ from dcbf_zoo.places import is_path
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.families import FAMILIES
+from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN, RANDOM, heading_setting
 from dcbf_zoo.sim.robots import ROBOTS
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
 from dcbf_zoo.zoo.publish import publish
@@ -127,6 +133,7 @@ def add_demo(commands: Subparsers) -> None:
     )
     demo.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier for the dcbf filter (default {DEFAULT_BARRIER})")
     demo.add_argument("--video", default=None, help="also write an MP4 of Do Nothing beside Do Nothing behind the filter, e.g. demo.mp4")
+    _fan_option(demo, "in the --video")
     demo.add_argument(
         "--robot", default="sphere", choices=tuple(ROBOTS),
         help="what pushes: sphere (the kinematic ball of the zoo's data) or panda (a Franka Panda's tool tip) (default sphere)",
@@ -143,7 +150,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
     print(format_table(rows))
     print(f"picture: {plot_demo(rows, config, out)}")
     if video:
-        written = video_module.write_video(video_module.task_tracks(config, args.seed, args.barrier, robot=args.robot), video)
+        written = video_module.write_video(video_module.task_tracks(config, args.seed, args.barrier, robot=args.robot, fan=args.fan), video)
         print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
     return 0
 
@@ -177,7 +184,15 @@ def add_render(commands: Subparsers) -> None:
     parser.add_argument("--height", type=whole_number(16), default=240, help="pixels per panel (default 240)")
     parser.add_argument("--fps", type=positive_number, default=None, help="frames per second (default: real time, one frame per control step)")
     parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="what pushes in a task (default sphere)")
+    _fan_option(parser, "(a dataset episode: replayed through --barrier, which is asked at each step)")
     parser.set_defaults(run=run_render)
+
+
+def _fan_option(parser: argparse.ArgumentParser, where: str) -> None:
+    parser.add_argument(
+        "--fan", action="store_true",
+        help=f"draw the filter's candidate fan, coloured by B (red below its margin, green above), and outline the object that bound its choice {where}",
+    )
 
 
 def run_render(args: argparse.Namespace) -> int:
@@ -185,10 +200,14 @@ def run_render(args: argparse.Namespace) -> int:
     gif = _picture_out(args.gif, "--gif") if args.gif else None
     still = _picture_out(args.still, "--still") if args.still else None
     video_module.check_size(args.width, args.height)  # before any episode runs
-    if args.dataset:
+    if args.dataset and args.fan:
+        story = explaining.story_of_dataset(published_barrier(args.barrier), args.dataset, args.episode, args.part, args.version, args.margin)
+        tracks = [video_module.story_track(story)]
+    elif args.dataset:
         tracks = [video_module.dataset_track(args.dataset, args.episode, part=args.part, version=args.version)]
     else:
-        tracks = video_module.task_tracks(SceneConfig(n_objects=args.objects), args.seed, args.barrier, margin=args.margin, robot=args.robot)
+        config = SceneConfig(n_objects=args.objects)
+        tracks = video_module.task_tracks(config, args.seed, args.barrier, margin=args.margin, robot=args.robot, fan=args.fan)
     for track in tracks:
         print(f"{track.title}: {track.n_frames - 1} steps, {track.outcome}" + (f", {track.n_rejected} moves rejected" if track.rejected is not None else ""))
     written = video_module.write_video(tracks, out, gif=gif, still=still, width=args.width, height=args.height, fps=args.fps)
@@ -199,13 +218,99 @@ def run_render(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- explain ---------------------------------------------------------------------------
+
+EXPLAIN_DIR = Path("runs") / "explain"
+"""Where `dcbf explain` draws unless told."""
+
+
+def add_explain(commands: Subparsers) -> None:
+    parser = commands.add_parser(
+        "explain",
+        help="why the filter decided: frozen spells, fallbacks and tips of one episode, a plot of B against the margin (and a value map, a Rerun recording)",
+        description="Runs a benchmark task behind the filter (default), or replays a stored dataset episode (--dataset) or your recorded "
+        "states (--steps) through it, every step explained; prints what it found and draws B over time.",
+    )
+    parser.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier name or folder (default {DEFAULT_BARRIER})")
+    parser.add_argument("--margin", type=float, default=None, help="the filter's margin (default: the card's)")
+    parser.add_argument("--objects", type=COUNT, default=40, help="a task: number of objects (default 40)")
+    parser.add_argument("--seed", type=int, default=3, help="a task: its seed (default 3)")
+    parser.add_argument("--family", choices=tuple(FAMILIES), default="bottles", help="a task: the scene family (default bottles)")
+    parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="a task: what pushes (default sphere)")
+    parser.add_argument("--dataset", default=None, help="instead of a task: a dataset (folder or name) whose episode to replay")
+    parser.add_argument("--version", default=None, help="with --dataset: the version (default: newest)")
+    parser.add_argument("--part", default="base", help="with --dataset: the part holding the episode (default base)")
+    parser.add_argument("--episode", type=whole_number(0), default=0, help="with --dataset or a steps table: the episode (default 0)")
+    parser.add_argument(
+        "--steps", default=None,
+        help="instead of a task: your recorded states, a .npz or .csv (columns in dcbf_zoo.evaluation.recorded_steps) or a Parquet steps table",
+    )
+    add_fields(parser, explaining.ExplainConfig, parsers={"min_frozen_steps": COUNT, "steps_before_tip": whole_number(0), "most_listed": COUNT})
+    parser.add_argument("--out", default=None, help="the plot of B over time (default: runs/explain/, named by the settings)")
+    parser.add_argument("--value-map", type=whole_number(0), default=None, metavar="STEP", help="also draw B_global around the robot at this step")
+    parser.add_argument("--rerun", default=None, metavar="FILE.rrd", help='also write the episode as a Rerun recording (needs pip install "dcbf_zoo[viewer]")')
+    parser.add_argument("--video", default=None, help="also write an MP4 with the candidate fan (a task or a dataset episode of ours)")
+    parser.set_defaults(run=run_explain)
+
+
+def _explain_name(args: argparse.Namespace) -> str:
+    barrier = Path(args.barrier).name
+    if args.dataset:
+        return f"{barrier}_{Path(args.dataset).name}_{args.part}_episode{args.episode}"
+    if args.steps:
+        return f"{barrier}_{Path(args.steps).stem}_episode{args.episode}"
+    family = "" if args.family == "bottles" else f"{args.family}-"
+    return f"{barrier}_{args.objects}-{family}objects_seed{args.seed}_{args.robot}"
+
+
+def _story(args: argparse.Namespace, barrier) -> explaining.Story:
+    if args.dataset:
+        return explaining.story_of_dataset(barrier, args.dataset, args.episode, args.part, args.version, args.margin)
+    if args.steps:
+        steps = read_recorded(args.steps, episode=args.episode)
+        return explaining.story_of_recording(barrier, steps, f"{Path(args.steps).name} (filtered by {args.barrier})", args.margin)
+    config = scene_for(args.objects, family_name=args.family)
+    title = f"{args.barrier} on {args.objects} {args.family}, seed {args.seed}, {args.robot}"
+    return explaining.story_of_task(barrier, config, args.seed, robot=args.robot, margin=args.margin, title=title)
+
+
+def run_explain(args: argparse.Namespace) -> int:
+    if args.dataset and args.steps:
+        raise ValueError("--dataset and --steps: expected one source of states (or neither, for a task)")
+    name = _explain_name(args)
+    out = _picture_out(args.out) if args.out else EXPLAIN_DIR / f"{name}.png"
+    recording = _picture_out(args.rerun, "--rerun") if args.rerun else None
+    if recording is not None and recording.suffix != ".rrd":
+        raise ValueError(f"--rerun {args.rerun}: expected a file name ending in .rrd")
+    if recording is not None:
+        rerun_sdk()  # before the episode: say now that the SDK is missing
+    video = _video_out(args.video) if args.video else None
+    config = from_args(explaining.ExplainConfig, args)
+    barrier = published_barrier(args.barrier)
+    story = _story(args, barrier)
+    summary = explaining.summarise(story, config)
+    print(explaining.format_summary(summary))
+    print(f"picture: {plot_story(summary, out)}")
+    if args.value_map is not None:
+        print(f"value map: {plot_step_map(story, barrier, args.value_map, out.with_name(f'{out.stem}_step{args.value_map}.png'))}")
+    if recording is not None:
+        size = write_recording(summary, recording)
+        print(f"recording: {recording} ({size / 1e3:.0f} kB, {size / 1e3 / max(story.steps * story.period, 1e-9):.0f} kB per second of episode); open it with: rerun {recording}")
+    if video is not None:
+        written = video_module.write_video([video_module.story_track(story)], video)
+        print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
+    return 0
+
+
 # -- collect ---------------------------------------------------------------------------
 
 
 def add_collect(commands: Subparsers) -> None:
     parser = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")
     parser.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
-    add_fields(parser, SceneConfig, only=("n_objects", "area"), flags={"n_objects": "--objects"}, parsers={"n_objects": COUNT})
+    add_fields(
+        parser, SceneConfig, only=("n_objects", "area", "heading"), flags={"n_objects": "--objects"}, parsers={"n_objects": COUNT, "heading": _degrees}
+    )
     parser.add_argument(
         "--family", choices=tuple(FAMILIES), nargs="+", default=["bottles"],
         help="the scene family: its object kinds (sizes, masses), layout and push height (dcbf_zoo.sim.families; default bottles, "
@@ -230,8 +335,9 @@ def run_collect(args: argparse.Namespace) -> int:
     ]
     config, request = requests[0].config, requests[0]
     family = f"--family {' '.join(families)} " if families != ["bottles"] else ""
+    heading = f"--heading {config.heading[0]:g} {config.heading[1]:g} " if config.heading != NO_TURN else ""
     made_with = (
-        f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} "
+        f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} {heading}"
         f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
     )
     paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
@@ -360,6 +466,7 @@ def add_publish(commands: Subparsers) -> None:
     parser.add_argument("--limitation", action="append", default=[], help="a known limitation (repeatable)")
     margin = default_of(publish, "margin")
     parser.add_argument("--margin", type=float, default=margin, help=f"the filter's acceptance margin written into the card (default {margin}: B >= 0)")
+    parser.add_argument("--alias", action="append", default=[], help="a short name the zoo also resolves to it, e.g. recommended (repeatable)")
     parser.set_defaults(run=run_publish)
 
 
@@ -368,7 +475,7 @@ def run_publish(args: argparse.Namespace) -> int:
         raise ValueError(f"checkpoint {args.checkpoint} is not a file; expected a .ckpt written by recipes/train.py")
     folder = publish(
         args.checkpoint, args.name, cards_dir=args.cards_dir, command=args.training_command, summary=args.summary,
-        limitations=args.limitation, margin=args.margin,
+        limitations=args.limitation, margin=args.margin, aliases=args.alias,
     )
     print(f"published {args.name}: {folder}/model.safetensors and {folder}/README.md")
     return 0
@@ -404,8 +511,9 @@ def _print_zoo(records: list, folders: dict, search: list[Path]) -> None:
         e = record.registry_entry()
         period = f"{e['control_period'] * 1e3:g} ms" if e["control_period"] else "not recorded"
         zoo = search.index(folders[e["name"]].parent) + 1
+        name = e["name"] + "".join(f" (**{alias}**)" for alias in record.aliases)
         print(
-            f"| {e['name']} | {e['dataset']} | {e['parameters']} | {e['sigma']} | {e['margin']:g} | {period} | "
+            f"| {name} | {e['dataset']} | {e['parameters']} | {e['sigma']} | {e['margin']:g} | {period} | "
             f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} | {zoo} |"
         )
     print("zoo: " + "; ".join(f"{i} = {folder}" for i, folder in enumerate(search, 1)) + " (a name is taken from the first that holds it)")
@@ -523,7 +631,7 @@ def add_benchmark(commands: Subparsers) -> None:
     parser = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
     add_fields(
         parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
-        parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0)},
+        parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0), "heading": _heading, "perception": _perception},
         choices={"family": tuple(FAMILIES), "robot": tuple(ROBOTS)},
     )
     _workers(parser, bench.run_benchmark)
@@ -543,6 +651,34 @@ def add_benchmark(commands: Subparsers) -> None:
     )
     _quiet(parser)
     parser.set_defaults(run=run_benchmark)
+
+
+def _degrees(text: str) -> float:
+    """One end of a heading range, degrees in [-HEADING_LIMIT, HEADING_LIMIT]; anything else is refused while parsing."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and -HEADING_LIMIT <= value <= HEADING_LIMIT):
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected degrees in [-{HEADING_LIMIT:g}, {HEADING_LIMIT:g}]")
+    return value
+
+
+def _heading(text: str) -> float | str:
+    """A benchmark's heading setting, DEG or random; anything else is refused while parsing."""
+    try:
+        return heading_setting(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected degrees in [-{HEADING_LIMIT:g}, {HEADING_LIMIT:g}] or {RANDOM}") from None
+
+
+def _perception(text: str) -> str:
+    """A perception spec the perception model reads; anything else is refused while parsing."""
+    try:
+        make_perception(text)
+    except (TypeError, ValueError) as error:  # PerceptionConfig's own errors name the bad key
+        raise argparse.ArgumentTypeError(f"got {text!r}: {error}") from None
+    return text
 
 
 def _method(text: str) -> str:
@@ -629,4 +765,4 @@ def _update_cards(cells: list[dict], config) -> None:
             print(f"updated {bench.attach_to_card(name, mine, card_notes(m, cells))}")
 
 
-COMMANDS = (add_demo, add_render, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo)
+COMMANDS = (add_demo, add_render, add_explain, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo)

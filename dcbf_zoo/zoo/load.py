@@ -78,6 +78,9 @@ def resolve(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
         raise BarrierLoadError(f"barrier reference {text!r} is not a zoo name ({NAME_RULE}); write a folder as a path, e.g. './{text}'")
     found = zoo_entries(cards_dir)  # the same entries `dcbf zoo list` shows, so both agree on which folder a name means
     if text not in found:
+        aliased = alias_entries(cards_dir)
+        if text in aliased:
+            return aliased[text]
         known = sorted(name for name, folder in found.items() if (folder / WEIGHTS).is_file())
         raise BarrierLoadError(f"no published barrier {text!r}: not one of {known} in {describe_search(CARDS, cards_dir)}")
     return found[text]
@@ -294,6 +297,28 @@ def zoo_entries(cards_dir: str | Path | None = None) -> dict[str, Path]:
             if entry.name not in found and ((entry / WEIGHTS).exists() or (entry / CARD).exists()):
                 found[entry.name] = entry
     return dict(sorted(found.items()))
+
+
+def alias_entries(cards_dir: str | Path | None = None) -> dict[str, Path]:
+    """Every alias a card of the search path claims (its record's `aliases`), and the folder of the
+    card that claims it: the first zoo folder that has a claim wins, so a user's own zoo can
+    point `recommended` elsewhere; two claims in one zoo folder are refused. A name always comes
+    before an alias of the same spelling. Cards that cannot be read claim nothing."""
+    found: dict[str, Path] = {}
+    for cards in zoo_search_path(cards_dir):
+        mine: dict[str, Path] = {}
+        for entry in sorted(cards.glob("*")) if cards.is_dir() else []:
+            try:
+                claimed = card_block(entry).get("aliases", []) if (entry / CARD).is_file() else []
+            except BarrierLoadError:
+                continue
+            for alias in claimed if isinstance(claimed, list) else []:
+                if alias in mine:
+                    raise BarrierLoadError(f"{cards}: both {mine[alias].name!r} and {entry.name!r} claim the alias {alias!r}; expected one card per alias")
+                mine[alias] = entry
+        for alias, entry in mine.items():
+            found.setdefault(alias, entry)
+    return found
 
 
 def list_barriers(cards_dir: str | Path | None = None) -> list[BarrierRecord]:

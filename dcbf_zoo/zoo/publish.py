@@ -120,7 +120,11 @@ def training_envelope(checkpoint: dict[str, Any]) -> dict[str, Any]:
     where = checkpoint["datamodule_hyper_parameters"]["dataset"]
     paths = [where] if isinstance(where, str) else list(where)
     versions = [open_dataset(path, r["version"]) for path, r in zip(paths, trained_on(checkpoint))]
-    return Envelope.of_datasets(versions).to_dict()
+    envelope = Envelope.of_datasets(versions).to_dict()
+    seen = checkpoint["dcbf"]["data"].get("perception")  # the noise and delay its batches were shown (training.augment)
+    if seen:
+        envelope.update(noise_pos=seen["noise_pos"], noise_tilt_deg=seen["noise_tilt_deg"], delay_steps=seen["delay_steps"])
+    return envelope
 
 
 def _filter_defaults(margin: Any) -> dict[str, Any]:
@@ -141,11 +145,16 @@ def publish(
     results: list[dict[str, Any]] | None = None,
     figures: list[dict[str, str]] | None = None,
     margin: float = 0.0,
+    aliases: list[str] | None = None,
 ) -> Path:
-    """Write `cards_dir/name/` (default: the user's own zoo folder) from a checkpoint and return the folder."""
+    """Write `cards_dir/name/` (default: the user's own zoo folder) from a checkpoint and return the
+    folder. `aliases`: short names the zoo also resolves to it (`recommended`)."""
     if not (isinstance(name, str) and NAME.match(name)):
         raise PublishError(f"barrier name {name!r} is not a zoo name; expected {NAME_RULE}")
     filter_defaults = _filter_defaults(margin)  # before the checkpoint: a bad setting costs no re-measuring
+    for alias in aliases or []:
+        if not (isinstance(alias, str) and NAME.match(alias)) or alias == name:
+            raise PublishError(f"alias {alias!r} of {name!r}: expected a zoo name ({NAME_RULE}) other than the barrier's own")
     checkpoint = read_publishable(checkpoint_path)
     check_full_fit(checkpoint, checkpoint_path)
     barrier = barrier_from_checkpoint(checkpoint)
@@ -180,6 +189,7 @@ def publish(
         filter_defaults=filter_defaults,
         envelope=training_envelope(checkpoint),
         versions=checkpoint["dcbf"].get("versions") or stack_versions(),
+        aliases=list(aliases or []),
     )
     return write_published(barrier, record, Path(cards_dir or user_cards_dir()) / name)
 

@@ -75,6 +75,10 @@ class BarrierRecord:
     versions: dict[str, str] = field(default_factory=dict)
     """MuJoCo, torch and NumPy of the run that trained the weights and measured `metrics`
     (`dcbf_zoo._version.stack_versions`); empty in records written before they were kept."""
+    aliases: list[str] = field(default_factory=list)
+    """Short names the zoo also resolves to this barrier, as timm's model names resolve to their best
+    weights: `recommended` for the zoo's recommended general barrier (`zoo.load.alias_entries`).
+    The loaded barrier's record keeps its own name."""
     benchmark_versions: dict[str, str] = field(default_factory=dict)
     """MuJoCo, torch and NumPy that measured `benchmark` and `calibration` (they can be newer than
     the weights: `dcbf benchmark --update-cards` rewrites them)."""
@@ -97,6 +101,8 @@ class BarrierRecord:
         values = asdict(self)
         if not values["datasets"]:  # one dataset: the record reads as records written before mixes did
             del values["datasets"]
+        if not values["aliases"]:  # likewise a record without aliases
+            del values["aliases"]
         return json.dumps({"record_format": RECORD_FORMAT, **values}, sort_keys=True)
 
     @classmethod
@@ -172,6 +178,7 @@ class BarrierRecord:
                 "parameters": self.parameters,
                 "code_version": self.code_version,
                 "filter_defaults": self.filter_defaults,
+                **({"aliases": self.aliases} if self.aliases else {}),
                 **({"envelope": self.envelope} if self.envelope else {}),
                 **({"versions": self.versions} if self.versions else {}),
                 **({"benchmark_versions": self.benchmark_versions} if self.benchmark_versions else {}),
@@ -205,6 +212,11 @@ class BarrierRecord:
             "and composes over any number of bottles by a min; it was trained on the scenes and physics of "
             "`dcbf_zoo.sim` (upright cylinders, a spherical end effector at a fixed height).",
             "",
+            *(
+                [f"This is the zoo's {' and '.join(f'`{a}`' for a in self.aliases)} barrier: `dcbf_zoo.load_barrier(\"{self.aliases[0]}\")` loads it, and its record names it `{self.name}`.", ""]
+                if self.aliases
+                else []
+            ),
         ]
 
     def _envelope(self) -> list[str]:
