@@ -26,8 +26,8 @@ FRAMES = ("translate", "canonical")
 LATERAL_SCALE = 0.005
 """m: a mean lateral displacement well above this fixes the mirror; one well below it (an object at
 rest, or jittering under 5 mm of noise) leaves only magnitudes across the reference direction."""
-FRAME_WIDTH = 3
-"""Numbers a canonical frame keeps per object: cos and sin of the reference direction, the soft sign."""
+FRAME_WIDTH = 6
+"""Numbers a canonical frame keeps per object (the (2, 3) map of `canonical_planar`, flattened)."""
 
 
 def check_frame(frame: str) -> None:
@@ -35,31 +35,32 @@ def check_frame(frame: str) -> None:
         raise ValueError(f"BarrierConfig.frame={frame!r}: expected one of {FRAMES}")
 
 
-def canonical_frame(history, reference):
-    """The frame of each object: history (B, T, F) with planar positions (the first two features)
-    relative to the object's oldest position, reference (B, 2) the robot now in the same
-    coordinates -> (B, 3) cos and sin of the reference direction and the mirror's soft sign.
-    A robot exactly at the origin (never, in contact physics) takes the direction +x."""
-    import torch
+def canonical_planar(xy, reference):
+    """Each object's history put in its canonical frame, and the frame itself.
 
-    norm = torch.linalg.vector_norm(reference, dim=-1, keepdim=True)
-    fallback = torch.zeros_like(reference)
-    fallback[:, 0] = 1.0
-    unit = torch.where(norm > 1e-9, reference / norm.clamp_min(1e-9), fallback)
+    xy (B, T, 2) planar positions relative to the object's oldest one, reference (B, 2) the robot
+    now in the same coordinates -> planar (B, T, 3) along, |across|, across * soft sign, and the
+    frame as the linear map (B, 2, 3) that takes any planar vector of that object's coordinates
+    to (along, across, across * sign) (`planar_in_frame` applies it to candidate positions). A
+    robot exactly at the origin (never, in contact physics) gives a zero frame."""
+    import torch
+    from torch.nn import functional as F
+
+    unit = F.normalize(reference, dim=-1, eps=1e-12)
     cos, sin = unit[:, 0], unit[:, 1]
-    lateral = (cos[:, None] * history[..., 1] - sin[:, None] * history[..., 0]).mean(dim=1)
-    sign = lateral / torch.sqrt(lateral * lateral + LATERAL_SCALE**2)
-    return torch.stack([cos, sin, sign], dim=-1)
+    rotation = torch.stack([cos, -sin, sin, cos], dim=-1).view(-1, 2, 2)  # columns: along, across
+    turned = torch.matmul(xy, rotation)
+    lateral = turned[..., 1].mean(dim=1)
+    sign = (lateral * torch.rsqrt(lateral * lateral + LATERAL_SCALE**2))[:, None, None]
+    across = turned[..., 1:]
+    planar = torch.cat([turned[..., :1], across.abs(), across * sign], dim=-1)
+    return planar, torch.cat([rotation, rotation[..., 1:] * sign], dim=-1)
 
 
-def planar_in_frame(xy, frame):
-    """Planar vectors in their object's canonical frame: xy (B, 2) or (B, K, 2), frame (B, 3) ->
-    (B, 3) or (B, K, 3): along the reference direction, |across|, across * soft sign."""
+def planar_in_frame(xy, matrix):
+    """Planar vectors in their object's canonical frame: xy (B, 2) or (B, K, 2), matrix (B, 2, 3)
+    (`canonical_planar`) -> (B, 3) or (B, K, 3): along the reference direction, |across|, across * sign."""
     import torch
 
-    cos, sin, sign = frame[:, 0], frame[:, 1], frame[:, 2]
-    if xy.dim() == 3:
-        cos, sin, sign = cos[:, None], sin[:, None], sign[:, None]
-    along = cos * xy[..., 0] + sin * xy[..., 1]
-    across = cos * xy[..., 1] - sin * xy[..., 0]
-    return torch.stack([along, across.abs(), across * sign], dim=-1)
+    out = torch.matmul(xy.unsqueeze(1), matrix).squeeze(1) if xy.dim() == 2 else torch.matmul(xy, matrix)
+    return torch.cat([out[..., :1], out[..., 1:2].abs(), out[..., 2:]], dim=-1)

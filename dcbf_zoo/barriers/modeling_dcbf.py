@@ -15,7 +15,7 @@ from torch.nn import functional as F
 from dcbf_zoo.barriers._registry import DEFAULT_TYPE, register_barrier
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.barriers.features import object_features
-from dcbf_zoo.barriers.frames import FRAME_WIDTH, canonical_frame, planar_in_frame
+from dcbf_zoo.barriers.frames import FRAME_WIDTH, canonical_planar, planar_in_frame
 
 
 def mlp(sizes: list[int], final_activation: bool) -> nn.Sequential:
@@ -43,23 +43,18 @@ class DenseContactBarrier(nn.Module):
         self.robot_encoder = mlp([n_rob, *config.robot_hidden], final_activation=True)
         self.head = mlp([config.lstm_hidden + config.robot_hidden[-1], *config.head_hidden, 1], final_activation=False)
 
-    def features(self, history: torch.Tensor, geometry: torch.Tensor | None = None, frame: torch.Tensor | None = None) -> torch.Tensor:
+    def features(self, history: torch.Tensor, geometry: torch.Tensor | None = None, reference: torch.Tensor | None = None):
         """(B, T, 4) states and (B, 3) radius, height, push height -> (B, T, F) the features the
-        config names (`barriers.features`); the paper's features need no geometry. In the
-        canonical frame (`frame` (B, 3)) the planar position becomes three columns."""
+        config names (`barriers.features`; the paper's need no geometry), and each object's frame:
+        None in the translate frame; in the canonical frame, given the robot now `reference` (B, 2),
+        the planar position becomes three columns and the frame is its (B, 2, 3) map."""
         values = object_features(history, geometry, self.config.object_features)
-        if frame is None:
-            return values
-        return torch.cat([planar_in_frame(values[..., :2], frame), values[..., 2:]], dim=-1)
-
-    def frame(self, history: torch.Tensor, reference: torch.Tensor | None) -> torch.Tensor | None:
-        """(B, 3) each object's canonical frame (None in the translate frame): history (B, T, 4)
-        object-centric, reference (B, 2) the robot now, in the same coordinates."""
         if not self.config.canonical:
-            return None
+            return values, None
         if reference is None:
             raise ValueError("this barrier reads objects in the canonical frame: pass the robot's position now as `reference` (B, 2), object-centric")
-        return canonical_frame(history, reference)
+        planar, frame = canonical_planar(values[..., :2], reference)
+        return torch.cat([planar, values[..., 2:]], dim=-1), frame
 
     def robot_inputs(self, robot: torch.Tensor, frame: torch.Tensor | None) -> torch.Tensor:
         """Robot positions (B, 2) or (B, C, 2) as the robot encoder reads them (in the object's frame)."""
@@ -71,8 +66,7 @@ class DenseContactBarrier(nn.Module):
     ) -> None:
         """Set the input statistics from training samples: history (B, T, 4), robot (B, 2),
         geometry (B, 3), reference (B, 2) (the robot now, for the canonical frame)."""
-        frame = self.frame(history, reference)
-        history = self.features(history, geometry, frame)
+        history, frame = self.features(history, geometry, reference)
         robot = self.robot_inputs(robot, frame)
         flat = history.reshape(-1, history.shape[-1]).double()
         self.object_mean.copy_(flat.mean(0).float())
@@ -83,11 +77,11 @@ class DenseContactBarrier(nn.Module):
     def encode(self, history: torch.Tensor, geometry: torch.Tensor | None = None, reference: torch.Tensor | None = None) -> torch.Tensor:
         """(B, T, 4) object-centric histories (and (B, 3) geometry, for a barrier that uses it; (B,
         2) the robot now, for the canonical frame) -> (B, lstm_hidden) encodings, with the frame
-        appended (B, lstm_hidden + 3) in the canonical frame."""
-        frame = self.frame(history, reference)
-        x = (self.features(history, geometry, frame) - self.object_mean) / self.object_std
+        appended (B, lstm_hidden + 6) in the canonical frame."""
+        values, frame = self.features(history, geometry, reference)
+        x = (values - self.object_mean) / self.object_std
         _, (h, _) = self.history_encoder(x)
-        return h[-1] if frame is None else torch.cat([h[-1], frame], dim=-1)
+        return h[-1] if frame is None else torch.cat([h[-1], frame.flatten(1)], dim=-1)
 
     def score(self, encoding: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
         """Barrier values of robot positions against encodings.
@@ -97,7 +91,7 @@ class DenseContactBarrier(nn.Module):
         """
         frame = None
         if self.config.canonical:
-            encoding, frame = encoding[:, :-FRAME_WIDTH], encoding[:, -FRAME_WIDTH:]
+            encoding, frame = encoding[:, :-FRAME_WIDTH], encoding[:, -FRAME_WIDTH:].reshape(-1, 2, 3)
         r = self.robot_encoder((self.robot_inputs(robot, frame) - self.robot_mean) / self.robot_std)
         # The fusion MLP's first layer acts on [encoding, r]; split it so the encoding's share is
         # computed once per history rather than once per candidate.

@@ -11,7 +11,7 @@ import torch
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.barriers.features import GEOMETRY
-from dcbf_zoo.barriers.frames import canonical_frame
+from dcbf_zoo.barriers.frames import canonical_planar
 from dcbf_zoo.barriers.modeling_dcbf import DenseContactBarrier
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.runtime.candidates import choose
@@ -71,10 +71,13 @@ def test_the_paper_frame_is_not_invariant_which_is_why_the_canonical_one_exists(
 def test_the_frame_points_at_the_robot_and_its_sign_is_soft():
     history = torch.zeros(2, 10, 4)
     history[1, :, 1] = torch.linspace(0, 0.02, 10)  # an object pushed 2 cm across the reference direction
-    frame = canonical_frame(history, torch.tensor([[0.0, -0.3], [0.3, 0.0]]))
-    assert torch.allclose(frame[0, :2], torch.tensor([0.0, -1.0]))  # the robot lies along -y
-    assert frame[0, 2] == 0  # at rest: no mirror to fix
-    assert 0.8 < frame[1, 2] < 1.0  # moved to one side by 1 cm on average: nearly the hard sign
+    planar, frame = canonical_planar(history[..., :2], torch.tensor([[0.0, -0.3], [0.3, 0.0]]))
+    along = torch.matmul(torch.tensor([[0.0, -0.3]]), frame[0])
+    assert torch.allclose(along, torch.tensor([[0.3, 0.0, 0.0]]))  # the robot lies along the reference direction
+    assert torch.all(frame[0, :, 2] == 0)  # at rest: no mirror to fix, only magnitudes across
+    sign = frame[1, 1, 2] / frame[1, 1, 1]  # across * sign over across
+    assert 0.8 < sign < 1.0  # moved to one side by 1 cm on average: nearly the hard sign
+    assert torch.allclose(planar[1, -1], torch.tensor([0.0, 0.02, 0.02 * sign]))
 
 
 def test_a_canonical_barrier_needs_the_robot_now_and_says_so(barrier, recorded):
