@@ -27,9 +27,12 @@ TINY = {
     "compare_datasets.py": (["{dataset}", "{twin}"], "parts identical"),
     "control_periods.py": (["--periods", "0.04", "--episodes", "1", "--objects", "4", "--modes", "adapted", "--workers", "1"], "| 40 ms | adapted |"),
     "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
+    "explain_overhead.py": (["--repeats", "3", "--runs", "0"], "explain=True / plain"),
     "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
     "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
+    "frame_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
     "geometry_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
+    "heading_physics.py": (["--objects", "4", "--episodes", "1", "--headings", "0", "45"], "agreement with the criterion: pyramidal"),
     "import_example.py": (
         ["--episodes", "3", "--hold", "2", "--tasks", "1", "--epochs", "1", "--alone", "--out", "{tmp}/example"],
         "| pantry-hold-finetuned (hold labels) | ",
@@ -50,6 +53,10 @@ TINY = {
     "render_speed.py": (["--rounds", "1", "--frames", "3", "--no-video"], "| WorldRenderer.render"),
     "sim_throughput.py": (["--repeats", "1", "--steps", "5"], "40"),
     "tipping_table.py": ([], "agreement: 36/36"),
+    "user_scenes.py": (
+        ["--families", "soda-cans", "--headings=+x,random", "--tasks", "1", "--objects", "3", "--max-steps", "20", "--noise", "none", "2mm", "--noise-families", "cartons"],
+        "| soda-cans | 3 |",
+    ),
 }
 """Each script's tiny arguments and a piece of what it must print."""
 

@@ -10,6 +10,7 @@ import numpy as np
 
 from dcbf_zoo.control.base import Controller, Observation, step_towards
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.heading import turn_points
 
 
 class DoNothing:
@@ -66,7 +67,7 @@ class APFConfig:
     repulsive_gain: float = 50.0
     """eta: the repulsive potential is 0.5 eta (1/d - 1/d_0)^2 for the closest bottle, d <= d_0."""
     area: float = 1.2
-    """Side of the square (centred on the table) the potential is defined on; moves leaving it are refused."""
+    """Side of the square (centred on the table, turned with it) the potential is defined on; moves leaving it are refused."""
     oscillation_length: int = 3
     """A move back to any of the last `oscillation_length` positions is an oscillation: APF stops there."""
     clearance: float = 0.02
@@ -106,10 +107,21 @@ class ArtificialPotentialField:
         self._moves = max_step * np.stack([np.cos(angles), np.sin(angles)], axis=1)
         self._recent: deque[np.ndarray] = deque(maxlen=self.config.oscillation_length)
         self.frozen = False
+        self.table_heading = 0.0  # radians the table is turned by (`bind`)
 
     def reset(self) -> None:
         self._recent.clear()
         self.frozen = False
+
+    def bind(self, world) -> None:
+        """Read the table's heading from the world of the episode (a task turned about the table's
+        centre turns the table, so the square must turn with it to refuse the same moves)."""
+        self.table_heading = float(getattr(world.spec, "heading", 0.0))
+
+    def _on_table(self, points: np.ndarray) -> np.ndarray:
+        """(M,) whether each of (M, 2) points lies in the square, seen in the table's own frame."""
+        local = points if not self.table_heading else turn_points(points, -self.table_heading)
+        return np.all(np.abs(local) <= self.config.area / 2, axis=1)
 
     def potential(self, points: np.ndarray, goal: np.ndarray, centres: np.ndarray) -> np.ndarray:
         """Potential at (M, 2) points for a goal and (N, 2) bottle centres. Returns (M,)."""
@@ -130,7 +142,7 @@ class ArtificialPotentialField:
         if np.linalg.norm(goal - robot) <= self.max_step:
             moves = np.vstack([moves, goal - robot])
         ends = robot + moves
-        inside = np.all(np.abs(ends) <= self.config.area / 2, axis=1)
+        inside = self._on_table(ends)
         scores = np.where(inside, self.potential(ends, goal, observation["objects"][:, :2]), np.inf)
         best = int(np.argmin(scores))
         target = ends[best]

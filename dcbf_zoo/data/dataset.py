@@ -33,6 +33,7 @@ from dcbf_zoo.data.store import read_manifest, version_checksum
 from dcbf_zoo.data.verify import verify_content, verify_lineage
 from dcbf_zoo.places import DATASETS, describe_search, entries, find, is_path
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.heading import NO_TURN, episode_heading
 from dcbf_zoo.sim.scene import SPEC_FIELDS, SceneSpec
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
 
@@ -132,9 +133,14 @@ class Part:
         return int(np.searchsorted(self.ends, row, side="right"))
 
     def scene_spec(self, episode: int) -> SceneSpec:
-        """The per-object parameters that rebuild `episode`'s MuJoCo scene."""
+        """The per-object parameters that rebuild `episode`'s MuJoCo scene, and the heading its
+        world was turned by (not stored: drawn again from the episode's seed and the part's scene
+        config, as `make_episode` drew it; the table's turn changes contacts' float order, so a
+        restored state replays exactly only in the scene turned the same way)."""
         self.require_states("its episodes cannot be rebuilt in our scene")
-        return SceneSpec(**{name: self.group[f"episodes/{name}"][episode] for name in SPEC_FIELDS})
+        heading = self.scene_config.heading
+        turned = 0.0 if heading == NO_TURN else episode_heading(heading, self.seed(episode))
+        return SceneSpec(**{name: self.group[f"episodes/{name}"][episode] for name in SPEC_FIELDS}, heading=turned)
 
     def task(self, episode: int) -> Task:
         return Task(start=self.group["episodes/start"][episode], goal=self.group["episodes/goal"][episode])

@@ -10,6 +10,14 @@ touched bottles for Do Nothing and Ours on one task (its Fig. 1).
 `robot` picks what pushes (`dcbf_zoo.sim.robots`): the kinematic sphere the zoo's data came from,
 or the Franka Panda, whose rows also count the steps in which the arm (not its tool) touched a
 bottle and the tracking error between its commanded and achieved tip.
+
+`heading` turns every task, for every method, the oracle and the baselines included, about the
+table's centre (`dcbf_zoo.sim.heading`): a fixed number of degrees, or "random", drawn per task
+from its seed. `perception` makes the filtered methods see the objects through a perception model
+(noise, delay, dropout; `dcbf_zoo.runtime.perception`) while the world stays exact.
+`friction_cone` elliptic makes the friction the same at every heading (MuJoCo's default pyramid
+is weaker along the diagonals: `benchmarks/heading_physics.py`). All three are recorded in every
+row, and a run folder holds rows of one setting of each only.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import json
 import math
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -29,13 +37,14 @@ import numpy as np
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo._version import differences, stack_versions
 from dcbf_zoo.control import make_controller
-from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_for, scene_filter
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, make_perception, published_barrier, scene_for, scene_filter
 from dcbf_zoo.evaluation.plots import draw_tilt_traces, draw_top_down
 from dcbf_zoo.jobs import Executor, run_jobs
 from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.envelope import EnvelopeWarning
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
-from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.config import FRICTION_CONES, SceneConfig
+from dcbf_zoo.sim.heading import RANDOM, heading_setting, setting_range
 from dcbf_zoo.sim.robots import check_robot
 from dcbf_zoo.sim.tasks import REFERENCE_PERIOD
 from dcbf_zoo.zoo.load import list_barriers
@@ -66,14 +75,23 @@ def label(method: str) -> str:
     return LABELS.get(method, method)
 
 
-def make_method(method: str, config: SceneConfig, initial: str):
-    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter."""
+def make_method(method: str, config: SceneConfig, initial: str, perception: str | None = None, seed: int = 0):
+    """The controller a benchmark method names: a baseline, or Do Nothing behind a filter; a learned
+    filter sees the objects through `perception` (a spec, `make_perception`), seeded by the task's
+    `seed`. The baselines and the oracle see the world as it is."""
     if method in BASELINES:
         return make_controller(method, config)
     if method == ORACLE:
         return filtered_nominal(PhysicsOracleFilter(), config, name=ORACLE)
     name = initial if method == INITIAL else method.split(":", 1)[1]
-    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method)
+    perceived = None if perception is None else make_perception(perception, seed)
+    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method, perception=perceived, seed=seed)
+
+
+def benchmark_scene(n_objects: int, control_period: float, family: str, heading: float | str = 0.0, friction_cone: str = "pyramidal") -> SceneConfig:
+    """The scene of a benchmark cell (`scene_for`) at a heading setting (degrees or "random") and
+    with a friction cone; at heading 0 and the pyramidal cone, `scene_for`'s scene unchanged."""
+    return replace(scene_for(n_objects, control_period, family), heading=setting_range(heading), friction_cone=friction_cone)
 
 
 class Timed:
@@ -114,16 +132,22 @@ class Job(NamedTuple):
     """The scene family (`dcbf_zoo.sim.families`)."""
     robot: str
     """What pushes (`dcbf_zoo.sim.robots`)."""
+    heading: float | str = 0.0
+    """The heading setting: degrees every task is turned by, or "random" (drawn per task)."""
+    perception: str | None = None
+    """The learned filters' perception spec, or None (they see the exact states)."""
+    friction_cone: str = "pyramidal"
+    """MuJoCo's friction cone of the scene (`SceneConfig.friction_cone`)."""
 
 
 def run_job(job: Job) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    config = scene_for(job.objects, job.control_period, job.family)
-    controller = Timed(make_method(job.method, config, job.initial))
+    config = benchmark_scene(job.objects, job.control_period, job.family, job.heading, job.friction_cone)
+    controller = Timed(make_method(job.method, config, job.initial, job.perception, job.seed))
     started = time.perf_counter()
     with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
         warnings.simplefilter("ignore", EnvelopeWarning)
-        result, _ = run_episode(config, job.seed, controller, record_states=False, robot=job.robot)
+        result, record = run_episode(config, job.seed, controller, record_states=False, robot=job.robot)
     return {
         "method": job.method,
         "objects": job.objects,
@@ -139,6 +163,10 @@ def run_job(job: Job) -> dict[str, Any]:
         "control_period": job.control_period,
         "family": job.family,
         "robot": job.robot,
+        "heading": job.heading,
+        "heading_deg": math.degrees(record.spec.heading),
+        "perception": job.perception,
+        "friction_cone": job.friction_cone,
         "arm_contact_steps": int(result.arm_contact_steps),
         "tracking_error_median": float(result.tracking_error_median),
         "tracking_error_max": float(result.tracking_error_max),
@@ -169,9 +197,25 @@ class BenchmarkConfig:
     robot: str = "sphere"
     """What pushes: sphere (the kinematic ball of the zoo's data) or panda (a Franka Panda's tool tip,
     its joints driven by mink's IK through the arm's own actuators)."""
+    heading: float | str = 0.0
+    """DEG|random: the heading every task is travelled at, for every method, degrees in [-360, 360]
+    (the whole world turned about the table's centre), or random: drawn per task from its seed,
+    uniform over the circle."""
+    perception: str | None = None
+    """What the learned filters see instead of the exact object states, e.g.
+    noise=0.005,tilt=1.5,delay=1,dropout=0.02 (dcbf_zoo.runtime.perception); the world, the
+    baselines and the oracle stay exact."""
+    friction_cone: str = "pyramidal"
+    """MuJoCo's friction cone of every scene: pyramidal (the zoo's data; its friction depends on the
+    heading, weaker along the diagonals) or elliptic (the same at every heading)."""
 
     def __post_init__(self) -> None:
         check_robot(self.robot)
+        object.__setattr__(self, "heading", heading_setting(self.heading))
+        if self.friction_cone not in FRICTION_CONES:
+            raise ValueError(f"friction_cone={self.friction_cone!r}: expected one of {', '.join(FRICTION_CONES)}")
+        if self.robot != "sphere" and self.heading != 0.0:
+            raise ValueError(f"heading={self.heading!r} with robot={self.robot!r}: only the sphere pushes turned tasks (the Panda's gantry runs along x)")
 
     def jobs(self) -> list[Job]:
         # Interleave methods so that a partial run already covers every method.
@@ -181,7 +225,9 @@ class BenchmarkConfig:
                 for method in self.methods:
                     if method == ORACLE and k >= self.oracle_episodes:
                         continue
-                    out.append(Job(method, n, self.seed + k, self.initial, self.control_period, self.family, self.robot))
+                    out.append(
+                        Job(method, n, self.seed + k, self.initial, self.control_period, self.family, self.robot, self.heading, self.perception, self.friction_cone)
+                    )
         return out
 
 
@@ -254,10 +300,12 @@ def run_benchmark(
 ) -> list[dict[str, Any]]:
     """Run every missing episode, appending to out/results.jsonl; return all rows. `executor` runs
     the episodes (default: local worker processes); only this process writes the file. The stack
-    it runs on is recorded in out/versions.json; VersionMismatch for a folder another stack began."""
+    it runs on is recorded in out/versions.json; VersionMismatch for a folder another stack began,
+    SettingsMismatch for one whose rows ran at another heading or perception."""
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.jsonl"
     rows = [json.loads(line) for line in results_path.read_text().splitlines() if line.strip()] if results_path.exists() else []
+    check_settings(out, rows, config)
     stamp_versions(out, has_rows=bool(rows))
     done = {row_key(r) for r in rows}
     todo = [job for job in config.jobs() if job_key(job) not in done]
@@ -276,9 +324,9 @@ def is_default_period(period: float) -> bool:
 
 def job_key(job: Job) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
-    count, seed, control period, scene family and robot."""
+    count, seed, control period, scene family, robot, heading and perception."""
     initial = job.initial if job.method == INITIAL else None
-    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot
+    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot, *row_settings(job._asdict())
 
 
 def row_key(row: dict[str, Any]) -> tuple:
@@ -287,7 +335,33 @@ def row_key(row: dict[str, Any]) -> tuple:
     # without a robot with the sphere
     barrier = (row.get("barrier") or "bottles4-initial") if row["method"] == INITIAL else None
     period = round(row.get("control_period", REFERENCE_PERIOD), 9)
-    return row["method"], row["objects"], row["seed"], barrier, period, row.get("family", "bottles"), row.get("robot", "sphere")
+    return row["method"], row["objects"], row["seed"], barrier, period, row.get("family", "bottles"), row.get("robot", "sphere"), *row_settings(row)
+
+
+def row_settings(row: dict[str, Any]) -> tuple[float | str, str | None, str]:
+    """The heading, perception and friction cone a row (or a job's fields) ran under; rows written
+    before they were recorded ran along +x (heading 0) on exact states, with the pyramidal cone."""
+    return heading_setting(row.get("heading", 0.0)), row.get("perception"), row.get("friction_cone", "pyramidal")
+
+
+class SettingsMismatch(ValueError):
+    """A run folder's rows ran at another heading, perception or friction cone than this benchmark asks for."""
+
+
+def _settings_text(heading: float | str, perception: str | None, cone: str) -> str:
+    return f"heading {heading}, perception {perception or 'none (exact states)'}, the {cone} friction cone"
+
+
+def check_settings(out: Path, rows: list[dict[str, Any]], config: BenchmarkConfig) -> None:
+    """Refuse to add rows to a folder whose rows ran at another heading, perception or friction
+    cone: one table would mix two kinds of task (as `stamp_versions` refuses two simulators)."""
+    wanted = (config.heading, config.perception, config.friction_cone)
+    found = sorted({row_settings(r) for r in rows} - {wanted}, key=str)
+    if found:
+        raise SettingsMismatch(
+            f"{out}: its results ran at {_settings_text(*found[0])}; this run asks for {_settings_text(*wanted)}: "
+            "give a new --out, or the same settings"
+        )
 
 
 # -- summaries ------------------------------------------------------------------------
@@ -449,22 +523,27 @@ def plot_traces(
     control_period: float = REFERENCE_PERIOD,
     robot: str = "sphere",
     family: str = "bottles",
+    heading: float | str = 0.0,
+    perception: str | None = None,
+    friction_cone: str = "pyramidal",
 ) -> Path:
     """Top-down view and tilt traces of the touched bottles for two methods on one task, at the
-    benchmark's control period and scene family, pushed by `robot`."""
+    benchmark's control period, scene family, heading, perception and cone, pushed by `robot`."""
     plt = _pyplot()
-    config = scene_for(n_objects, control_period, family)
+    config = benchmark_scene(n_objects, control_period, family, heading, friction_cone)
     fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
     for col, method in enumerate(methods):
         with warnings.catch_warnings():  # as in run_job: another period is outside on purpose
             warnings.simplefilter("ignore", EnvelopeWarning)
-            result, record = run_episode(config, seed, make_method(method, config, initial), record_states=False, robot=robot)
+            controller = make_method(method, config, initial, perception, seed)
+            result, record = run_episode(config, seed, controller, record_states=False, robot=robot)
         verdict = f"{'reached' if result.reached else 'not reached'}, {'safe' if result.safe else 'UNSAFE'}"
         draw_top_down(axes[0, col], record, config, f"{label(method)}: {verdict}")
         draw_tilt_traces(axes[1, col], record, config, f"{label(method)}: tilt of touched bottles")
     kind = "bottles" if family == "bottles" else f"objects ({family})"
     pusher = "" if robot == "sphere" else f", pushed by the {robot}"
-    fig.suptitle(f"{n_objects} {kind}, task seed {seed}, control period {config.control_period * 1e3:g} ms{pusher}")
+    turned = "" if heading == 0.0 else f", heading {math.degrees(record.spec.heading):.0f}°"
+    fig.suptitle(f"{n_objects} {kind}, task seed {seed}, control period {config.control_period * 1e3:g} ms{pusher}{turned}")
     fig.tight_layout()
     path = out / "tilt_traces.png"
     fig.savefig(path, dpi=80)
@@ -472,12 +551,27 @@ def plot_traces(
     return path
 
 
+def settings_line(config: BenchmarkConfig) -> str:
+    """The paragraph that says a run's tasks were turned, its filters' states perceived, or its friction
+    cone not the zoo's ("" for none of them)."""
+    said = []
+    if config.heading == RANDOM:
+        said.append("Every task at a heading drawn from its seed, uniform over the circle.")
+    elif config.heading != 0.0:
+        said.append(f"Every task turned to heading {config.heading:g}°.")
+    if config.perception is not None:
+        said.append(f"The learned filters saw the objects through perception `{config.perception}`; the world, the baselines and the oracle stayed exact.")
+    if config.friction_cone != "pyramidal":
+        said.append(f"MuJoCo's {config.friction_cone} friction cone (the zoo's data: pyramidal).")
+    return " ".join(said) + "\n\n" if said else ""
+
+
 def write_results(cells: list[dict], rows: list[dict], config, out: Path) -> list[Path]:
     """Tables and pictures of a benchmark run into `out`; returns the files written."""
     period = "" if is_default_period(config.control_period) else f"Control period {config.control_period * 1e3:g} ms.\n\n"
     versions = recorded_versions(out)
     made = f"\nMade with {describe_versions(versions)}.\n" if versions else ""
-    (out / "results.md").write_text(period + markdown_table(cells) + "\n" + made)
+    (out / "results.md").write_text(period + settings_line(config) + markdown_table(cells) + "\n" + made)
     write_csv(cells, out / "results.csv")
     written = [out / "results.md", out / "results.csv", *plot_rates(cells, config.methods, out)]
     # the traces compare Do Nothing with Ours (or, failing that, any other method); none if it ran alone
@@ -485,7 +579,12 @@ def write_results(cells: list[dict], rows: list[dict], config, out: Path) -> lis
     if others:
         pair, n = ("do_nothing", others[0]), max(config.counts)
         seed = telling_seed(rows, pair, n, config.seed)
-        written.append(plot_traces(pair, n, seed, config.initial, out, config.control_period, config.robot, config.family))
+        written.append(
+            plot_traces(
+                pair, n, seed, config.initial, out, config.control_period, config.robot, config.family,
+                config.heading, config.perception, config.friction_cone,
+            )
+        )
     return written
 
 

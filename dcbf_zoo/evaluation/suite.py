@@ -4,7 +4,10 @@
 envelope but not the exact ones trained on (`medium`), a mix of sizes (`mixed`), rows with small
 gaps (`shelf`), and 80 and 160 objects at 40 per square metre. Each (family, counts) cell is an
 ordinary benchmark in its own folder (resumable, with its tables and pictures); the suite adds
-`suite.md`, `suite.csv` and `suite.png` over all of them.
+`suite.md`, `suite.csv` and `suite.png` over all of them. The base config's heading, perception
+and friction cone hold for every cell: `--heading random` runs every cell's tasks at headings
+drawn per task, so a suite at heading 0 and one at random headings (two --out folders) compare
+cell by cell.
 """
 
 from __future__ import annotations
@@ -13,11 +16,11 @@ import csv
 import json
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo._version import stack_versions
-from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, summarise, write_results
+from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, settings_line, summarise, write_results
 from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.zoo.load import list_barriers
@@ -45,6 +48,33 @@ def cell_folder(out: Path, family: str, counts: tuple[int, ...]) -> Path:
     return Path(out) / f"{family}-{'-'.join(str(n) for n in counts)}"
 
 
+def family_cell(family: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, **run: Any) -> list[dict[str, Any]]:
+    """One cell on a scene family of the package (`dcbf_zoo.sim.families`): an ordinary benchmark
+    in `folder` with `base`'s methods (the oracle only up to ORACLE_MAX_OBJECTS), episodes, seeds,
+    heading and perception; its summary cells, each with its family and density. `run`: the
+    workers, progress and executor of `run_benchmark`."""
+    methods = tuple(m for m in base.methods if m != "oracle" or max(counts) <= ORACLE_MAX_OBJECTS)
+    config = replace(base, family=family, counts=counts, methods=methods)
+    rows = run_benchmark(config, folder, **run)
+    summary = summarise(rows, methods, counts)
+    write_results(summary, rows, config, folder)
+    cells = []
+    for cell in summary:
+        area = scene_for(cell["objects"], base.control_period, family).area
+        cells.append({"family": family, "density": cell["objects"] / (area[0] * area[1]), **cell})
+    return cells
+
+
+CellRunner = Callable[..., list[dict[str, Any]]]
+"""How a suite runs one cell: (name, counts, base, folder, **run) -> summary cells, each with
+`family` (the cell's name), `density` and the keys of `summarise`'s cells."""
+CELL_RUNNERS: dict[str, CellRunner] = {}
+"""Cells that are not a scene family of the package, by the name a plan gives them (any other
+name is a family, run by `family_cell`). The cell of scenes written as raw MJCF outside the
+package (`dcbf_zoo.evaluation.user_scenes`) is to be registered here, under its own name, with
+a runner that honours `base.heading` and `base.perception` as `family_cell` does."""
+
+
 def run_suite(
     suite: str | tuple[tuple[str, tuple[int, ...]], ...],
     base: BenchmarkConfig,
@@ -55,23 +85,17 @@ def run_suite(
     log=print,
 ) -> list[dict[str, Any]]:
     """Every cell of a suite (a name in `SUITES`, or its (family, counts) cells) with `base`'s
-    methods, episodes and seeds; the summary cells (one per family, count and method), each with
-    its family and density."""
+    methods, episodes, seeds, heading and perception; the summary cells (one per cell, count and
+    method), each with its family and density."""
     if isinstance(suite, str) and suite not in SUITES:
         raise ValueError(f"suite {suite!r}: expected one of {', '.join(SUITES)}")
     name, plan = (suite, SUITES[suite]) if isinstance(suite, str) else ("of your own", suite)
     cells = []
     for family, counts in plan:
-        methods = tuple(m for m in base.methods if m != "oracle" or max(counts) <= ORACLE_MAX_OBJECTS)
-        config = replace(base, family=family, counts=counts, methods=methods)
         folder = cell_folder(out, family, counts)
         log(f"suite {name}: {family} at {', '.join(map(str, counts))} objects -> {folder}")
-        rows = run_benchmark(config, folder, workers=workers, progress=progress, executor=executor)
-        summary = summarise(rows, methods, counts)
-        write_results(summary, rows, config, folder)
-        for cell in summary:
-            area = scene_for(cell["objects"], base.control_period, family).area
-            cells.append({"family": family, "density": cell["objects"] / (area[0] * area[1]), **cell})
+        run_cell = CELL_RUNNERS.get(family, family_cell)
+        cells += run_cell(family, counts, base, folder, workers=workers, progress=progress, executor=executor)
     return cells
 
 
@@ -89,12 +113,14 @@ def suite_table(cells: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def write_suite(cells: list[dict[str, Any]], out: Path) -> list[Path]:
-    """suite.md, suite.csv and suite.png (safe-and-reach of each method in each family cell)."""
+def write_suite(cells: list[dict[str, Any]], out: Path, base: BenchmarkConfig | None = None) -> list[Path]:
+    """suite.md, suite.csv and suite.png (safe-and-reach of each method in each family cell);
+    suite.md opens by saying the heading and perception of `base` where they are not the defaults."""
     out = Path(out)
     versions = stack_versions()  # one process ran every cell (each cell's folder records them too)
     (out / "versions.json").write_text(json.dumps(versions, indent=1) + "\n")
-    (out / "suite.md").write_text(suite_table(cells) + f"\n\nMade with {describe_versions(versions)}.\n")
+    said = settings_line(base) if base is not None else ""
+    (out / "suite.md").write_text(said + suite_table(cells) + f"\n\nMade with {describe_versions(versions)}.\n")
     keys = ["family", "objects", "density", "method", "episodes", "safe_and_reach", "safe", "stall", "final_distance"]
     with open(out / "suite.csv", "w", newline="") as handle:
         writer = csv.writer(handle)

@@ -2,7 +2,7 @@
 
 from dcbf_zoo.sim.config import SceneConfig, SceneConfigError, friction_coefficient
 from dcbf_zoo.sim.scene import SceneSpec, place_discs, sample_scene, scene_mjcf
-from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, Task, default_max_steps, make_episode, sample_task
+from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, Task, default_max_steps, make_episode, sample_task, turn_episode
 from dcbf_zoo.sim.world import ActionError, ClutterWorld, clip_action, tilt_from_quat
 
 __all__ = [
@@ -23,4 +23,5 @@ __all__ = [
     "sample_task",
     "scene_mjcf",
     "tilt_from_quat",
+    "turn_episode",
 ]

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from dcbf_zoo.configs import from_known_fields
+from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN
 
 # Random sequential placement of equal discs stalls well before the jamming limit (~0.547 of
 # the area covered); 0.40 is reached in a few hundred tries per bottle at any N we allow.
@@ -35,6 +36,9 @@ def _check_interval(name: str, value: tuple[float, float], low: float, high: flo
             f"{owner}.{name}={value!r} is out of range: expected low <= high, both in [{low}, {high}]"
         )
 
+
+FRICTION_CONES = ("pyramidal", "elliptic")
+"""MuJoCo's two friction cones (`SceneConfig.friction_cone`)."""
 
 LAYOUTS = ("uniform", "rows", "clusters")
 """How objects stand: uniformly at random (the paper's), in rows with small gaps (a pantry
@@ -72,6 +76,11 @@ FAMILY_DEFAULTS: dict[str, Any] = {"kinds": (), "layout": "uniform", "row_gap": 
 """The scene-family fields and their defaults. A config at these defaults is the paper's scene,
 and its dict leaves them out, so that every config written before they existed reads, hashes
 and collects as it did."""
+TASK_DEFAULTS: dict[str, Any] = {"heading": NO_TURN, "friction_cone": "pyramidal"}
+"""The task and physics fields added after the first datasets, and their defaults: left out of
+the dict at them, as the scene-family fields are."""
+LATER_DEFAULTS: dict[str, Any] = {**FAMILY_DEFAULTS, **TASK_DEFAULTS}
+"""Every field a config's dict leaves out at its default."""
 
 
 @dataclass(frozen=True)
@@ -124,11 +133,25 @@ class SceneConfig:
     """clusters: how many cluster centres, drawn uniformly in the area."""
     cluster_spread: float = 0.08
     """clusters: standard deviation of an object's position about its cluster's centre, m."""
+    heading: tuple[float, float] = NO_TURN
+    """Range (low, high) of the heading a task is travelled at, degrees in [-360, 360]: the whole
+    world turned about the table's centre, drawn per episode from its seed (`dcbf_zoo.sim.heading`);
+    (0, 0) is the paper's, along +x, and (-180, 180) uniform over the circle."""
+    friction_cone: str = "pyramidal"
+    """MuJoCo's friction cone: pyramidal (MuJoCo's default and every shipped dataset's) has its
+    edges along the world's x and y, so a bottle sliding along a diagonal drags with about 1/sqrt(2)
+    of its friction and the physics depends on the heading; elliptic is the same at every heading."""
 
     def __post_init__(self) -> None:
         if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int):
             raise SceneConfigError(f"SceneConfig.n_objects={self.n_objects!r}: expected an integer")
         self._check_family()
+        if not isinstance(self.heading, (tuple, list)):
+            raise SceneConfigError(f"SceneConfig.heading={self.heading!r}: expected a pair (low, high) of degrees")
+        _check_interval("heading", tuple(self.heading), -HEADING_LIMIT, HEADING_LIMIT)
+        object.__setattr__(self, "heading", tuple(float(v) for v in self.heading))
+        if self.friction_cone not in FRICTION_CONES:
+            raise SceneConfigError(f"SceneConfig.friction_cone={self.friction_cone!r}: expected one of {', '.join(FRICTION_CONES)}")
         object.__setattr__(self, "area", tuple(float(v) for v in self.area))
         for name in ("mass_range", "static_friction_range", "dynamic_friction_range"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
@@ -224,9 +247,9 @@ class SceneConfig:
         return replace(self, n_objects=n_objects)
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field, but the scene-family fields at their defaults (`FAMILY_DEFAULTS`)."""
+        """Every field, but the scene-family and task fields at their defaults (`LATER_DEFAULTS`)."""
         values = asdict(self)
-        for name, default in FAMILY_DEFAULTS.items():
+        for name, default in LATER_DEFAULTS.items():
             if getattr(self, name) == default:
                 del values[name]
         return values

@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.heading import turn_points
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.world import ClutterWorld
 
@@ -49,18 +50,21 @@ def push_single_bottle(
     speed: float = 0.05,
     distance: float = 0.15,
     config: SceneConfig | None = None,
+    heading: float = 0.0,
 ) -> PushOutcome:
-    """Push one bottle along +x at `speed` m/s for `distance` m of contact, centre at `push_height` m."""
+    """Push one bottle along +x at `speed` m/s for `distance` m of contact, centre at `push_height` m;
+    with `heading` (radians), the same push with the world turned by it (`dcbf_zoo.sim.heading`)."""
     base = config or SceneConfig()
     cfg = replace(base, n_objects=1, ee_height=push_height, max_step=min(base.max_step, speed * base.control_period))
-    spec = SceneSpec.uniform(np.zeros((1, 2)), cfg, mass=mass, friction=friction)
+    spec = replace(SceneSpec.uniform(np.zeros((1, 2)), cfg, mass=mass, friction=friction), heading=heading)
     world = ClutterWorld(spec, cfg)
     gap = 0.002
-    world.reset(np.array([-(cfg.bottle_radius + cfg.ee_radius + gap), 0.0]))
+    world.reset(turn_points(np.array([-(cfg.bottle_radius + cfg.ee_radius + gap), 0.0]), heading))
     start_base = world.object_states()[0, :2].copy()
     max_tilt = 0.0
+    push = turn_points(np.array([cfg.max_step, 0.0]), heading)
     for _ in range(int(math.ceil((distance + gap) / cfg.max_step))):
-        world.step(np.array([cfg.max_step, 0.0]))
+        world.step(push)
         max_tilt = max(max_tilt, float(world.tilts()[0]))
     # The base (lowest point of the axis) is what slides; the centre also moves when tipping.
     obj = world.object_states()[0]

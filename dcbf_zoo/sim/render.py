@@ -3,7 +3,8 @@
 `WorldRenderer(world)` draws the world's current state as an (H, W, 3) uint8 array: a camera in
 front of the table looking down at it (the robot crosses the picture from left to right), bottles
 blue when upright, amber once they lean by 3 deg and red from the 15 deg threshold on, and any
-`Arrow` markers (the filter's rejected and chosen moves); the end effector, hidden among the
+`Arrow` markers (the filter's rejected and chosen moves, its candidate fan) and `Ring`s (an
+object outlined: the one that bound the filter's choice); the end effector, hidden among the
 bottles from most views, carries a pin up to a ball above them, where the arrows start.
 
 On a machine without a display MuJoCo needs EGL (or OSMesa), chosen by `$MUJOCO_GL` when mujoco
@@ -23,6 +24,7 @@ import mujoco
 import numpy as np
 
 from dcbf_zoo.display import headless
+from dcbf_zoo.sim.heading import rotation
 from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 
@@ -48,6 +50,18 @@ class Arrow:
     width: float = 0.02
 
 
+@dataclass(frozen=True)
+class Ring:
+    """A horizontal circle of `radius` about (x, y) `centre` at height `z`: an object outlined."""
+
+    centre: np.ndarray
+    radius: float
+    z: float
+    rgba: tuple[float, float, float, float]
+    width: float = 0.004
+    segments: int = 24
+
+
 def tilt_colours(tilt_deg: np.ndarray) -> np.ndarray:
     """(N,) tilts in degrees -> (N, 4) RGBA: blue upright, amber leaning (from 3 deg), red tipped
     (from 15 deg). Three plain colours: a blend of blue and amber would pass through grey."""
@@ -67,8 +81,9 @@ ELEVATION = -68.0
 
 
 def table_camera(world: ClutterWorld, elevation: float = ELEVATION) -> mujoco.MjvCamera:
-    """A free camera in front of the table (at -y) looking down at its centre, far enough back for
-    the whole table to fit a 4:3 picture."""
+    """A free camera in front of the table (at the table's -y) looking down at its centre, far enough
+    back for the whole table to fit a 4:3 picture; it turns with a turned table, so that a task at
+    any heading is drawn as the paper's are, crossing the picture from left to right."""
     sx, sy = world.config.table_size
     fovy = math.radians(float(world.model.vis.global_.fovy))
     half_height = math.tan(fovy / 2)  # of the view at unit distance; the width is 4/3 of it
@@ -76,7 +91,7 @@ def table_camera(world: ClutterWorld, elevation: float = ELEVATION) -> mujoco.Mj
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.lookat[:] = (0.0, 0.0, 0.0)
     camera.distance = 1.15 * max(sx / 2 / (half_height * 4 / 3), sy / 2 * math.sin(math.radians(-elevation)) / half_height)
-    camera.azimuth = 90.0  # looking along +y: x, the way from start to goal, runs left to right
+    camera.azimuth = 90.0 + math.degrees(world.spec.heading)  # along the table's +y: its x, start to goal, runs left to right
     camera.elevation = elevation
     return camera
 
@@ -129,8 +144,8 @@ class WorldRenderer:
         self.task = task
         self.width, self.height = width, height
 
-    def render(self, arrows: tuple[Arrow, ...] | list[Arrow] = ()) -> np.ndarray:
-        """(height, width, 3) uint8 picture of the world as it is now."""
+    def render(self, arrows: tuple[Arrow, ...] | list[Arrow] = (), rings: tuple[Ring, ...] | list[Ring] = ()) -> np.ndarray:
+        """(height, width, 3) uint8 picture of the world as it is now, with the markers given."""
         world = self.world
         if len(self._bottles):
             world.model.geom_rgba[self._bottles] = tilt_colours(np.degrees(world.tilts()))
@@ -139,6 +154,8 @@ class WorldRenderer:
         self._add_pin()
         for arrow in arrows:
             self._add_arrow(arrow)
+        for ring in rings:
+            self._add_ring(ring)
         return self._renderer.render()
 
     @property
@@ -158,10 +175,13 @@ class WorldRenderer:
             scene.ngeom += 1
             self._add_geom(mujoco.mjtGeom.mjGEOM_SPHERE, (0.018, 0.018, 0.018), (x, y, top), ROBOT)
 
-    def _add_geom(self, kind: int, size, pos, rgba) -> None:
+    def _add_geom(self, kind: int, size, pos, rgba, yaw: float = 0.0) -> None:
         scene = self._renderer.scene
         if scene.ngeom < scene.maxgeom:
-            mat = np.eye(3).ravel()
+            mat = np.eye(3)
+            if yaw:
+                mat[:2, :2] = rotation(yaw)
+            mat = mat.ravel()
             mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, np.asarray(size, np.float64), np.asarray(pos, np.float64), mat, np.asarray(rgba, np.float32))
             scene.ngeom += 1
 
@@ -169,7 +189,7 @@ class WorldRenderer:
         """The table top (the plane around it is the floor), and the task's start and goal."""
         sx, sy = self.world.config.table_size
         # 0.5 mm thick about z = 0: it hides under the bottles' bases without fighting the plane
-        self._add_geom(mujoco.mjtGeom.mjGEOM_BOX, (sx / 2, sy / 2, 0.0005), (0.0, 0.0, 0.0), TABLE_TOP)
+        self._add_geom(mujoco.mjtGeom.mjGEOM_BOX, (sx / 2, sy / 2, 0.0005), (0.0, 0.0, 0.0), TABLE_TOP, yaw=self.world.spec.heading)
         if self.task is not None:
             for (x, y), rgba in ((self.task.start, START), (self.task.goal, GOAL)):
                 self._add_geom(mujoco.mjtGeom.mjGEOM_CYLINDER, (REACH_TOLERANCE, REACH_TOLERANCE, 0.001), (x, y, 0.001), rgba)
@@ -186,6 +206,20 @@ class WorldRenderer:
         mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_ARROW, np.zeros(3), np.zeros(3), np.zeros(9), np.asarray(arrow.rgba, np.float32))
         mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, arrow.width, start, end)
         scene.ngeom += 1
+
+    def _add_ring(self, ring: Ring) -> None:
+        """A circle of capsules: MuJoCo has no torus among the geoms a scene can draw."""
+        scene = self._renderer.scene
+        angles = np.linspace(0.0, 2 * math.pi, ring.segments + 1)
+        points = np.column_stack([ring.centre[0] + ring.radius * np.cos(angles), ring.centre[1] + ring.radius * np.sin(angles), np.full(len(angles), ring.z)])
+        rgba = np.asarray(ring.rgba, np.float32)
+        for a, b in zip(points[:-1], points[1:]):
+            if scene.ngeom >= scene.maxgeom:
+                return
+            geom = scene.geoms[scene.ngeom]
+            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.zeros(9), rgba)
+            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, ring.width, a, b)
+            scene.ngeom += 1
 
     def close(self) -> None:
         self._renderer.close()

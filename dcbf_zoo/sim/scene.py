@@ -2,16 +2,19 @@
 
 `sample_scene` draws a :class:`SceneSpec` from a :class:`SceneConfig` and a seeded generator;
 `scene_mjcf` turns a spec into the MJCF text that MuJoCo compiles. A spec is everything needed
-to rebuild the scene exactly, which is what datasets store per episode.
+to rebuild the scene exactly, which is what datasets store per episode (its heading, the one
+scalar, a dataset recovers from the episode's seed and scene config: `dcbf_zoo.sim.heading`).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig, SceneConfigError, friction_coefficient
+from dcbf_zoo.sim.heading import yaw_quat
 
 PLACEMENT_TRIES_PER_OBJECT = 400
 _BATCH = 256
@@ -33,10 +36,16 @@ class SceneSpec:
     """(N,) the paper's static friction draws."""
     dynamic_friction: np.ndarray
     """(N,) the paper's dynamic friction draws."""
+    heading: float = 0.0
+    """Radians the whole scene is turned by about the table's centre (`dcbf_zoo.sim.heading`): the
+    table and each object's yaw (the positions above are already turned); 0 for the paper's scene."""
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.heading, (int, float, np.floating)) and math.isfinite(self.heading)):
+            raise ValueError(f"SceneSpec.heading={self.heading!r}: expected a finite angle in radians")
+        object.__setattr__(self, "heading", float(self.heading))
         n = len(self.positions)
-        for name in (f.name for f in fields(self)):
+        for name in SPEC_FIELDS:
             value = np.asarray(getattr(self, name), dtype=np.float64)
             expected = (n, 2) if name == "positions" else (n,)
             if value.shape != expected:
@@ -75,8 +84,8 @@ def scene_geometry(spec: SceneSpec, config: SceneConfig) -> np.ndarray:
     return np.column_stack([spec.radius, spec.height, np.full(spec.n_objects, config.ee_height)]).astype(np.float32)
 
 
-SPEC_FIELDS = tuple(f.name for f in fields(SceneSpec))
-"""What rebuilds an episode's scene, in order; a dataset stores each per episode."""
+SPEC_FIELDS = tuple(f.name for f in fields(SceneSpec) if f.name != "heading")
+"""The per-object arrays that rebuild an episode's scene, in order; a dataset stores each per episode."""
 
 
 def place_discs(n: int, radius: float, gap: float, area: tuple[float, float], rng: np.random.Generator) -> np.ndarray:
@@ -250,23 +259,27 @@ def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, floa
     without the end effector when `end_effector` is False (a scene another robot is added to)."""
     tx, ty = (s / 2 for s in config.table_size)
     sleep_flag = '<flag sleep="enable"/>' if config.sleep else ""
+    cone = f' cone="{config.friction_cone}"' if config.friction_cone != "pyramidal" else ""  # MuJoCo's default, written as before: not at all
+    # a turned scene turns the table and every object's yaw too (at heading 0 nothing is written,
+    # so the paper's scene compiles from the very text it always did)
+    turn = f' quat="{" ".join(f"{q:.17g}" for q in yaw_quat(spec.heading))}"' if spec.heading else ""
     bottles = []
     for i in range(spec.n_objects):
         x, y = spec.positions[i]
         r, h = spec.radius[i], spec.height[i]
         bottles.append(
-            f'<body name="bottle_{i}" pos="{x:.17g} {y:.17g} {h / 2:.17g}">'
+            f'<body name="bottle_{i}" pos="{x:.17g} {y:.17g} {h / 2:.17g}"{turn}>'
             f"<freejoint/>"
             f'<geom name="bottle_{i}" type="cylinder" size="{r:.17g} {h / 2:.17g}" mass="{spec.mass[i]:.17g}" '
             f'friction="{spec.friction[i]:.17g} 0.005 0.0001" rgba="0.2 0.45 0.85 1"/>'
             f"</body>"
         )
     return f"""<mujoco model="dcbf_clutter">
-  <option timestep="{config.timestep:.17g}" integrator="implicitfast">{sleep_flag}</option>
+  <option timestep="{config.timestep:.17g}" integrator="implicitfast"{cone}>{sleep_flag}</option>
   <visual><global offwidth="640" offheight="480"/></visual>
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1"/>
-    <geom name="table" type="plane" size="{tx + 1:.6g} {ty + 1:.6g} 0.05" friction="{_TABLE_FRICTION} 0.005 0.0001"
+    <geom name="table" type="plane" size="{tx + 1:.6g} {ty + 1:.6g} 0.05" friction="{_TABLE_FRICTION} 0.005 0.0001"{turn}
           rgba="0.8 0.75 0.65 1"/>
     {_sphere_pusher(config, robot_xy) if end_effector else ""}
     {"".join(bottles)}

@@ -3,16 +3,18 @@
 The start lies in the table margin left of the bottle area and the goal in the margin right of
 it, so the straight line from one to the other crosses the whole area; it is redrawn until it
 passes close enough to some bottle for the end effector to touch it, so that going straight
-is never trivially safe.
+is never trivially safe. A config with a heading range then turns the whole episode about the
+table's centre (`turn_episode`), so that the robot travels at a heading drawn per episode.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.heading import NO_TURN, episode_heading, turn_points
 from dcbf_zoo.sim.scene import SceneSpec, sample_scene
 
 TASK_TRIES = 1000
@@ -73,8 +75,20 @@ def sample_task(spec: SceneSpec, config: SceneConfig, rng: np.random.Generator) 
     return Task(start=start, goal=np.array([half_x, through[1]]))
 
 
+def turn_episode(spec: SceneSpec, task: Task, angle: float) -> tuple[SceneSpec, Task]:
+    """The scene and task turned by `angle` radians about the table's centre (the origin): the
+    objects' positions (N, 2) and yaw (`SceneSpec.heading`), the start and the goal."""
+    turned = replace(spec, positions=turn_points(spec.positions, angle), heading=spec.heading + angle)
+    return turned, Task(start=turn_points(task.start, angle), goal=turn_points(task.goal, angle))
+
+
 def make_episode(config: SceneConfig, seed: int) -> tuple[SceneSpec, Task]:
-    """The scene and task of episode `seed`: the same seed always gives the same pair."""
+    """The scene and task of episode `seed`: the same seed always gives the same pair. At a heading
+    range other than (0, 0) the pair is turned by the episode's heading (`episode_heading`), drawn
+    apart from the scene's stream, so the turned episode is the untouched one, turned."""
     rng = np.random.default_rng(seed)
     spec = sample_scene(config, rng)
-    return spec, sample_task(spec, config, rng)
+    task = sample_task(spec, config, rng)
+    if config.heading == NO_TURN:
+        return spec, task
+    return turn_episode(spec, task, episode_heading(config.heading, seed))

@@ -25,6 +25,8 @@ and the achieved tip after the step (`last_tracking_error`).
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 
@@ -66,6 +68,11 @@ class PandaWorld(ClutterWorld):
     robot = "panda"
 
     def __init__(self, spec: SceneSpec, config: SceneConfig) -> None:
+        if spec.heading:  # the rail, the IK's home posture and the carriage's set-points are along x
+            raise ValueError(
+                f"robot panda: its gantry runs along x, so it cannot push a task turned to heading "
+                f"{math.degrees(spec.heading):.4g} deg; use robot sphere for turned tasks, or heading 0"
+            )
         self.spec = spec
         self.config = config
         self.model = panda_scene_spec(spec, config).compile()
