@@ -25,10 +25,21 @@ from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.zoo.load import list_barriers
 
+USER_SCENES = "user-mjcf"
+"""The cell of scenes written as raw MJCF outside the package (`evaluation.user_scenes`: other
+names, boxes and necked bottles, another pusher), every one of its families."""
 SUITES: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
-    "generalisation": (("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160))),
+    "generalisation": (("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (USER_SCENES, ())),
 }
-SUITE_METHODS = ("do_nothing", "ours:bottles4-hold10-refined-s0.01", "ours:mixed-initial", "ours:mixed-refined", "oracle")
+SUITE_METHODS = (
+    "do_nothing",
+    "ours:bottles4-hold10-refined-s0.01",
+    "ours:mixed-initial",
+    "ours:mixed-refined",
+    "ours:mixed-canonical-initial",
+    "ours:mixed-canonical-refined",
+    "oracle",
+)
 """What a suite compares, of those published: straight, the paper-scene barrier, the mixed ones, the oracle."""
 ORACLE_MAX_OBJECTS = 40
 """The physics oracle rolls every candidate out: beyond this many objects it is left out."""
@@ -45,7 +56,7 @@ def suite_methods(cards_dir: Path | None = None) -> tuple[str, ...]:
 
 
 def cell_folder(out: Path, family: str, counts: tuple[int, ...]) -> Path:
-    return Path(out) / f"{family}-{'-'.join(str(n) for n in counts)}"
+    return Path(out) / (f"{family}-{'-'.join(str(n) for n in counts)}" if counts else family)
 
 
 def family_cell(family: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, **run: Any) -> list[dict[str, Any]]:
@@ -68,11 +79,38 @@ def family_cell(family: str, counts: tuple[int, ...], base: BenchmarkConfig, fol
 CellRunner = Callable[..., list[dict[str, Any]]]
 """How a suite runs one cell: (name, counts, base, folder, **run) -> summary cells, each with
 `family` (the cell's name), `density` and the keys of `summarise`'s cells."""
-CELL_RUNNERS: dict[str, CellRunner] = {}
+USER_SEED_OFFSET = 40_000
+"""User-scene tasks are seeds base.seed + 40000 + k (50000+ for the benchmark's 10000): scenes of their own."""
+
+
+def user_scenes_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, workers: int = 2, progress: bool = True, **_: Any) -> list[dict[str, Any]]:
+    """The raw-MJCF cell: every user-scene family, `base.episodes` tasks each, Do Nothing and each
+    published barrier of `base.methods` (the oracle and the baselines need the package's world and
+    are left out), at `base.heading` and through `base.perception`; rows in `folder/rows.jsonl`.
+    Each family is a cell of its own, named `user:<family>`."""
+    from dcbf_zoo.evaluation.closed_loop import make_perception
+    from dcbf_zoo.evaluation.user_scenes import FAMILIES, run_user_scenes
+    from dcbf_zoo.evaluation.user_scenes import summarise as summarise_user
+
+    seeds = range(base.seed + USER_SEED_OFFSET, base.seed + USER_SEED_OFFSET + base.episodes)
+    perception = make_perception(base.perception) if base.perception else None  # reseeded per task
+    rows = []
+    for method in (m for m in base.methods if m == "do_nothing" or m.startswith("ours:")):
+        barrier = None if method == "do_nothing" else method.split(":", 1)[1]
+        for row in run_user_scenes(barrier, list(FAMILIES), [base.heading], seeds, perception, workers=workers, progress=progress):
+            rows.append({**row, "barrier": row["barrier"] or "do-nothing"})
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "rows.jsonl").write_text("".join(json.dumps(r, sort_keys=True, default=float) + "\n" for r in rows))
+    cells = summarise_user(rows)
+    for cell in cells:
+        cell["family"] = f"user:{cell['family']}"
+    (folder / "cells.md").write_text(suite_table(cells) + "\n")
+    return cells
+
+
+CELL_RUNNERS: dict[str, CellRunner] = {USER_SCENES: user_scenes_cell}
 """Cells that are not a scene family of the package, by the name a plan gives them (any other
-name is a family, run by `family_cell`). The cell of scenes written as raw MJCF outside the
-package (`dcbf_zoo.evaluation.user_scenes`) is to be registered here, under its own name, with
-a runner that honours `base.heading` and `base.perception` as `family_cell` does."""
+name is a family, run by `family_cell`)."""
 
 
 def run_suite(
