@@ -23,6 +23,8 @@ _LAZY = {
     "MujocoSafetyFilter": ("dcbf_zoo.runtime.mujoco_filter", "MujocoSafetyFilter"),
     "SafetyFilterWrapper": ("dcbf_zoo.runtime.wrappers", "SafetyFilterWrapper"),
     "PhysicsOracleFilter": ("dcbf_zoo.runtime.oracle", "PhysicsOracleFilter"),
+    "Perception": ("dcbf_zoo.runtime.perception", "Perception"),
+    "PerceptionConfig": ("dcbf_zoo.runtime.perception", "PerceptionConfig"),
 }
 
 

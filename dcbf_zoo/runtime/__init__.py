@@ -2,6 +2,16 @@
 
 from dcbf_zoo.runtime.candidates import candidate_actions, choose
 from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter
+from dcbf_zoo.runtime.perception import Perception, PerceptionConfig
 from dcbf_zoo.runtime.wrappers import FilteredController, SafetyFilterWrapper
 
-__all__ = ["FilterConfig", "FilteredController", "SafetyFilter", "SafetyFilterWrapper", "candidate_actions", "choose"]
+__all__ = [
+    "FilterConfig",
+    "FilteredController",
+    "Perception",
+    "PerceptionConfig",
+    "SafetyFilter",
+    "SafetyFilterWrapper",
+    "candidate_actions",
+    "choose",
+]

@@ -6,6 +6,11 @@ objects of the sizes it saw, pushed at the heights it saw. The card states those
 (`BarrierRecord.envelope`); the filter adapts to what it can (the period: see
 `history.ObjectHistory` and `SafetyFilter`) and, for the rest, warns once per episode with the
 numbers (`EnvelopeWarning`), or raises (`EnvelopeError`) when `FilterConfig.strict` is set.
+
+The envelope also states the perception a barrier was trained and measured at: the noise on the
+object states and their delay. A card that states none was made on exact states (0). The filter
+measures the noise it is given (`runtime.estimate`) and warns beyond the stated noise; a delay
+cannot be told from the states themselves, so it is stated for the card, not checked.
 """
 
 from __future__ import annotations
@@ -16,9 +21,14 @@ from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.runtime.estimate import POSITION_FLOOR, TILT_FLOOR
+
 TOLERANCE = 0.05
 """Sizes and push heights within 5% of the ranges seen count as inside (float noise, a bottle of
 5.1 cm against 5 cm)."""
+NOISE_SLACK = 1.25
+"""A measured noise within 25% of the one stated counts as inside (the estimate's own scatter, from
+a few hundred samples, is about 10%)."""
 SLOWEST = 2.0
 """Control periods up to twice the barrier's are adapted: its history is resampled from states
 that arrive at most two trained steps apart. Slower ones are outside the envelope."""
@@ -55,6 +65,17 @@ class Envelope:
     """Objects per square metre of the training scenes' areas (for the card only); None: not recorded."""
     layouts: tuple[str, ...] | None = None
     """How the training scenes' objects stood (`SceneConfig.layout`; for the card only); None: not recorded."""
+    noise_pos: float = 0.0
+    """Std of the noise on each object coordinate (x, y, z) the barrier was trained and measured at, m; 0: exact states."""
+    noise_tilt_deg: float = 0.0
+    """Std of the noise on each object's tilt it was trained and measured at, degrees; 0: exact."""
+    delay_steps: int = 0
+    """Control steps by which its object states arrived late (for the card: the filter cannot measure it)."""
+
+    @property
+    def exact(self) -> bool:
+        """Whether the barrier was trained on exact, on-time object states."""
+        return self.noise_pos == 0 and self.noise_tilt_deg == 0 and self.delay_steps == 0
 
     @property
     def max_speed(self) -> float:
@@ -62,10 +83,11 @@ class Envelope:
         return self.max_step / self.control_period
 
     def to_dict(self) -> dict[str, Any]:
-        """Every field; the card-only density and layouts only where recorded, so that envelopes
-        written before they existed read back the same."""
+        """Every field; the card-only density and layouts only where recorded, and the perception
+        only where not exact, so that envelopes written before they existed read back the same."""
         values = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
-        return {k: v for k, v in values.items() if v is not None or k not in ("density", "layouts")}
+        unstated = {"density": None, "layouts": None, "noise_pos": 0.0, "noise_tilt_deg": 0.0, "delay_steps": 0}
+        return {k: v for k, v in values.items() if k not in unstated or v != unstated[k]}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> Envelope:
@@ -183,6 +205,22 @@ def push_height_problem(envelope: Envelope, push_height: float | None) -> str | 
     return f"push height {push_height * 100:.1f} cm above the table; the barrier was trained at {_centimetres(envelope.push_height)}"
 
 
+def noise_problem(envelope: Envelope, position: float, tilt_deg: float) -> str | None:
+    """Measured noise (m std per coordinate, degrees std on the tilt) beyond what the barrier was
+    trained at (with `NOISE_SLACK`), in one line naming both numbers, or None. Noise below the
+    floors the filter acts on (`estimate.POSITION_FLOOR`, `TILT_FLOOR`) is not spoken of."""
+    found = []
+    for value, stated, unit, scale, floor in (
+        (position, envelope.noise_pos, "mm", 1e3, POSITION_FLOOR),
+        (tilt_deg, envelope.noise_tilt_deg, "deg", 1.0, math.degrees(TILT_FLOOR)),
+    ):
+        if value > max(floor, stated * NOISE_SLACK):
+            what = "position" if unit == "mm" else "tilt"
+            trained = f"{stated * scale:g} {unit}" if stated else "exact states"
+            found.append(f"object {what} noise measured at {value * scale:.2f} {unit} (std, on objects at rest); the barrier was trained on {trained}")
+    return "; ".join(found) or None
+
+
 def describe(envelope: Envelope) -> list[str]:
     """The envelope as card lines."""
     cm = lambda r: f"{round(r[0] * 100, 2):g}-{round(r[1] * 100, 2):g} cm" if r[0] != r[1] else f"{round(r[0] * 100, 2):g} cm"  # noqa: E731 - to 0.1 mm
@@ -205,6 +243,12 @@ def describe(envelope: Envelope) -> list[str]:
         low, high = (round(v, 1) for v in envelope.density)
         per = f"{low:g}" if low == high else f"{low:g}-{high:g}"
         lines.append(f"- layouts: {', '.join(envelope.layouts)}; {per} objects per m² (for the card: the filter does not check them)")
+    if not envelope.exact:
+        lines.append(
+            f"- object states trained and measured with noise of {envelope.noise_pos * 1e3:g} mm (std per coordinate) and "
+            f"{envelope.noise_tilt_deg:g} deg (tilt), {envelope.delay_steps} step(s) late; the filter warns when it measures "
+            f"more than {NOISE_SLACK:g}x that noise on objects at rest"
+        )
     lines.append(f"- outside these ranges (sizes and push heights beyond {TOLERANCE:.0%}) the filter warns once per episode; `strict=True` raises")
     return lines
 

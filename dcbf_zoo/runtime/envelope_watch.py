@@ -1,5 +1,6 @@
 """One episode's watch over the barrier's operating envelope: each step's ways outside it, each
-kind warned once per episode (or raised, when strict)."""
+kind warned once per episode (or raised, when strict). The kinds: period, speed, geometry, push
+height, and the noise measured on the objects' states."""
 
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ from dcbf_zoo.runtime.envelope import (
     EnvelopeWarning,
     geometry_problem,
     is_close,
+    noise_problem,
     period_problem,
     push_height_problem,
     speed_problem,
 )
+from dcbf_zoo.runtime.estimate import NoiseLevel
 
 
 class EnvelopeWatch:
@@ -41,8 +44,9 @@ class EnvelopeWatch:
             self._sizes_seen, self._sizes_verdict = sizes.copy(), geometry_problem(self.envelope, sizes)
         return self._sizes_verdict
 
-    def check(self, period: float, u: np.ndarray, sizes: Any, push_height: float | None) -> list[str]:
+    def check(self, period: float, u: np.ndarray, sizes: Any, push_height: float | None, noise: NoiseLevel | None = None) -> list[str]:
         """This step's ways outside the envelope; each kind warned once per episode (or raised when strict).
+        `noise`: the level measured so far on the objects' states (`estimate.NoiseMeter`).
 
         The speed is the commanded step as the filter takes it (clipped to its largest step, as
         at any period) per period: at the barrier's period a longer command is only clipped.
@@ -58,6 +62,8 @@ class EnvelopeWatch:
         if sizes is not None:
             found["geometry"] = self._geometry(np.asarray(sizes, dtype=np.float64))
         found["push_height"] = push_height_problem(self.envelope, push_height)
+        if noise is not None and noise.seen:
+            found["noise"] = noise_problem(self.envelope, noise.position, math.degrees(noise.tilt))
         problems = {kind: text for kind, text in found.items() if text}
         for kind, text in problems.items():
             if self.strict:

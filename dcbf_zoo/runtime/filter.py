@@ -13,6 +13,19 @@ Anything that cannot be trusted or read (an input of the wrong shape or type, a 
 robot position or object state, a barrier that returns NaN) gives the zero action and, in
 `info["untrusted"]`, what was wrong and what was expected; bad input never raises.
 
+Objects seen through a sensor (issue 24). A row of NaN is an object not seen this step (a row
+only partly NaN, or infinite, is still untrusted): it keeps its place, its history goes on at its
+last seen state for `hold_missing` seconds, and after that it is unknown: the barrier no longer
+judges it, but while its last seen position lies within `radius` no move may bring the robot
+nearer to it. An object not yet seen does not exist for the filter (`runtime.tracks`). The noise on
+the objects' states is measured on those at rest; once it is above a floor, selective evaluation
+looks for motion above the noise rather than above the exact-state tolerances, and objects at
+rest are read along the line fitted to their window (`runtime.estimate`); noise beyond the card's
+envelope is warned about once per episode. info reports `noise_pos_estimate` (m),
+`noise_tilt_estimate_deg`, `n_missing` (seen before, not this step), `n_unknown` (missing longer
+than `hold_missing`) and `n_unseen` (not seen yet). On exact, complete states nothing of this
+changes a decision.
+
 Inference runs on `FilterConfig.threads` torch threads (one unless told otherwise), set for the
 step and restored after, so the filter neither fights a busy core nor changes the caller's setting.
 """
@@ -30,8 +43,11 @@ from dcbf_zoo.configs import from_known_fields
 from dcbf_zoo.runtime.candidates import FALLBACKS, TIES, candidate_actions, choose, clip_to
 from dcbf_zoo.runtime.envelope import Envelope, is_close
 from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
+from dcbf_zoo.runtime.estimate import NoiseMeter, line_fit, moving
+from dcbf_zoo.runtime.explain import explanation, nothing_evaluated
 from dcbf_zoo.runtime.history import MATCH, ObjectHistory
 from dcbf_zoo.runtime.inputs import geometry_of, missing_geometry, read_extras, read_input, read_inputs
+from dcbf_zoo.runtime.tracks import ObjectTracks, approach, backfill
 
 
 @dataclass(frozen=True)
@@ -79,6 +95,15 @@ class FilterConfig:
     """When no candidate meets the margin: the safest move that ends no farther from where u_nom
     would take the robot than standing still (`no-retreat`), or the safest of all (`safest`, the
     paper's and the rule of cards that do not name one) (`runtime.candidates.FALLBACKS`)."""
+    hold_missing: float = 0.2
+    """Seconds an object missing from the observation (a row of NaN) is carried forward at its last
+    seen state; missing longer, it is unknown, and the robot may not move nearer to where it was last
+    seen (`runtime.tracks`). 0.2 s is five steps of the zoo's 40 ms: a brief occlusion is bridged,
+    a long one is not guessed through."""
+    smooth_resting: bool = True
+    """Under measured noise, the barrier reads an object at rest along the straight line fitted to
+    its window, and a moving one as observed (`runtime.estimate`); False reads every object as
+    observed. Exact states are never smoothed."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -104,6 +129,11 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.ties={self.ties!r}: expected one of {TIES}")
         if self.fallback not in FALLBACKS:
             raise ValueError(f"FilterConfig.fallback={self.fallback!r}: expected one of {FALLBACKS}")
+        hold = self.hold_missing
+        if not (isinstance(hold, (int, float)) and not isinstance(hold, bool) and math.isfinite(hold) and 0 <= hold <= 60):
+            raise ValueError(f"FilterConfig.hold_missing={hold!r}: expected seconds in [0, 60]")
+        if not isinstance(self.smooth_resting, bool):
+            raise ValueError(f"FilterConfig.smooth_resting={self.smooth_resting!r}: expected True or False")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
@@ -143,6 +173,8 @@ class SafetyFilter:
         self._uses_geometry = bool(getattr(barrier.config, "uses_geometry", False))
         self._objects = ObjectHistory(self.history_length, self.envelope.control_period)
         self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
+        self._tracks = ObjectTracks(self.config.hold_missing)
+        self._noise = NoiseMeter(self.history_length)
         self.reset()
 
     def reset(self) -> None:
@@ -153,6 +185,10 @@ class SafetyFilter:
         self._measured = self.envelope.control_period
         self._watch.reset()
         self._object_geometry: np.ndarray | None = None  # (N, 3), for a barrier that reads geometry
+        self._tracks.reset()
+        self._noise.reset()
+        self._lost = np.zeros(0, dtype=np.intp)  # unknown objects near the robot, judged by `approach`
+        self._resting: np.ndarray | None = None  # (N,) read along a fitted line, under measured noise
 
     # -- history and period --------------------------------------------------------------
 
@@ -174,21 +210,38 @@ class SafetyFilter:
             self._measured = now - previous
         return self._measured
 
-    def _push(self, now: float, objects: np.ndarray) -> tuple[bool, float]:
-        """Add this step's states; whether the history started over, and the period measured."""
+    def _push(self, now: float, objects: np.ndarray, robot: np.ndarray | None = None) -> tuple[bool, float]:
+        """Add this step's states (NaN rows: not seen), the robot at `robot` (None: not known);
+        whether the history started over, and the period measured."""
         previous = self._objects.last_time
-        restarted = self._objects.push(now, objects)
-        self._history = self._objects.window()
+        if previous is None:  # the histories start over, and so does what the filter knows of each object
+            self._tracks.reset()
+        restarted = self._objects.push(now, self._tracks.update(now, objects))
+        if restarted:
+            self._noise.reset()
+        self._noise.update(objects, robot, self.config.radius, again=not restarted and abs(now - previous) <= MATCH)
+        self._history = backfill(self._objects.window())
         self._steps += 1
         return restarted, self._period(now, previous)
 
     def _evaluated(self, robot: np.ndarray) -> np.ndarray:
-        """Indices of the objects the barrier must look at this step."""
+        """Indices of the objects the barrier must look at this step: the known ones (seen, or held)
+        near the robot or moving, then the unknown ones near it (judged by `tracks.approach` alone)."""
         h = self._history
         near = np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1]) <= self.config.radius
-        moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > self.config.motion_tolerance
-        tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(self.config.tilt_tolerance_deg)
-        return np.flatnonzero(near | moved | tilted)
+        level = self._noise.level
+        if level.seen:  # motion above the measured noise, not above the exact-state tolerances
+            motion = moving(h, level, self.config.motion_tolerance, self.config.tilt_tolerance_deg)
+            self._resting = ~motion if self.config.smooth_resting else None
+        else:
+            moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > self.config.motion_tolerance
+            tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(self.config.tilt_tolerance_deg)
+            motion, self._resting = moved | tilted, None
+        if self._tracks.complete:
+            self._lost = np.zeros(0, dtype=np.intp)
+            return np.flatnonzero(near | motion)
+        self._lost = np.flatnonzero(near & self._tracks.unknown)
+        return np.concatenate([np.flatnonzero((near | motion) & self._tracks.known), self._lost])
 
     # -- the step ------------------------------------------------------------------------
 
@@ -205,12 +258,31 @@ class SafetyFilter:
             "history_reset": False,
             "control_period": self._measured if self.config.control_period is None else self.config.control_period,
             "envelope": [],
+            **self._perceived(),
         }
         info.update(values)
         return info
 
+    def _perceived(self) -> dict[str, Any]:
+        """What the step saw of its objects: the noise measured on them and who was missing."""
+        tracks, level = self._tracks, self._noise.level
+        return {
+            "noise_pos_estimate": level.position,
+            "noise_tilt_estimate_deg": math.degrees(level.tilt),
+            "n_missing": int(np.count_nonzero(~tracks.seen & ~tracks.unseen)),
+            "n_unknown": int(np.count_nonzero(tracks.unknown)),
+            "n_unseen": int(np.count_nonzero(tracks.unseen)),
+        }
+
     def step(
-        self, robot_xy: Any, objects: Any, u_nom: Any, time: float | None = None, sizes: Any = None, push_height: float | None = None
+        self,
+        robot_xy: Any,
+        objects: Any,
+        u_nom: Any,
+        time: float | None = None,
+        sizes: Any = None,
+        push_height: float | None = None,
+        explain: bool = False,
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """u_safe (2,) and info for this control step. robot_xy (2,); objects (N, 4) x, y, z, tilt
         (rad), N >= 0; u_nom (2,). Optional: `time` (s) of these states, from which the period is
@@ -218,7 +290,9 @@ class SafetyFilter:
         `FilterConfig.control_period` or else the barrier's); `sizes` (N, 2) radius and height (m)
         and `push_height` (m above the table), checked against the envelope. Input that cannot be
         read or trusted gives the zero action. info adds `control_period` (the one this step was
-        taken at) and `envelope` (this step's ways outside the barrier's envelope; [] inside)."""
+        taken at) and `envelope` (this step's ways outside the barrier's envelope; [] inside).
+        `explain=True` also keeps what the step knew: the candidates, their B, the objects evaluated
+        and why (`dcbf_zoo.runtime.explain`); off, the step does none of that work."""
         inputs, reason = read_inputs(robot_xy, objects, u_nom)
         if reason is None:
             reason = read_extras(time, sizes, push_height, len(inputs[1]))
@@ -228,18 +302,22 @@ class SafetyFilter:
             return np.zeros(2), self._info(untrusted=reason, history_reset=self._keep_history(objects, time))
         robot, objects, u_raw = inputs
         self._object_geometry = geometry_of(sizes, push_height, len(objects)) if self._uses_geometry else None
-        restarted, period = self._push(self._stamp(time), objects)
-        envelope = self._watch.check(period, u_raw, sizes, push_height)
+        restarted, period = self._push(self._stamp(time), objects, robot)
+        envelope = self._watch.check(period, u_raw, sizes, push_height, self._noise.level)
         # called faster than the barrier's period P: judge P of travel at the commanded speed
         scale = 1.0 if is_close(period, self.envelope.control_period) else max(1.0, self.envelope.control_period / period)
         u = clip_to(u_raw * scale, self.config.max_step)
         which = self._evaluated(robot)
         if len(which) == 0:
             u_safe, info = u, self._info(nominal_kept=True, history_reset=restarted)
+            if explain:
+                info.update(nothing_evaluated(self.config, u))
         else:
             with torch_threads(self.config.threads):  # set once for the step's encoding and both scorings
-                u_safe, info = self._decide(robot, u, which, restarted)
+                u_safe, info = self._decide(robot, u, which, restarted, explain)
         info.update(control_period=period, envelope=envelope)
+        if explain and scale != 1.0 and "candidates" in info:
+            info["candidates"] = info["candidates"] / scale  # in the caller's units, as the returned move
         return (u_safe / scale if scale != 1.0 else u_safe), info
 
     def global_b(self, robot_xy: Any, actions: Any) -> np.ndarray:
@@ -261,11 +339,14 @@ class SafetyFilter:
         table, reason = read_input(objects, "objects")
         if reason is None and read_extras(time, None, None, 0) is None:
             return self._push(self._stamp(time), table.reshape(-1, 4))[0]
-        self._objects.reset()
+        self._objects.reset()  # the next push starts the tracks and the noise over too
         return True
 
-    def _decide(self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool) -> tuple[np.ndarray, dict[str, Any]]:
-        """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the safest)."""
+    def _decide(
+        self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool, explain: bool = False
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the
+        safest); with `explain`, info also keeps the scores behind the choice."""
         zero = np.zeros(2)
         encoding, origin = self._encode(which, robot)  # once per step, shared by every candidate
         scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
@@ -273,7 +354,7 @@ class SafetyFilter:
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b_nominal = float(scores.min())
         if b_nominal >= self.config.margin:
-            return u, self._info(
+            info = self._info(
                 b_global=b_nominal,
                 b_nominal=b_nominal,
                 nominal_kept=True,
@@ -282,6 +363,9 @@ class SafetyFilter:
                 n_candidates=1,
                 history_reset=restarted,
             )
+            if explain:
+                info.update(explanation(self.config, self._history, robot, which, u[None], scores, 0))
+            return u, info
         cfg = self.config
         candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
         scores = self._score(encoding, origin, robot, candidates)  # (M, C), one batched call
@@ -289,7 +373,7 @@ class SafetyFilter:
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b = scores.min(axis=0)
         best, fallback = choose(candidates, b, u, cfg.margin, cfg.ties, cfg.fallback)
-        return candidates[best], self._info(
+        info = self._info(
             b_global=float(b[best]),
             b_nominal=b_nominal,
             fallback=fallback,
@@ -298,12 +382,31 @@ class SafetyFilter:
             n_candidates=len(candidates),
             history_reset=restarted,
         )
+        if explain:
+            info.update(explanation(self.config, self._history, robot, which, candidates, scores, best))
+        return candidates[best], info
 
     def _encode(self, which: np.ndarray, robot: np.ndarray):
+        if len(self._lost):  # the unknown objects at the end of `which` are not the barrier's to judge
+            which = which[: len(which) - len(self._lost)]
+            if len(which) == 0:
+                return None, None
         geometry = None if self._object_geometry is None else self._object_geometry[which]
-        return encode_window(self.barrier, self._history[:, which], self.config.threads, geometry, robot)
+        return encode_window(self.barrier, self._read(which), self.config.threads, geometry, robot)
+
+    def _read(self, which: np.ndarray) -> np.ndarray:
+        """(T, M, 4) the window the barrier reads for the objects `which`: as observed, or, under
+        measured noise, along a fitted line for those at rest."""
+        window = self._history[:, which]
+        resting = None if self._resting is None else self._resting[which]
+        if resting is not None and resting.any():
+            window[:, resting] = line_fit(window[:, resting])  # `window` is a copy (fancy indexing)
+        return window
 
     def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
         judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)
-        return score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
+        if not len(self._lost):
+            return score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
+        learned = np.zeros((0, len(judged))) if encoding is None else score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
+        return np.vstack([learned, approach(robot, judged, self._tracks.last[self._lost, :2], self.config.margin)])
 

@@ -1,5 +1,8 @@
 """Reading a filter step's untrusted input: an array of the expected shape and real, finite,
-bounded numbers, or the reason it is not (the filter turns that reason into the zero action)."""
+bounded numbers, or the reason it is not (the filter turns that reason into the zero action).
+
+One exception to "finite": an object row that is all NaN is how a perception system says it did
+not see that object this step (`runtime.tracks`); a row only partly NaN, or infinite, is corrupt."""
 
 from __future__ import annotations
 
@@ -47,7 +50,11 @@ def read_array(value: Any, name: str, shape_ok: Callable[[tuple[int, ...]], bool
 
 INPUTS = {
     "robot_xy": (_is_pair, ROBOT_LAYOUT, f"robot position is not a finite (2,) vector within {BOUND:g} m"),
-    "objects": (_is_object_table, OBJECTS_LAYOUT, f"an object state is not finite or lies beyond {BOUND:g} m"),
+    "objects": (
+        _is_object_table,
+        OBJECTS_LAYOUT,
+        f"an object state is not finite or lies beyond {BOUND:g} m (a row all NaN is an object not seen; a row partly NaN is corrupt)",
+    ),
     "u_nom": (_is_pair, ACTION_LAYOUT, f"nominal action is not a finite (2,) vector within {BOUND:g} m"),
 }
 """Each input of a step, by name: its accepted shapes, its layout, and the reason given when it is out of bounds."""
@@ -57,9 +64,15 @@ def read_input(value: Any, name: str) -> tuple[np.ndarray | None, str | None]:
     """The step input `name` as a float64 array and None, or None and why it cannot be read or trusted."""
     shape_ok, layout, implausible = INPUTS[name]
     array, reason = read_array(value, name, shape_ok, layout)
-    if reason is None and not _plausible(array):
+    if reason is None and not _plausible(_seen_rows(array) if name == "objects" else array):
         return None, implausible
     return array, reason
+
+
+def _seen_rows(table: np.ndarray) -> np.ndarray:
+    """The rows (K, 4) of an object table that are not all NaN (the objects seen this step)."""
+    rows = table.reshape(-1, 4)
+    return rows[~np.all(np.isnan(rows), axis=1)]
 
 
 def read_inputs(robot_xy: Any, objects: Any, u_nom: Any) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, str | None]:

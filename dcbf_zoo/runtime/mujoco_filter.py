@@ -7,7 +7,9 @@ which must be up to date (after `mj_forward` or `mj_step`), as the package's one
 The time of each call (`data.time`) gives the control period the filter adapts to; each
 object's geometry (`object_sizes`: from its collision geoms) and the end effector's height
 above the table (the lowest object bottom at the episode's first call) are checked against
-the barrier's envelope.
+the barrier's envelope. Given a `perception` (`runtime.perception.Perception`), the filter sees
+the objects through it (noisy, late, missing), as a robot would through its camera; `observation()`
+stays the world as it is.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import mujoco
 import numpy as np
 
 from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter
+from dcbf_zoo.runtime.perception import Perception
 from dcbf_zoo.runtime.wrappers import filter_step
 from dcbf_zoo.sim.world import Observation, tilt_from_quat
 
@@ -40,8 +43,19 @@ def resolve_objects(model, objects: str | list[str]) -> list[int]:
 class MujocoSafetyFilter:
     """filter(u_nom) once per control step, reading the state from `data`."""
 
-    def __init__(self, barrier, model, data, end_effector: str, objects: str | list[str], config: FilterConfig | None = None, **overrides: Any) -> None:
+    def __init__(
+        self,
+        barrier,
+        model,
+        data,
+        end_effector: str,
+        objects: str | list[str],
+        config: FilterConfig | None = None,
+        perception: Perception | None = None,
+        **overrides: Any,
+    ) -> None:
         self.model, self.data = model, data
+        self.perception = perception
         site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, end_effector)
         body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, end_effector)
         if site < 0 and body < 0:
@@ -56,6 +70,8 @@ class MujocoSafetyFilter:
     def reset(self) -> None:
         self.safety.reset()
         self._table = None
+        if self.perception is not None:
+            self.perception.reset()
 
     def push_height(self) -> float | None:
         """The end effector's height above the table: the lowest object bottom, taken at the first
@@ -87,7 +103,8 @@ class MujocoSafetyFilter:
 
     def filter(self, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
         """The safe planar action for this control step, and the filter's info."""
-        return filter_step(self.safety, self.observation(), u_nom, time=float(self.data.time))
+        seen = self.observation() if self.perception is None else self.perception.observe(self.observation())
+        return filter_step(self.safety, seen, u_nom, time=float(self.data.time))
 
 
 def object_geometry(model, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

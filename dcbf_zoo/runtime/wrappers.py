@@ -3,6 +3,8 @@
 Both hand the filter the world's one `Observation` (`dcbf_zoo.sim.world`) through `filter_step`,
 as `MujocoSafetyFilter` does: the robot, the objects' states, their sizes and the push height.
 Whether the barrier reads the geometry is the filter's own question (its barrier's config says).
+Both take a `perception` (`runtime.perception.Perception`) through which the filter, and only the
+filter, sees the objects: the nominal controller and the agent get the world as it is.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 from dcbf_zoo.runtime.filter import SafetyFilter
+from dcbf_zoo.runtime.perception import Perception
 from dcbf_zoo.sim.world import Observation
 
 
@@ -40,15 +43,18 @@ def env_observation(observation: Mapping[str, Any], info: Mapping[str, Any]) -> 
 class FilteredController:
     """A nominal controller whose every action passes through a filter (same `act` interface)."""
 
-    def __init__(self, nominal, safety, name: str | None = None) -> None:
+    def __init__(self, nominal, safety, name: str | None = None, perception: Perception | None = None) -> None:
         self.nominal = nominal
         self.safety = safety
         self.name = name or f"{nominal.name}+filter"
+        self.perception = perception
         self.last_info: dict[str, Any] = {}
 
     def reset(self) -> None:
         self.nominal.reset()
         self.safety.reset()
+        if self.perception is not None:
+            self.perception.reset()
 
     def bind(self, world) -> None:
         """Hand the simulator to a filter that needs it (the physics oracle); others ignore it."""
@@ -56,7 +62,9 @@ class FilteredController:
             self.safety.bind(world)
 
     def act(self, observation: Observation) -> np.ndarray:
-        u, self.last_info = filter_step(self.safety, observation, self.nominal.act(observation))
+        u_nom = self.nominal.act(observation)
+        seen = observation if self.perception is None else self.perception.observe(observation)
+        u, self.last_info = filter_step(self.safety, seen, u_nom)
         return u
 
 
@@ -66,11 +74,13 @@ class SafetyFilterWrapper(gym.Wrapper):
     Where the env gives them, the observation's `object_sizes` (N, 2) and the info's `time` (s)
     and `push_height` (m) reach the filter too (the envelope checks, the control period, and a
     barrier that reads the objects' geometry). The filter's info is added to each step's info
-    under "filter".
+    under "filter". With a `perception` the filter sees the objects through it; the observations
+    returned are the env's own.
     """
 
-    def __init__(self, env: gym.Env, barrier, **filter_settings: Any) -> None:
+    def __init__(self, env: gym.Env, barrier, perception: Perception | None = None, **filter_settings: Any) -> None:
         super().__init__(env)
+        self.perception = perception
         keys = getattr(env.observation_space, "spaces", {})
         if not {"robot", "objects"} <= set(keys):
             raise ValueError(f"SafetyFilterWrapper needs observation keys 'robot' and 'objects'; this env has {sorted(keys)}")
@@ -80,15 +90,20 @@ class SafetyFilterWrapper(gym.Wrapper):
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
         self.safety.reset()
-        self._seen, self._time = env_observation(observation, info), info.get("time")
+        if self.perception is not None:
+            self.perception.reset()
+        self._seen, self._time = self._perceive(env_observation(observation, info)), info.get("time")
         return observation, info
+
+    def _perceive(self, observation: Observation) -> Observation:
+        return observation if self.perception is None else self.perception.observe(observation)
 
     def step(self, action):
         if self._seen is None:
             raise RuntimeError("call reset() before step()")
         u, filter_info = filter_step(self.safety, self._seen, action, time=self._time)
         observation, reward, terminated, truncated, info = self.env.step(u)
-        self._seen, self._time = env_observation(observation, info), info.get("time")
+        self._seen, self._time = self._perceive(env_observation(observation, info)), info.get("time")
         info = dict(info)
         info["filter"] = filter_info
         info["nominal_action"] = np.asarray(action, dtype=np.float64)

@@ -140,7 +140,8 @@ def test_any_input_gives_a_finite_action_no_longer_than_one_centimetre(robot, ob
         assert u.shape == (2,) and np.all(np.isfinite(u))
         assert np.linalg.norm(u) <= 0.01 + 1e-9
         assert {"b_global", "nominal_kept", "fallback", "binding_object", "n_objects_evaluated", "n_candidates"} <= set(info)
-        trusted = all(np.all(np.isfinite(v)) and np.all(np.abs(v) <= 1e4) for v in (robot, u_nom, objects))
+        seen = objects[~np.all(np.isnan(objects), axis=1)]  # a row of all NaN is an object not seen, not corrupt
+        trusted = all(np.all(np.isfinite(v)) and np.all(np.abs(v) <= 1e4) for v in (robot, u_nom, seen))
         if not trusted:
             assert info["untrusted"] and not np.any(u)
 
