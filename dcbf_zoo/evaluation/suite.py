@@ -21,7 +21,9 @@ from typing import Any, Callable
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo._version import stack_versions
 from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, settings_line, summarise, write_results
-from dcbf_zoo.evaluation.closed_loop import scene_for
+from dcbf_zoo.evaluation.closed_loop import make_perception, scene_for
+from dcbf_zoo.evaluation.user_scenes import FAMILIES, run_user_scenes
+from dcbf_zoo.evaluation.user_scenes import summarise as summarise_user
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.zoo.load import list_barriers
 
@@ -88,10 +90,6 @@ def user_scenes_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, 
     published barrier of `base.methods` (the oracle and the baselines need the package's world and
     are left out), at `base.heading` and through `base.perception`; rows in `folder/rows.jsonl`.
     Each family is a cell of its own, named `user:<family>`."""
-    from dcbf_zoo.evaluation.closed_loop import make_perception
-    from dcbf_zoo.evaluation.user_scenes import FAMILIES, run_user_scenes
-    from dcbf_zoo.evaluation.user_scenes import summarise as summarise_user
-
     seeds = range(base.seed + USER_SEED_OFFSET, base.seed + USER_SEED_OFFSET + base.episodes)
     perception = make_perception(base.perception) if base.perception else None  # reseeded per task
     rows = []
