@@ -14,6 +14,7 @@ import math
 import shlex
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from dcbf_zoo._version import describe as describe_versions
@@ -45,9 +46,9 @@ from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
 from dcbf_zoo.jobs import EXECUTORS, Executor
 from dcbf_zoo.places import is_path
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
-from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.config import FRICTION_CONES, SceneConfig
 from dcbf_zoo.sim.families import FAMILIES
-from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN, RANDOM, heading_setting
+from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN, RANDOM, heading_setting, setting_range
 from dcbf_zoo.sim.robots import ROBOTS
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
 from dcbf_zoo.zoo.publish import publish
@@ -237,6 +238,10 @@ def add_explain(commands: Subparsers) -> None:
     parser.add_argument("--seed", type=int, default=3, help="a task: its seed (default 3)")
     parser.add_argument("--family", choices=tuple(FAMILIES), default="bottles", help="a task: the scene family (default bottles)")
     parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="a task: what pushes (default sphere)")
+    parser.add_argument(
+        "--heading", type=_heading, default=0.0,
+        help=f"a task: degrees the whole task is turned by, or {RANDOM} (drawn from the seed), as in dcbf benchmark (default 0)",
+    )
     parser.add_argument("--dataset", default=None, help="instead of a task: a dataset (folder or name) whose episode to replay")
     parser.add_argument("--version", default=None, help="with --dataset: the version (default: newest)")
     parser.add_argument("--part", default="base", help="with --dataset: the part holding the episode (default base)")
@@ -254,13 +259,18 @@ def add_explain(commands: Subparsers) -> None:
 
 
 def _explain_name(args: argparse.Namespace) -> str:
-    barrier = Path(args.barrier).name
+    barrier = Path(args.barrier).name + ("" if args.margin is None else f"_margin{args.margin:g}")
     if args.dataset:
         return f"{barrier}_{Path(args.dataset).name}_{args.part}_episode{args.episode}"
     if args.steps:
         return f"{barrier}_{Path(args.steps).stem}_episode{args.episode}"
     family = "" if args.family == "bottles" else f"{args.family}-"
-    return f"{barrier}_{args.objects}-{family}objects_seed{args.seed}_{args.robot}"
+    heading = "" if args.heading == 0 else f"_heading-{_turned(args.heading).rstrip('°')}"
+    return f"{barrier}_{args.objects}-{family}objects_seed{args.seed}_{args.robot}{heading}"
+
+
+def _turned(heading: float | str) -> str:
+    return heading if heading == RANDOM else f"{heading:g}°"
 
 
 def _story(args: argparse.Namespace, barrier) -> explaining.Story:
@@ -269,14 +279,17 @@ def _story(args: argparse.Namespace, barrier) -> explaining.Story:
     if args.steps:
         steps = read_recorded(args.steps, episode=args.episode)
         return explaining.story_of_recording(barrier, steps, f"{Path(args.steps).name} (filtered by {args.barrier})", args.margin)
-    config = scene_for(args.objects, family_name=args.family)
-    title = f"{args.barrier} on {args.objects} {args.family}, seed {args.seed}, {args.robot}"
+    config = replace(scene_for(args.objects, family_name=args.family), heading=setting_range(args.heading))
+    heading = "" if args.heading == 0 else f", heading {_turned(args.heading)}"
+    title = f"{args.barrier} on {args.objects} {args.family}, seed {args.seed}, {args.robot}{heading}"
     return explaining.story_of_task(barrier, config, args.seed, robot=args.robot, margin=args.margin, title=title)
 
 
 def run_explain(args: argparse.Namespace) -> int:
     if args.dataset and args.steps:
         raise ValueError("--dataset and --steps: expected one source of states (or neither, for a task)")
+    if args.video and args.steps:
+        raise ValueError("--video with --steps: recorded states carry no MuJoCo scene to draw; a video needs a task or a dataset episode")
     name = _explain_name(args)
     out = _picture_out(args.out) if args.out else EXPLAIN_DIR / f"{name}.png"
     recording = _picture_out(args.rerun, "--rerun") if args.rerun else None
@@ -309,7 +322,8 @@ def add_collect(commands: Subparsers) -> None:
     parser = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")
     parser.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
     add_fields(
-        parser, SceneConfig, only=("n_objects", "area", "heading"), flags={"n_objects": "--objects"}, parsers={"n_objects": COUNT, "heading": _degrees}
+        parser, SceneConfig, only=("n_objects", "area", "heading", "friction_cone"), flags={"n_objects": "--objects"},
+        parsers={"n_objects": COUNT, "heading": _degrees}, choices={"friction_cone": FRICTION_CONES},
     )
     parser.add_argument(
         "--family", choices=tuple(FAMILIES), nargs="+", default=["bottles"],
@@ -335,9 +349,10 @@ def run_collect(args: argparse.Namespace) -> int:
     ]
     config, request = requests[0].config, requests[0]
     family = f"--family {' '.join(families)} " if families != ["bottles"] else ""
-    heading = f"--heading {config.heading[0]:g} {config.heading[1]:g} " if config.heading != NO_TURN else ""
+    turned = f"--heading {config.heading[0]:g} {config.heading[1]:g} " if config.heading != NO_TURN else ""
+    cone = f"--friction-cone {config.friction_cone} " if config.friction_cone != "pyramidal" else ""
     made_with = (
-        f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} {heading}"
+        f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} {turned}{cone}"
         f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
     )
     paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
@@ -632,7 +647,7 @@ def add_benchmark(commands: Subparsers) -> None:
     add_fields(
         parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
         parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0), "heading": _heading, "perception": _perception},
-        choices={"family": tuple(FAMILIES), "robot": tuple(ROBOTS)},
+        choices={"family": tuple(FAMILIES), "robot": tuple(ROBOTS), "friction_cone": FRICTION_CONES},
     )
     _workers(parser, bench.run_benchmark)
     parser.add_argument(
@@ -696,6 +711,11 @@ def run_benchmark(args: argparse.Namespace) -> int:
     config = from_args(bench.BenchmarkConfig, args, methods=methods)
     if args.update_cards and config.robot != "sphere":
         raise ValueError(f"--update-cards with --robot {config.robot}: the cards report the sphere benchmark; drop one of them")
+    if args.update_cards and bench.settings_line(config):
+        raise ValueError(
+            "--update-cards with --heading, --perception or --friction-cone: the cards report the benchmark along +x, "
+            "on exact states and the pyramidal cone; drop one of them"
+        )
     _check_barriers(config)
     executor = _executor(args)
     out = _folder_out(args.out) if args.out else bench.fresh_run_folder()
@@ -730,7 +750,7 @@ def run_suite_command(args: argparse.Namespace) -> int:
     cells = run_suite(args.suite, config, out, workers=args.workers, progress=not args.quiet, executor=executor)
     print(suite_table(cells))
     print(f"wall time of this run: {(time.perf_counter() - started) / 60:.1f} min")
-    print(f"wrote {', '.join(str(p) for p in write_suite(cells, out))}")
+    print(f"wrote {', '.join(str(p) for p in write_suite(cells, out, config))}")
     return 0
 
 

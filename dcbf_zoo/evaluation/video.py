@@ -4,7 +4,11 @@ A video is a row of panels, one per `Track` (an episode's MuJoCo states, replaye
 `ClutterWorld.set_state`), drawn by `dcbf_zoo.sim.render` and labelled with the time, the largest
 tilt so far (red once a bottle passed 15 deg) and, behind a filter, how many moves it rejected:
 on a step where it rejected the nominal move, that move is drawn as a magenta arrow and the move
-it chose instead as a green one (both 20x their length). A benchmark task gives two panels, Do
+it chose instead as a green one (both 20x their length). With the candidate fan on
+(`task_tracks(..., fan=True)`, `dcbf render --fan`, `dcbf demo --video ... --fan`) every step
+also shows each candidate the filter scored, coloured by its B (red below the margin, yellow at
+it, green above; `explain_plot.b_colours`), and the object that bound its choice outlined in
+yellow; a step that kept the nominal move scored only that move. A benchmark task gives two panels, Do
 Nothing and Do Nothing behind a published barrier, on the same seeded scene; a dataset episode
 gives one. A panel whose episode ended holds its last frame.
 
@@ -25,10 +29,13 @@ import numpy as np
 from dcbf_zoo.control import DoNothing
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.evaluation.closed_loop import scene_filter
+from dcbf_zoo.evaluation.explain import Story
+from dcbf_zoo.evaluation.explain_plot import b_colours
 from dcbf_zoo.rollout.episode import EpisodeResult, run_episode
+from dcbf_zoo.runtime.explain import Explaining
 from dcbf_zoo.runtime.wrappers import FilteredController
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.render import Arrow, WorldRenderer
+from dcbf_zoo.sim.render import Arrow, Ring, WorldRenderer
 from dcbf_zoo.sim.robots import make_world
 from dcbf_zoo.sim.scene import SceneSpec
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG, Task
@@ -40,6 +47,8 @@ GIF_EVERY = 2
 """A GIF keeps every other frame: half the size, still smooth at 12.5 frames/s."""
 MARK_FRAMES = 6
 """A rejection stays marked this many frames (0.24 s at 25 frames/s): one frame would flash unseen."""
+BINDING = (1.0, 0.83, 0.0, 1.0)
+FAN_WIDTH = 0.006
 
 
 @dataclass
@@ -65,6 +74,9 @@ class Track:
     info: dict[str, Any] = field(default_factory=dict)
     pusher: str = "sphere"
     """The robot that pushed (`dcbf_zoo.sim.robots`): the states are its world's."""
+    explained: list[dict[str, Any]] | None = None
+    """(T) the filter's explained info of every step (`dcbf_zoo.runtime.explain`): draws the candidate fan."""
+    margin: float = 0.0
 
     def __post_init__(self) -> None:
         self.states = np.asarray(self.states, dtype=np.float64)
@@ -126,21 +138,41 @@ def outcome(result: EpisodeResult) -> str:
     return f"{'reached' if result.reached else 'not reached'}, {verdict}"
 
 
-def task_tracks(config: SceneConfig, seed: int, barrier: str, margin: float | None = None, robot: str = "sphere") -> list[Track]:
+def task_tracks(
+    config: SceneConfig, seed: int, barrier: str, margin: float | None = None, robot: str = "sphere", fan: bool = False
+) -> list[Track]:
     """Do Nothing, and Do Nothing behind the published `barrier` (at its card's margin unless
-    `margin` is given), on the task of `seed`, pushed by `robot`."""
+    `margin` is given), on the task of `seed`, pushed by `robot`; with `fan`, every filter step
+    explained, to draw its candidates."""
     result, record = run_episode(config, seed, DoNothing(config.max_step), robot=robot)
     plain = Track("Do Nothing", config, record.spec, record.task, record.states, outcome=outcome(result), info={"result": result}, pusher=robot)
     settings = {} if margin is None else {"margin": margin}
     nominal = _Proposing(DoNothing(config.max_step))
-    filtered = _Judged(nominal, scene_filter(load_barrier(barrier), config, **settings), name="dcbf")
+    safety = scene_filter(load_barrier(barrier), config, **settings)
+    explaining = Explaining(safety) if fan else None
+    filtered = _Judged(nominal, explaining or safety, name="dcbf")
     result, record = run_episode(config, seed, filtered, robot=robot)
     behind = Track(
         f"filtered: {barrier}", config, record.spec, record.task, record.states,
         proposed=np.array(nominal.proposed).reshape(-1, 2), chosen=record.actions,
         rejected=~np.array(filtered.kept, dtype=bool), robot=record.robot, outcome=outcome(result), info={"result": result}, pusher=robot,
+        explained=explaining.infos if explaining else None, margin=float(safety.config.margin),
     )
     return [plain, behind]
+
+
+def story_track(story: Story) -> Track:
+    """An explained episode (`dcbf explain`) of one of the package's scenes as a panel with its
+    candidate fan; a story without MuJoCo states (a user's recording, an imported part) has none to draw."""
+    scene = story.scene
+    if scene.get("states") is None:
+        raise ValueError(f"{story.title}: no MuJoCo states to replay (a user's recording or an imported part); a video needs a scene of the package's")
+    kept = np.array([bool(info.get("nominal_kept", True)) for info in story.infos], dtype=bool)
+    return Track(
+        story.title, scene["config"], scene["spec"], scene["task"], scene["states"], proposed=story.nominal, chosen=story.chosen,
+        rejected=~kept, robot=story.robot, outcome=outcome(story.result) if story.result is not None else "",
+        pusher=scene.get("pusher", "sphere"), explained=story.infos, margin=story.margin,
+    )
 
 
 def dataset_track(dataset: str | Path, episode: int, part: str = "base", version: str | None = None) -> Track:
@@ -217,11 +249,31 @@ class _Panel:
                 at = track.robot_at(k)
                 arrows = [Arrow(at, track.proposed[k], REJECTED), Arrow(at, track.chosen[k], CHOSEN)]
             self.rejected_so_far = int(np.sum(track.rejected[: t + 1]))
-        picture = self.renderer.render(arrows)
+        rings = []
+        if track.explained is not None and t < len(track.explained):
+            fan, rings = self._fan(t)
+            arrows = fan + arrows  # the rejected and chosen moves drawn last, over the fan
+        picture = self.renderer.render(arrows, rings)
         if rejected_now:
             picture = picture.copy()
             _border(picture, REJECTED)
         return self._label(picture, float(self.world.data.time), rejected_now, last)
+
+    def _fan(self, t: int) -> tuple[list[Arrow], list[Ring]]:
+        """Step t's candidates coloured by B, and its binding object outlined."""
+        track, info = self.track, self.track.explained[t]
+        if "candidates" not in info:
+            return [], []
+        at = track.robot_at(t)
+        colours = b_colours(info["candidate_b"], track.margin)
+        order = np.argsort(-np.hypot(info["candidates"][:, 0], info["candidates"][:, 1]))  # longest first: short ones stay on top
+        fan = [Arrow(at, info["candidates"][k], (*colours[k], 1.0), width=FAN_WIDTH) for k in order]
+        binding = int(info.get("binding_object", -1))
+        if binding < 0:
+            return fan, []
+        x, y = self.world.object_states()[binding, :2]
+        ring = Ring(np.array([x, y]), float(track.spec.radius[binding]) + 0.012, float(track.spec.height[binding]) + 0.01, BINDING)
+        return fan, [ring]
 
     def _label(self, picture: np.ndarray, time: float, rejected_now: bool, last: bool) -> np.ndarray:
         from PIL import Image, ImageDraw  # Pillow comes with matplotlib and imageio

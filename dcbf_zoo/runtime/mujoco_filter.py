@@ -1,7 +1,8 @@
 """`MujocoSafetyFilter`: the learned filter attached to any MuJoCo model.
 
 It reads the end effector's planar position (a body or a site) and the objects' states (x,
-y, z of each body and its tilt, the angle between its z axis and world z) from `MjData`,
+y of each object's centre, the centre's height above the table, wherever the table stands and
+wherever the body's origin lies, and its tilt, the angle between its z axis and world z) from `MjData`,
 which must be up to date (after `mj_forward` or `mj_step`), as the package's one `Observation`
 (`dcbf_zoo.sim.world`), then filters the nominal action.
 The time of each call (`data.time`) gives the control period the filter adapts to; each
@@ -40,6 +41,10 @@ def resolve_objects(model, objects: str | list[str]) -> list[int]:
     return [names.index(n) for n in objects]
 
 
+TABLE_SNAP = 0.002
+"""m: a table top found this near z = 0 is the plane z = 0."""
+
+
 class MujocoSafetyFilter:
     """filter(u_nom) once per control step, reading the state from `data`."""
 
@@ -52,6 +57,7 @@ class MujocoSafetyFilter:
         objects: str | list[str],
         config: FilterConfig | None = None,
         perception: Perception | None = None,
+        table_height: float | None = None,
         **overrides: Any,
     ) -> None:
         self.model, self.data = model, data
@@ -65,21 +71,31 @@ class MujocoSafetyFilter:
         self.object_ids = np.array(resolve_objects(model, objects), dtype=np.intp)
         self.sizes, self._bottoms = object_geometry(model, self.object_ids)
         self.safety = SafetyFilter(barrier, config, **overrides)
-        self._table: float | None = None
+        self._given_table = None if table_height is None else float(table_height)
+        self._table = self._given_table
 
     def reset(self) -> None:
         self.safety.reset()
-        self._table = None
+        self._table = self._given_table
         if self.perception is not None:
             self.perception.reset()
 
+    def table_height(self) -> float:
+        """The table's top: given (`table_height=`), or the lowest object bottom at the first call
+        of an episode (the objects stand on it then), taken as z = 0 within `TABLE_SNAP` of it
+        (resting objects sink a fraction of a millimetre into what they stand on); 0 without objects."""
+        if self._table is None:
+            if len(self.object_ids) == 0:
+                return 0.0
+            lowest = float(np.min(self.data.xpos[self.object_ids, 2] + self._bottoms))
+            self._table = 0.0 if abs(lowest) <= TABLE_SNAP else lowest
+        return self._table
+
     def push_height(self) -> float | None:
-        """The end effector's height above the table: the lowest object bottom, taken at the first
-        call of an episode (the objects stand on it then). None without objects."""
+        """The end effector's height above the table (`table_height`). None without objects."""
         if len(self.object_ids) == 0:
             return None
-        if self._table is None:
-            self._table = float(np.min(self.data.xpos[self.object_ids, 2] + self._bottoms))
+        self.table_height()
         kind, index = self._ee
         z = self.data.site_xpos[index, 2] if kind == "site" else self.data.xpos[index, 2]
         return float(z) - self._table
@@ -90,10 +106,16 @@ class MujocoSafetyFilter:
         return position[:2].copy()
 
     def object_states(self) -> np.ndarray:
-        """(N, 4) x, y, z, tilt of the object bodies."""
+        """(N, 4) x, y, z, tilt of the objects as the package's world gives them: the position of
+        each object's centre (the middle of its geoms' extent along its own axis, wherever the
+        body's origin lies), its height above the table's top (`table_height`, wherever the
+        table stands), and the angle between its axis and world z."""
         ids = self.object_ids
         out = np.empty((len(ids), 4))
-        out[:, :3] = self.data.xpos[ids]
+        axis = self.data.xmat[ids].reshape(-1, 3, 3)[:, :, 2]  # each body's own z axis, in the world
+        offset = self._bottoms + self.sizes[:, 1] / 2  # the centre, along that axis from the origin
+        out[:, :3] = self.data.xpos[ids] + axis * offset[:, None]
+        out[:, 2] -= self.table_height()
         out[:, 3] = tilt_from_quat(self.data.xquat[ids])
         return out
 

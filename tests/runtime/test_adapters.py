@@ -162,3 +162,24 @@ def test_oracle_rejects_a_push_that_tips_a_bottle_and_leaves_the_state_untouched
     np.testing.assert_array_equal(world.get_state(), before)
     assert not info["nominal_kept"] and info["n_candidates"] > 1
     assert math.degrees(oracle.peak_tilt(u)) < 15 or info["fallback"]
+
+
+def test_a_table_that_is_not_at_z0_and_bodies_whose_origin_is_their_base_read_as_the_package_reads_them():
+    def scene(table: float, base_origin: bool) -> str:
+        z, offset = (table, 0.1) if base_origin else (table + 0.1, 0.0)
+        return f"""<mujoco><worldbody>
+          <geom type="box" size="1 1 0.05" pos="0 0 {table - 0.05}"/>
+          <body name="jar" pos="0.2 0.1 {z}"><freejoint/><geom type="cylinder" size="0.04 0.1" pos="0 0 {offset}" mass="1"/></body>
+          <body name="tip" mocap="true" pos="0 0 {table + 0.12}"><geom type="sphere" size="0.02" contype="0" conaffinity="0"/></body>
+        </worldbody></mujoco>"""
+
+    states = []
+    for table, base_origin in ((0.0, False), (0.75, False), (0.75, True)):
+        model = mujoco.MjModel.from_xml_string(scene(table, base_origin))
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        safety = MujocoSafetyFilter(DiscBarrier(clearance=0.01), model, data, end_effector="tip", objects=["jar"])
+        states.append((safety.object_states(), safety.push_height()))
+    for objects, push in states:
+        np.testing.assert_allclose(objects, [[0.2, 0.1, 0.1, 0.0]], atol=1e-9)  # the centre, 10 cm above the table, upright
+        assert push == pytest.approx(0.12)
