@@ -51,6 +51,11 @@ TINY = {
     ),
     "read_verification.py": (["--repeats", "1"], "verified, cold cache"),
     "render_speed.py": (["--rounds", "1", "--frames", "3", "--no-video"], "| WorldRenderer.render"),
+    "robustness_suite.py": (
+        ["--barrier", "mixed-canonical-initial", "--episodes", "1", "--objects", "4", "--families", "mixed", "--no-user-scenes",
+         "--settings", "exact", "quarter", "--out", "{tmp}/robust"],
+        "| mixed-4 | 1/1 / 1/1 | 3/3 / 3/3 (+0) | exact 0, quarter 0 |",
+    ),
     "sim_throughput.py": (["--repeats", "1", "--steps", "5"], "40"),
     "tipping_table.py": ([], "agreement: 36/36"),
     "user_scenes.py": (
