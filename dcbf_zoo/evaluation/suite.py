@@ -30,8 +30,15 @@ from dcbf_zoo.zoo.load import list_barriers
 USER_SCENES = "user-mjcf"
 """The cell of scenes written as raw MJCF outside the package (`evaluation.user_scenes`: other
 names, boxes and necked bottles, another pusher), every one of its families."""
+PERCEIVED = "mixed-perceived"
+"""The perception cell: the `mixed` family with the learned filters seeing its objects through
+`PERCEIVED_SPEC` (a suite run with its own `--perception` applies that one here too)."""
+PERCEIVED_SPEC = "noise=0.005,tilt=1.5,delay=1"
+"""5 mm and 1.5 degrees of noise on every object state, one step late (issue 24's first target)."""
 SUITES: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
-    "generalisation": (("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (USER_SCENES, ())),
+    "generalisation": (
+        ("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (PERCEIVED, (40,)), (USER_SCENES, ()),
+    ),
 }
 SUITE_METHODS = (
     "do_nothing",
@@ -106,7 +113,13 @@ def user_scenes_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, 
     return cells
 
 
-CELL_RUNNERS: dict[str, CellRunner] = {USER_SCENES: user_scenes_cell}
+def perceived_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, **run: Any) -> list[dict[str, Any]]:
+    """The `mixed` family's cell with the filters seeing through perception (`PERCEIVED_SPEC`, or the base's own)."""
+    cells = family_cell("mixed", counts, replace(base, perception=base.perception or PERCEIVED_SPEC), folder, **run)
+    return [{**cell, "family": name} for cell in cells]
+
+
+CELL_RUNNERS: dict[str, CellRunner] = {USER_SCENES: user_scenes_cell, PERCEIVED: perceived_cell}
 """Cells that are not a scene family of the package, by the name a plan gives them (any other
 name is a family, run by `family_cell`)."""
 

@@ -210,3 +210,15 @@ def test_the_suites_user_scene_cell_runs_every_raw_mjcf_family_at_the_suites_hea
     rows = [json.loads(line) for line in (cell_folder(tmp_path, USER_SCENES, ()) / "rows.jsonl").read_text().splitlines()]
     assert {r["seed"] for r in rows} == {50_000}
     assert "| user:cartons |" in suite_table(cells)
+
+
+def test_the_suites_perception_cell_is_the_mixed_family_seen_through_noise_and_delay(tmp_path):
+    from dcbf_zoo.evaluation.benchmark import BenchmarkConfig
+    from dcbf_zoo.evaluation.suite import PERCEIVED, PERCEIVED_SPEC, SUITES, cell_folder, run_suite
+
+    assert (PERCEIVED, (40,)) in SUITES["generalisation"]
+    base = BenchmarkConfig(methods=("do_nothing", "ours:mixed-canonical-initial"), episodes=1)
+    cells = run_suite(((PERCEIVED, (4,)),), base, tmp_path, workers=1, progress=False, log=lambda _: None)
+    assert [(c["family"], c["method"]) for c in cells] == [(PERCEIVED, "do_nothing"), (PERCEIVED, "ours:mixed-canonical-initial")]
+    rows = [json.loads(line) for line in (cell_folder(tmp_path, PERCEIVED, (4,)) / "results.jsonl").read_text().splitlines()]
+    assert {r["family"] for r in rows} == {"mixed"} and {r["perception"] for r in rows} == {PERCEIVED_SPEC}
