@@ -56,6 +56,16 @@ def test_b_of_recorded_inputs_is_unchanged_when_turned_or_mirrored(barrier, reco
     assert np.max(np.abs(after - before)) <= 1e-5
 
 
+@pytest.mark.parametrize("angle,mirror", TURNS)
+def test_the_recommended_barrier_gives_recorded_inputs_the_same_b_turned_or_mirrored(recorded, angle, mirror):
+    from dcbf_zoo import load_barrier
+
+    barrier = load_barrier("recommended")
+    n = len(recorded["robot"])
+    moved = turned(recorded, np.full(n, angle), np.full(n, mirror))
+    assert np.max(np.abs(values(barrier, moved) - values(barrier, recorded))) <= 1e-5
+
+
 def test_the_paper_frame_is_not_invariant_which_is_why_the_canonical_one_exists(recorded):
     torch.manual_seed(3)
     paper = DenseContactBarrier(BarrierConfig(object_features=GEOMETRY)).eval()
