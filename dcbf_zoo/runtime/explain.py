@@ -13,7 +13,7 @@ Keys added to info (C candidates scored, M objects evaluated):
     chosen         int     index of the returned move in `candidates`
     margin         float   the filter's margin: a move is safe when its B_global >= margin
     evaluated      (M,)    indices of the objects the barrier looked at
-    evaluated_why  M str   why each was: "near", "moved", "tilted", or several joined by "+"
+    evaluated_why  M str   why each was: "near", "moved", "tilted" (or "moving": above the measured noise), several joined by "+", or "unknown" (missing too long, near)
     object_b       (M,)    each evaluated object's B of the chosen move (its min is b_global)
 
 A step whose input could not be trusted (`info["untrusted"]` says why) adds none of these.
@@ -44,11 +44,19 @@ def evaluation_reasons(history: np.ndarray, robot: np.ndarray, which: np.ndarray
 
 
 def explanation(
-    config, history: np.ndarray | None, robot: np.ndarray, which: np.ndarray, candidates: np.ndarray, scores: np.ndarray, chosen: int
+    config,
+    history: np.ndarray | None,
+    robot: np.ndarray,
+    which: np.ndarray,
+    candidates: np.ndarray,
+    scores: np.ndarray,
+    chosen: int,
+    why: list[str] | None = None,
 ) -> dict[str, Any]:
     """The explain keys of a step, under FilterConfig `config`, that judged the objects `which` (M,)
     on the history window (T, N, 4), scored `candidates` (C, 2) (scores (M, C): each object's B of
-    each candidate) and returned candidate `chosen`."""
+    each candidate) and returned candidate `chosen`; `why`, the filter's own reasons (else they are
+    recomputed from the exact-state tolerances)."""
     cfg = config
     return {
         "candidates": np.array(candidates, dtype=np.float64),
@@ -56,7 +64,7 @@ def explanation(
         "chosen": int(chosen),
         "margin": float(cfg.margin),
         "evaluated": np.asarray(which, dtype=np.int64),
-        "evaluated_why": [] if history is None else evaluation_reasons(history, robot, which, cfg.radius, cfg.motion_tolerance, cfg.tilt_tolerance_deg),
+        "evaluated_why": why if why is not None else [] if history is None else evaluation_reasons(history, robot, which, cfg.radius, cfg.motion_tolerance, cfg.tilt_tolerance_deg),
         "object_b": np.array(scores[:, chosen], dtype=np.float64),
     }
 

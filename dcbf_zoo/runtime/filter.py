@@ -233,15 +233,31 @@ class SafetyFilter:
         if level.seen:  # motion above the measured noise, not above the exact-state tolerances
             motion = moving(h, level, self.config.motion_tolerance, self.config.tilt_tolerance_deg)
             self._resting = ~motion if self.config.smooth_resting else None
+            self._reasons = (near, motion, None)  # why each was looked at, for `explain` (references, no work)
         else:
             moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > self.config.motion_tolerance
             tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(self.config.tilt_tolerance_deg)
             motion, self._resting = moved | tilted, None
+            self._reasons = (near, moved, tilted)
         if self._tracks.complete:
             self._lost = np.zeros(0, dtype=np.intp)
             return np.flatnonzero(near | motion)
         self._lost = np.flatnonzero(near & self._tracks.unknown)
         return np.concatenate([np.flatnonzero((near | motion) & self._tracks.known), self._lost])
+
+    def _why(self, which: np.ndarray) -> list[str]:
+        """Why each object of `which` was evaluated this step, as `_evaluated` decided: near, moved,
+        tilted (exact states), moving (above the measured noise), unknown (missing too long, near)."""
+        near, moved, tilted = self._reasons
+        lost = set(self._lost.tolist())
+        names = []
+        for k in which.tolist():
+            if k in lost:
+                names.append("unknown")
+                continue
+            flags = [("near", near[k]), ("moved" if tilted is not None else "moving", moved[k]), ("tilted", tilted is not None and tilted[k])]
+            names.append("+".join(n for n, hit in flags if hit) or "other")
+        return names
 
     # -- the step ------------------------------------------------------------------------
 
@@ -364,7 +380,7 @@ class SafetyFilter:
                 history_reset=restarted,
             )
             if explain:
-                info.update(explanation(self.config, self._history, robot, which, u[None], scores, 0))
+                info.update(explanation(self.config, self._history, robot, which, u[None], scores, 0, self._why(which)))
             return u, info
         cfg = self.config
         candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
@@ -383,7 +399,7 @@ class SafetyFilter:
             history_reset=restarted,
         )
         if explain:
-            info.update(explanation(self.config, self._history, robot, which, candidates, scores, best))
+            info.update(explanation(self.config, self._history, robot, which, candidates, scores, best, self._why(which)))
         return candidates[best], info
 
     def _encode(self, which: np.ndarray, robot: np.ndarray):

@@ -194,3 +194,21 @@ def test_the_envelope_states_its_perception_only_where_not_exact():
     assert any("5 mm" in line and "1 step(s) late" in line for line in describe(stated))
     assert not any("noise" in line for line in describe(Envelope()))
     assert math.isclose(Envelope.from_dict({"noise_tilt_deg": 2}).noise_tilt_deg, 2.0)
+
+
+def test_explain_names_the_filters_own_reasons_under_noise_and_for_unknown_objects():
+    f = SafetyFilter(DiscBarrier(clearance=0.1), hold_missing=0.05)
+    f.step([0, 0], [UPRIGHT(0.15, 0.0), UPRIGHT(0.2, 0.1)], [0.01, 0], time=0.0)
+    for k in (1, 2, 3):
+        _, info = f.step([0, 0], [GONE, UPRIGHT(0.2, 0.1)], [0.01, 0], time=k * P, explain=True)
+    assert info["n_unknown"] == 1
+    assert dict(zip(info["evaluated"].tolist(), info["evaluated_why"])) == {1: "near", 0: "unknown"}
+    rng = np.random.default_rng(0)
+    resting = np.array([UPRIGHT(x, y) for x in (0.5, 0.8, 1.1) for y in (-0.3, 0.0, 0.3)] + [UPRIGHT(0.1, 0.0)])
+    g = SafetyFilter(DiscBarrier(clearance=0.05))
+    for k in range(15):  # 3 mm of noise on objects at rest: measured, and not taken for motion
+        seen = resting.copy()
+        seen[:, :3] += rng.normal(0, 0.003, (len(seen), 3))
+        _, info = g.step([0, 0], seen, [0.01, 0], time=k * P, explain=True)
+    assert info["noise_pos_estimate"] > 0.001
+    assert set(info["evaluated_why"]) <= {"near", "near+moving", "moving"} and "near" in info["evaluated_why"][0]
