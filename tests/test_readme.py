@@ -163,7 +163,7 @@ def test_the_zoo_table_is_the_cards():
     from dcbf_zoo.zoo.load import default_cards_dir, read_record
 
     rows = table_rows("Published so far (`dcbf zoo list`")
-    assert len(rows) == 8
+    assert len(rows) == 10
     for row in rows:
         record = read_record(default_cards_dir() / row[0].strip("`"))
         assert row[1] == f"{record.dataset['name']}@{record.dataset['version']}"
