@@ -22,7 +22,13 @@ def card_notes(method: str, cells: list[dict[str, Any]]) -> list[str]:
     for n, target in ((4, 0.9), (10, 0.9), (20, 0.75), (40, 0.75)):
         if n in mine:
             c = mine[n]
-            best = max((cc["safe_and_reach"], label(cc["method"])) for cc in cells if cc["objects"] == n and cc["method"] in others)
+            best = max(((cc["safe_and_reach"], label(cc["method"])) for cc in cells if cc["objects"] == n and cc["method"] in others), default=None)
+            if best is None:  # a run of this barrier alone: the baselines' half of the target is not measured here
+                notes.append(
+                    f"{n} bottles: safe-and-reach {100 * c['safe_and_reach']:.0f}% (target ≥ {100 * target:.0f}%; no baseline in this run) — "
+                    + ("met." if c["safe_and_reach"] >= target else "not met.")
+                )
+                continue
             notes.append(
                 f"{n} bottles: safe-and-reach {100 * c['safe_and_reach']:.0f}% (target ≥ {100 * target:.0f}%, and above every baseline: "
                 f"best other {best[1]} {100 * best[0]:.0f}%) — "
