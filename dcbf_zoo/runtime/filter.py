@@ -28,17 +28,23 @@ changes a decision.
 
 Inference runs on `FilterConfig.threads` torch threads (one unless told otherwise), set for the
 step and restored after, so the filter neither fights a busy core nor changes the caller's setting.
+`FilterConfig.backend = "onnxruntime"` runs the barrier's fused ONNX graph instead
+(`barriers.modeling_onnx`): one call a step scores the nominal move and every candidate against
+every evaluated object, into buffers reused from step to step; the decisions are torch's, but for
+near-ties (B equal to within float error, ~1e-6).
 """
 
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
 
 from dcbf_zoo.barriers.inference import Barrier, encode_window, score_actions, torch_threads
+from dcbf_zoo.barriers.modeling_onnx import fused_session
 from dcbf_zoo.configs import from_known_fields
 from dcbf_zoo.runtime.candidates import FALLBACKS, TIES, candidate_actions, choose, clip_to
 from dcbf_zoo.runtime.envelope import Envelope, is_close
@@ -47,7 +53,7 @@ from dcbf_zoo.runtime.estimate import NoiseMeter, line_fit, moving
 from dcbf_zoo.runtime.explain import explanation, nothing_evaluated
 from dcbf_zoo.runtime.history import MATCH, ObjectHistory
 from dcbf_zoo.runtime.inputs import geometry_of, missing_geometry, read_extras, read_input, read_inputs
-from dcbf_zoo.runtime.tracks import ObjectTracks, approach, backfill
+from dcbf_zoo.runtime.tracks import CONTACT_REACH, ObjectTracks, approach, backfill
 
 
 @dataclass(frozen=True)
@@ -104,6 +110,9 @@ class FilterConfig:
     """Under measured noise, the barrier reads an object at rest along the straight line fitted to
     its window, and a moving one as observed (`runtime.estimate`); False reads every object as
     observed. Exact states are never smoothed."""
+    backend: str = "torch"
+    """What runs the barrier: `torch`, or `onnxruntime` (its fused ONNX graph, one call a step, on
+    `threads` threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -134,6 +143,8 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.hold_missing={hold!r}: expected seconds in [0, 60]")
         if not isinstance(self.smooth_resting, bool):
             raise ValueError(f"FilterConfig.smooth_resting={self.smooth_resting!r}: expected True or False")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"FilterConfig.backend={self.backend!r}: expected one of {BACKENDS}")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
@@ -143,8 +154,11 @@ class FilterConfig:
         return from_known_fields(cls, {**CARD_RULES, **{k: v for k, v in defaults.items() if k in known}, **overrides})
 
     def to_card(self) -> dict[str, Any]:
-        """Every setting, as a card's `filter_defaults`."""
-        return asdict(self)
+        """Every setting but the backend, as a card's `filter_defaults`."""
+        return {k: v for k, v in asdict(self).items() if k != "backend"}
+
+
+BACKENDS = ("torch", "onnxruntime")
 
 
 CARD_RULES = {"ties": "grid", "fallback": "safest"}
@@ -175,6 +189,8 @@ class SafetyFilter:
         self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
         self._tracks = ObjectTracks(self.config.hold_missing)
         self._noise = NoiseMeter(self.history_length)
+        # the onnxruntime backend's session, built once (None on torch): a missing onnxruntime is one line here
+        self._fused = fused_session(barrier, self.config.threads) if self.config.backend == "onnxruntime" else None
         self.reset()
 
     def reset(self) -> None:
@@ -242,7 +258,12 @@ class SafetyFilter:
         if self._tracks.complete:
             self._lost = np.zeros(0, dtype=np.intp)
             return np.flatnonzero(near | motion)
-        self._lost = np.flatnonzero(near & self._tracks.unknown)
+        held = self._tracks.known & ~self._tracks.seen
+        # a held object the robot may be pushing (within reach, or moving when lost) is judged at its
+        # last state by the barrier and, besides, may not be approached: its frozen history says it
+        # rests, which nothing backs while the robot is at it
+        touching = held & ((np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1]) <= CONTACT_REACH) | motion)
+        self._lost = np.flatnonzero((near & self._tracks.unknown) | touching)
         return np.concatenate([np.flatnonzero((near | motion) & self._tracks.known), self._lost])
 
     def _why(self, which: np.ndarray) -> list[str]:
@@ -329,7 +350,8 @@ class SafetyFilter:
             if explain:
                 info.update(nothing_evaluated(self.config, u))
         else:
-            with torch_threads(self.config.threads):  # set once for the step's encoding and both scorings
+            # torch's threads are set once for the step's encoding and both scorings; onnxruntime has its own
+            with torch_threads(self.config.threads) if self._fused is None else nullcontext():
                 u_safe, info = self._decide(robot, u, which, restarted, explain)
         info.update(control_period=period, envelope=envelope)
         if explain and scale != 1.0 and "candidates" in info:
@@ -344,6 +366,8 @@ class SafetyFilter:
         which = self._evaluated(robot)
         if len(which) == 0:
             return np.full(len(actions), np.inf)
+        if self._fused is not None:
+            return self._fused_scores(which, robot, actions).min(axis=0)
         with torch_threads(self.config.threads):
             encoding, origin = self._encode(which, robot)
             return self._score(encoding, origin, robot, actions).min(axis=0)
@@ -363,9 +387,14 @@ class SafetyFilter:
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the
         safest); with `explain`, info also keeps the scores behind the choice."""
-        zero = np.zeros(2)
-        encoding, origin = self._encode(which, robot)  # once per step, shared by every candidate
-        scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
+        zero, cfg = np.zeros(2), self.config
+        if self._fused is not None:  # one call: the nominal move and every candidate, against every object
+            candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
+            both = self._fused_scores(which, robot, np.concatenate([u[None], candidates]))
+            scores = both[:, :1]
+        else:
+            encoding, origin = self._encode(which, robot)  # once per step, shared by every candidate
+            scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
         if not np.all(np.isfinite(scores)):
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b_nominal = float(scores.min())

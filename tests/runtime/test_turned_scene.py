@@ -43,11 +43,11 @@ def rotation(heading_deg: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def run(barrier, heading_deg: float, steps: int = 130):
+def run(barrier, heading_deg: float, steps: int = 130, perception=None):
     model = mujoco.MjModel.from_xml_string(scene_xml(heading_deg))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    safety = MujocoSafetyFilter(barrier, model, data, end_effector="tool", objects="can_")
+    safety = MujocoSafetyFilter(barrier, model, data, end_effector="tool", objects="can_", perception=perception)
     goal = rotation(heading_deg) @ GOAL
     ids = safety.object_ids
     path, worst = [], 0.0
@@ -79,3 +79,16 @@ def test_the_filtered_task_is_the_same_at_four_headings(name):
         assert abs(len(path) - len(path0)) <= 3, heading
         # the same path, turned (contact float order still differs with the heading: to 2 mm, not to the bit)
         assert np.max(np.linalg.norm(path[:n] - path0[:n], axis=1)) < 0.002, heading
+
+
+@pytest.mark.parametrize("camera", ["noise=0.005,tilt=1.5,delay=1", "dropout=0.02,dropout_steps=5"])
+def test_through_a_noisy_late_or_occluding_camera_it_still_gets_there_safely_and_never_backs_off(camera):
+    from dcbf_zoo.runtime import Perception, PerceptionConfig
+
+    barrier = load_barrier("recommended")
+    for heading in (0.0, 135.0):
+        path, reached, tilt = run(barrier, heading, perception=Perception(PerceptionConfig.parse(camera), seed=int(heading)))
+        back = rotation(-heading) @ rotation(heading) @ GOAL  # the goal in the frame the path is recorded in
+        to_goal = np.linalg.norm(path - back, axis=1)
+        assert reached and tilt < 15.0, (heading, reached, tilt)
+        assert np.all(to_goal <= to_goal[0] + 1e-9)  # never farther from the goal than at the start
