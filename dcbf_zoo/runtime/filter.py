@@ -53,7 +53,7 @@ from dcbf_zoo.runtime.estimate import NoiseMeter, line_fit, moving
 from dcbf_zoo.runtime.explain import explanation, nothing_evaluated
 from dcbf_zoo.runtime.history import MATCH, ObjectHistory
 from dcbf_zoo.runtime.inputs import geometry_of, missing_geometry, read_extras, read_input, read_inputs
-from dcbf_zoo.runtime.tracks import CONTACT_REACH, ObjectTracks, approach, backfill
+from dcbf_zoo.runtime.tracks import ObjectTracks, approach, backfill
 
 
 @dataclass(frozen=True)
@@ -258,12 +258,7 @@ class SafetyFilter:
         if self._tracks.complete:
             self._lost = np.zeros(0, dtype=np.intp)
             return np.flatnonzero(near | motion)
-        held = self._tracks.known & ~self._tracks.seen
-        # a held object the robot may be pushing (within reach, or moving when lost) is judged at its
-        # last state by the barrier and, besides, may not be approached: its frozen history says it
-        # rests, which nothing backs while the robot is at it
-        touching = held & ((np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1]) <= CONTACT_REACH) | motion)
-        self._lost = np.flatnonzero((near & self._tracks.unknown) | touching)
+        self._lost = np.flatnonzero(near & self._tracks.unknown)
         return np.concatenate([np.flatnonzero((near | motion) & self._tracks.known), self._lost])
 
     def _why(self, which: np.ndarray) -> list[str]:
@@ -411,9 +406,11 @@ class SafetyFilter:
             if explain:
                 info.update(explanation(self.config, self._history, robot, which, u[None], scores, 0, self._why(which)))
             return u, info
-        cfg = self.config
-        candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
-        scores = self._score(encoding, origin, robot, candidates)  # (M, C), one batched call
+        if self._fused is None:
+            candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
+            scores = self._score(encoding, origin, robot, candidates)  # (M, C), one batched call
+        else:
+            scores = both[:, 1:]
         if not np.all(np.isfinite(scores)):
             return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
         b = scores.min(axis=0)
@@ -455,3 +452,26 @@ class SafetyFilter:
         learned = np.zeros((0, len(judged))) if encoding is None else score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
         return np.vstack([learned, approach(robot, judged, self._tracks.last[self._lost, :2], self.config.margin)])
 
+    def _fused_scores(self, which: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """(M, C) B of every evaluated object and action in one call of the fused graph, the inputs
+        put in each object's frame exactly as `encode_window` and `score_actions` put them; the
+        unknown objects' rows after, as `_score` adds them."""
+        judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)
+        known = which[: len(which) - len(self._lost)]
+        learned = np.zeros((0, len(judged)))
+        if len(known):
+            window = self._read(known)
+            feeds = self._fused.inputs(len(known), len(judged))
+            history = feeds["history"]
+            history[...] = window.transpose(1, 0, 2)
+            origin = history[:, 0, :2].copy()
+            history[:, :, :2] -= origin[:, None, :]
+            if "geometry" in feeds:
+                feeds["geometry"][...] = self._object_geometry[known]
+            if "reference" in feeds:
+                feeds["reference"][...] = robot - origin
+            feeds["robot"][...] = robot[None, None, :] + judged[None, :, :] - origin[:, None, :]
+            learned = self._fused.run().astype(np.float64)
+        if not len(self._lost):
+            return learned
+        return np.vstack([learned, approach(robot, judged, self._tracks.last[self._lost, :2], self.config.margin)])

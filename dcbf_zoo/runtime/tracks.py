@@ -5,8 +5,10 @@ its object, as a tracker keeps an identity). The filter's rule, per object:
 
 - *seen*: its state is this step's observation;
 - *held*: missing, but seen within `hold` seconds: carried forward at its last seen state, and
-  judged by the barrier as any object is (its history goes on, and does not start over); one the
-  robot may be pushing (within `CONTACT_REACH`, or moving when lost) may also not be approached;
+  judged by the barrier as any object is (its history goes on, and does not start over). (Also
+  forbidding moves toward a held object within reach of the robot was tried: it saved one
+  occluded bottle in a test scene and cost three more tips over the robustness suite's 240
+  occluded tasks, `benchmarks/robustness_suite.py --settings dropout`, so it is not the rule);
 - *unknown*: missing for longer. Its last state says where it was, not where it is, and a
   frozen history would tell the barrier it is at rest, which nothing backs. So the barrier does
   not judge it; instead, while its last seen position is within the filter's radius of the robot,
@@ -23,10 +25,6 @@ from __future__ import annotations
 
 import numpy as np
 
-CONTACT_REACH = 0.12
-"""m: a held object whose centre is this near the robot (a 6 cm radius, the pusher's 2 cm and 4 cm
-to spare), or that was moving when it was lost, may be in the robot's push: besides the barrier's
-judgement at its last state, no move may bring the robot nearer to it until it is seen again."""
 MATCH = 1e-6
 """Seconds within which two stamps are one moment (as `history.MATCH`)."""
 
