@@ -7,7 +7,7 @@ its object, as a tracker keeps an identity). The filter's rule, per object:
 - *held*: missing, but seen within `hold` seconds: carried forward at its last seen state, and
   judged by the barrier as any object is (its history goes on, and does not start over). (Also
   forbidding moves toward a held object within reach of the robot was tried: it saved one
-  occluded bottle in a test scene and cost three more tips over the robustness suite's 240
+  occluded bottle in a test scene and cost three more tips over the robustness suite's 220
   occluded tasks, `benchmarks/robustness_suite.py --settings dropout`, so it is not the rule);
 - *unknown*: missing for longer. Its last state says where it was, not where it is, and a
   frozen history would tell the barrier it is at rest, which nothing backs. So the barrier does
