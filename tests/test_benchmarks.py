@@ -3,6 +3,7 @@ measured by running them in full; here only that they still run, and print what 
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import subprocess
 import sys
@@ -29,6 +30,7 @@ TINY = {
     "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
     "explain_overhead.py": (["--repeats", "3", "--runs", "0"], "explain=True / plain"),
     "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
+    "inference_overheads.py": (["--repeats", "3"], "| onnxruntime backend |"),
     "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
     "frame_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
     "geometry_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
@@ -38,6 +40,7 @@ TINY = {
         "| pantry-hold-finetuned (hold labels) | ",
     ),
     "import_speed.py": (["--steps", "2000", "--episode-steps", "50", "--repeats", "1"], "x the target of 200,000 steps/s"),
+    "kilohertz_loop.py": (["--objects", "4", "--seeds", "10000", "--max-steps", "30"], "torch, every step: median"),
     "label_sensitivity.py": (["--states", "2", "--substeps", "20", "--hold", "2"], "control period 0.04 s"),
     "ray_throughput.py": (
         ["--bench-episodes", "1", "--collect-episodes", "2", "--resims", "2", "--repeats", "1", "--workers", "1"],
@@ -64,6 +67,8 @@ TINY = {
     ),
 }
 """Each script's tiny arguments and a piece of what it must print."""
+NEEDS_ONNXRUNTIME = {"inference_overheads.py"}
+"""Scripts that time the onnxruntime backend and nothing else without it."""
 
 
 def test_every_benchmark_script_has_tiny_arguments_here():
@@ -72,6 +77,8 @@ def test_every_benchmark_script_has_tiny_arguments_here():
 
 @pytest.mark.parametrize("script", [pytest.param(s, marks=pytest.mark.xdist_group("ray-script")) if s.startswith("ray") else s for s in SCRIPTS])
 def test_the_script_runs_with_tiny_arguments(script, tmp_path, dataset):
+    if script in NEEDS_ONNXRUNTIME and importlib.util.find_spec("onnxruntime") is None:
+        pytest.skip('it times the onnxruntime backend: needs the onnx extra, pip install "dcbf_zoo[onnx]"')
     if script == "behaviour_fingerprint.py":  # it compares benchmark rows with the committed ones, field by field
         exact_on_pinned_stack("the behaviour fingerprint", recorded_versions(ROOT / "docs" / "benchmark"))
     twin = tmp_path / "twin"

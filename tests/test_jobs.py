@@ -152,7 +152,7 @@ def test_ray_is_an_optional_extra_that_make_setup_installs():
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     assert any(d.startswith("ray") for d in project["optional-dependencies"]["ray"])
     assert not any(d.startswith("ray") for d in project["dependencies"])
-    assert '-e ".[dev,ray,viewer]"' in (REPO / "Makefile").read_text()
+    assert '-e ".[dev,ray,viewer,onnx]"' in (REPO / "Makefile").read_text()
 
 
 # -- Ray: same seeds, same bytes --------------------------------------------------------

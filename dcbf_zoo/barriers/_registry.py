@@ -17,7 +17,10 @@ from typing import Any
 DEFAULT_TYPE = "dcbf-lstm"
 """The kind of a config that names none: the paper's LSTM barrier (`modeling_dcbf`)."""
 
-_SHIPPED = {DEFAULT_TYPE: ("dcbf_zoo.barriers.configuration_dcbf:BarrierConfig", "dcbf_zoo.barriers.modeling_dcbf")}
+_SHIPPED = {
+    DEFAULT_TYPE: ("dcbf_zoo.barriers.configuration_dcbf:BarrierConfig", "dcbf_zoo.barriers.modeling_dcbf"),
+    "dcbf-onnx": ("dcbf_zoo.barriers.modeling_onnx:OnnxBarrierConfig", "dcbf_zoo.barriers.modeling_onnx"),
+}
 """Each kind shipped with the package: its config class (light) and the module that registers its
 model (torch), imported the first time a config or a model of it is asked for."""
 

@@ -27,6 +27,22 @@ def mlp(sizes: list[int], final_activation: bool) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def _run(layers: nn.Sequential, x: torch.Tensor, start: int = 0) -> torch.Tensor:
+    """An MLP of `mlp` from its layer `start` on: the functions its modules' forwards call, without
+    each module's call machinery (a step of the filter runs a dozen of them; the same numbers)."""
+    for layer in list(layers)[start:]:
+        x = F.linear(x, layer.weight, layer.bias) if isinstance(layer, nn.Linear) else F.silu(x)
+    return x
+
+
+def _lstm_last(lstm: nn.LSTM, x: torch.Tensor) -> torch.Tensor:
+    """The final hidden states (layers, B, H) of a batch-first LSTM over x (B, T, F) from zero state:
+    the kernel nn.LSTM.forward calls, with the arguments it passes."""
+    zeros = torch.zeros(lstm.num_layers, x.shape[0], lstm.hidden_size, dtype=x.dtype, device=x.device)
+    _, h, _ = torch.lstm(x, (zeros, zeros), lstm._flat_weights, lstm.bias, lstm.num_layers, 0.0, False, False, True)
+    return h
+
+
 @register_barrier(DEFAULT_TYPE, config=BarrierConfig)
 class DenseContactBarrier(nn.Module):
     def __init__(self, config: BarrierConfig) -> None:
@@ -80,7 +96,10 @@ class DenseContactBarrier(nn.Module):
         appended (B, lstm_hidden + 6) in the canonical frame."""
         values, frame = self.features(history, geometry, reference)
         x = (values - self.object_mean) / self.object_std
-        _, (h, _) = self.history_encoder(x)
+        if self.training or torch.is_grad_enabled():
+            _, (h, _) = self.history_encoder(x)
+        else:  # inference: the LSTM's own kernel without nn.LSTM's per-call checks (the same numbers)
+            h = _lstm_last(self.history_encoder, x)
         return h[-1] if frame is None else torch.cat([h[-1], frame.flatten(1)], dim=-1)
 
     def score(self, encoding: torch.Tensor, robot: torch.Tensor) -> torch.Tensor:
@@ -92,7 +111,7 @@ class DenseContactBarrier(nn.Module):
         frame = None
         if self.config.canonical:
             encoding, frame = encoding[:, :-FRAME_WIDTH], encoding[:, -FRAME_WIDTH:].reshape(-1, 2, 3)
-        r = self.robot_encoder((self.robot_inputs(robot, frame) - self.robot_mean) / self.robot_std)
+        r = _run(self.robot_encoder, (self.robot_inputs(robot, frame) - self.robot_mean) / self.robot_std)
         # The fusion MLP's first layer acts on [encoding, r]; split it so the encoding's share is
         # computed once per history rather than once per candidate.
         first = self.head[0]
@@ -101,7 +120,7 @@ class DenseContactBarrier(nn.Module):
         if robot.dim() == 3:
             from_history = from_history.unsqueeze(1)
         hidden = F.linear(r, first.weight[:, width:], first.bias) + from_history
-        return self.head[1:](hidden).squeeze(-1)
+        return _run(self.head, hidden, start=1).squeeze(-1)
 
     def forward(
         self, robot: torch.Tensor, history: torch.Tensor, geometry: torch.Tensor | None = None, reference: torch.Tensor | None = None

@@ -13,10 +13,12 @@ each object's frame) only for a barrier in the canonical frame (`frames`). M (ob
 (candidates) are free dimensions; T is the barrier's history length.
 
 The graphs are built node by node rather than traced, so that they need no exporter beyond the
-`onnx` package and so that their shape is chosen: the MLPs are batched matmuls over every (object,
-candidate) pair, the fusion MLP's first layer is split so that the history's share is computed
-once per object (as `score` does), and the LSTM is one ONNX `LSTM` node, or unrolled over its T
-steps into matmuls (`lstm="unrolled"`), whichever a runtime runs faster. onnx loads when called.
+`onnx` package and so that their shape is chosen: every (object, candidate) pair is a row of one
+2-D matrix through the MLPs (Gemm nodes, the bias added in the matmul's pass), the fusion MLP's
+first layer is split so that the history's share is computed once per object (as `score` does),
+the input normalisations are folded into the first weights, and the LSTM is one ONNX `LSTM` node,
+or unrolled over its T steps into matmuls (`lstm="unrolled"`; at the filter's sizes neither is
+faster on onnxruntime). B differs from torch's by float order only (~1e-6). onnx loads when called.
 """
 
 from __future__ import annotations

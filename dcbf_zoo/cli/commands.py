@@ -51,6 +51,7 @@ from dcbf_zoo.sim.families import FAMILIES
 from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN, RANDOM, heading_setting, setting_range
 from dcbf_zoo.sim.robots import ROBOTS
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
+from dcbf_zoo.zoo import export_onnx
 from dcbf_zoo.zoo.publish import publish
 
 Subparsers = argparse._SubParsersAction
@@ -534,6 +535,38 @@ def _print_zoo(records: list, folders: dict, search: list[Path]) -> None:
     print("zoo: " + "; ".join(f"{i} = {folder}" for i, folder in enumerate(search, 1)) + " (a name is taken from the first that holds it)")
 
 
+# -- export ----------------------------------------------------------------------------
+
+
+def add_export(commands: Subparsers) -> None:
+    export = commands.add_parser("export", help="a published barrier for other runtimes")
+    sub = export.add_subparsers(dest="export_command", required=True)
+    onnx = sub.add_parser(
+        "onnx", help="write a barrier's graphs as ONNX (encode, score, and both fused), checked against torch before anything is written"
+    )
+    onnx.add_argument("name", help="a zoo name (or alias, e.g. recommended) or a published folder's path")
+    onnx.add_argument("--out", required=True, help="folder for encode.onnx, score.onnx, barrier.onnx and export.json")
+    onnx.add_argument("--cards-dir", default=None, help="look the name up only in this folder")
+    onnx.add_argument("--dataset", default=None, help=f"recorded windows to check on (default: the first found of {', '.join(export_onnx.DATASETS_CHECKED)})")
+    onnx.add_argument("--samples", type=COUNT, default=4096, help="recorded windows checked, each at 17 robot positions (default 4096)")
+    onnx.add_argument("--tolerance", type=positive_number, default=export_onnx.TOLERANCE, help=f"largest |ΔB| accepted (default {export_onnx.TOLERANCE:g})")
+    onnx.set_defaults(run=run_export_onnx)
+
+
+def run_export_onnx(args: argparse.Namespace) -> int:
+    out = _folder_out(args.out)
+    report = export_onnx.export_onnx(args.name, out, args.cards_dir, args.dataset, args.samples, args.tolerance)
+    print(f"{report.name}: ONNX graphs checked against torch (one thread)")
+    print("| inputs | B values compared | largest abs(ΔB) |")
+    print("|---|---|---|")
+    for source, delta in report.max_abs_delta.items():
+        print(f"| {source} | {report.samples[source]} | {delta:.2e} |")
+    print(f"largest |ΔB| = {report.largest:.2e} (tolerance {args.tolerance:g})")
+    for path in report.files:
+        print(f"wrote {path}")
+    return 0
+
+
 # -- refine / relabel ------------------------------------------------------------------
 
 
@@ -785,4 +818,4 @@ def _update_cards(cells: list[dict], config) -> None:
             print(f"updated {bench.attach_to_card(name, mine, card_notes(m, cells))}")
 
 
-COMMANDS = (add_demo, add_render, add_explain, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo)
+COMMANDS = (add_demo, add_render, add_explain, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo, add_export)

@@ -1,0 +1,221 @@
+"""`dcbf export onnx NAME --out DIR`: a published barrier as ONNX graphs, checked against torch first.
+
+The folder gets the three graphs of `barriers.onnx_graphs` (encode, score, and the two fused), each
+carrying the card's name, the weights' checksum, the config (features, frame), the envelope and the
+filter defaults in its metadata (keys `dcbf.*`), and `export.json`, the list of files with their
+checksums and the check's result, which a card can point to.
+
+Nothing is written until the graphs answer as torch does: on the stored golden inputs (a checkout's
+`tests/golden/`) and on thousands of recorded dataset windows, every graph's B (the fused one, and
+encode then score) is compared with the torch barrier's on one thread. The largest |ΔB| is reported;
+above the tolerance (1e-5, well below any margin or near-tie the filter acts on) the export refuses.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dcbf_zoo._version import __version__
+from dcbf_zoo.barriers.inference import torch_threads
+from dcbf_zoo.barriers.modeling_onnx import FILES, META, onnxruntime, read_metadata, require_onnx, session
+from dcbf_zoo.barriers.onnx_graphs import GRAPHS, OPSET, barrier_graph
+from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
+from dcbf_zoo.files import atomic_write_bytes, atomic_write_text, file_sha256
+from dcbf_zoo.places import DATASETS, checkout_root, find
+from dcbf_zoo.zoo.load import load_barrier, resolve
+from dcbf_zoo.zoo.record import WEIGHTS
+
+TOLERANCE = 1e-5
+"""Largest |ΔB| between a graph and torch the export accepts."""
+GOLDEN = Path("tests") / "golden" / "bottles4-initial.safetensors"
+"""Stored inputs (a checkout's): 256 recorded windows and 16 positions around each robot."""
+DATASETS_CHECKED = ("mixed-6-sample", "bottles-4")
+"""Where recorded windows come from by default: the first of these the dataset search path holds."""
+PUSH_HEIGHT = 0.12
+"""The zoo scenes' push height (m): the golden inputs' bottles are the paper's, 5 cm by 20 cm."""
+
+
+class ExportCheckError(ValueError):
+    """The graphs do not answer as the torch barrier does: nothing was written."""
+
+
+@dataclass
+class ExportReport:
+    name: str
+    files: list[Path]
+    max_abs_delta: dict[str, float]
+    """Largest |ΔB| per input source (over every graph)."""
+    samples: dict[str, int] = field(default_factory=dict)
+    """B values compared per source."""
+
+    @property
+    def largest(self) -> float:
+        return max(self.max_abs_delta.values())
+
+
+def _first_dataset() -> Path | None:
+    for name in DATASETS_CHECKED:
+        found = find(DATASETS, name)
+        if found is not None:
+            return found
+    return None
+
+
+def check_inputs(config, dataset: str | Path | None = None, samples: int = 4096, seed: int = 0) -> dict[str, dict[str, np.ndarray]]:
+    """Named input sets (history (B, T, 4), geometry (B, 3), reference (B, 2), robot (B, K, 2), float32).
+
+    `golden`: the stored windows with their 16 positions and the robot itself (geometry the paper's
+    bottles, the reference the robot); `<dataset>`: `samples` recorded windows, each with its robot,
+    its geometry and its reference, and 16 positions up to 1 cm around the robot."""
+    found: dict[str, dict[str, np.ndarray]] = {}
+    root = checkout_root()
+    if root is not None and (root / GOLDEN).is_file() and config.history == 10:
+        from safetensors.numpy import load_file
+
+        stored = load_file(str(root / GOLDEN))
+        n = len(stored["robot"])
+        found["golden"] = {
+            "history": stored["history"],
+            "geometry": np.tile(np.array([0.05, 0.2, PUSH_HEIGHT], np.float32), (n, 1)),
+            "reference": stored["robot"],
+            "robot": np.concatenate([stored["robot"][:, None], stored["candidates"]], axis=1),
+        }
+    path = Path(dataset) if dataset is not None else _first_dataset()
+    if path is not None:
+        transitions = build_transitions(open_dataset(path), TransitionConfig(history=config.history))
+        rng = np.random.default_rng(seed)
+        which = np.sort(rng.choice(len(transitions), size=min(samples, len(transitions)), replace=False))
+        w = transitions.windows(which)
+        offsets = rng.uniform(-0.01, 0.01, (len(which), 16, 2)).astype(np.float32)
+        found[path.name] = {
+            "history": w["history"],
+            "geometry": w["geometry"],
+            "reference": w["reference"],
+            "robot": np.concatenate([w["robot"][:, None], w["robot"][:, None] + offsets], axis=1),
+        }
+    if not found:
+        raise ExportCheckError(f"no inputs to check the graphs on: no {GOLDEN} in a checkout and none of the datasets {DATASETS_CHECKED} found; pass --dataset")
+    return found
+
+
+def torch_values(barrier, inputs: dict[str, np.ndarray]) -> np.ndarray:
+    """B (B, K) of the torch barrier, on one thread."""
+    import torch
+
+    t = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in inputs.items()}
+    with torch_threads(1), torch.inference_mode():
+        encoding = barrier.encode(t["history"], t["geometry"] if barrier.config.uses_geometry else None, t["reference"] if barrier.config.canonical else None)
+        return barrier.score(encoding, t["robot"]).numpy()
+
+
+def graph_values(models: dict[str, bytes], config, inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """B (B, K) of the fused graph and of encode then score, run by onnxruntime on one thread."""
+    feeds = {"history": inputs["history"]}
+    if config.uses_geometry:
+        feeds["geometry"] = inputs["geometry"]
+    if config.canonical:
+        feeds["reference"] = inputs["reference"]
+    fused = session(models["barrier"]).run(None, {**feeds, "robot": inputs["robot"]})[0]
+    encoding = session(models["encode"]).run(None, feeds)[0]
+    halves = session(models["score"]).run(None, {"encoding": encoding, "robot": inputs["robot"]})[0]
+    return {"barrier": fused, "encode+score": halves}
+
+
+def check_graphs(barrier, models: dict[str, bytes], inputs: dict[str, dict[str, np.ndarray]], tolerance: float = TOLERANCE) -> ExportReport:
+    """Compare every graph with torch on every input set; `ExportCheckError` above `tolerance`."""
+    deltas, counts = {}, {}
+    for source, values in inputs.items():
+        want = torch_values(barrier, values)
+        got = graph_values(models, barrier.config, values)
+        deltas[source] = max(float(np.max(np.abs(b.astype(np.float64) - want))) for b in got.values())
+        counts[source] = int(want.size)
+    report = ExportReport(getattr(getattr(barrier, "record", None), "name", "barrier"), [], deltas, counts)
+    if not report.largest <= tolerance:  # NaN fails too
+        worst = max(deltas, key=lambda k: deltas[k] if deltas[k] == deltas[k] else np.inf)
+        raise ExportCheckError(
+            f"the ONNX graphs differ from torch by |ΔB| = {report.largest:.3g} on the {worst} inputs, above the tolerance {tolerance:g}; nothing written"
+        )
+    return report
+
+
+def graph_metadata(record, weights_sha256: str, role: str) -> dict[str, str]:
+    """What a deployer needs to know of a graph without dcbf_zoo: which barrier, which inputs."""
+    config = record.config
+    values = {
+        "name": record.name,
+        "weights_sha256": weights_sha256,
+        "graph": role,
+        "config": json.dumps(config, sort_keys=True),
+        "object_features": json.dumps(list(config.get("object_features", ["x", "y", "z", "tilt"]))),
+        "frame": config.get("frame", "translate"),
+        "history": str(config.get("history", 10)),
+        "envelope": json.dumps(record.envelope, sort_keys=True),
+        "filter_defaults": json.dumps(record.filter_defaults, sort_keys=True),
+        "code_version": __version__,
+        "inputs": (
+            "history (objects, T, 4) x, y, z, tilt with x, y minus the object's oldest planar position; "
+            "geometry (objects, 3) radius, height, push height, m (when the features read it); "
+            "reference (objects, 2) the robot now, object-centric (canonical frame); "
+            "robot (objects, candidates, 2) robot positions judged, object-centric; encoding (objects, E) from encode"
+        ),
+        "output": "b (objects, candidates): B >= 0 safe; B_global is the min over objects",
+    }
+    return {META + k: v for k, v in values.items()}
+
+
+def export_onnx(
+    reference: str | Path,
+    out: str | Path,
+    cards_dir: str | Path | None = None,
+    dataset: str | Path | None = None,
+    samples: int = 4096,
+    tolerance: float = TOLERANCE,
+    lstm: str = "op",
+) -> ExportReport:
+    """Write the barrier `reference` (a zoo name or folder) as ONNX graphs into `out`, once checked."""
+    onnxruntime()
+    onnx = require_onnx()
+    folder = resolve(reference, cards_dir)
+    barrier = load_barrier(reference, cards_dir)
+    record = barrier.record
+    digest = file_sha256(folder / WEIGHTS)
+    models = {role: barrier_graph(barrier, role, lstm, graph_metadata(record, digest, role)) for role in GRAPHS}
+    report = check_graphs(barrier, {r: m.SerializeToString() for r, m in models.items()}, check_inputs(barrier.config, dataset, samples), tolerance)
+    report.name = record.name
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    listed = {}
+    for role, model in models.items():
+        onnx.helper.set_model_props(model, {**{p.key: p.value for p in model.metadata_props}, META + "check_max_abs_delta_b": f"{report.largest:.3g}"})
+        path = out / FILES[role]
+        atomic_write_bytes(path, model.SerializeToString())
+        report.files.append(path)
+        listed[FILES[role]] = {"graph": role, "sha256": file_sha256(path)}
+    manifest = {
+        "name": record.name,
+        "weights_sha256": digest,
+        "opset": OPSET,
+        "lstm": lstm,
+        "files": listed,
+        "check": {"max_abs_delta_b": report.max_abs_delta, "values_compared": report.samples, "tolerance": tolerance},
+        "exported": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "code_version": __version__,
+    }
+    atomic_write_text(out / "export.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    report.files.append(out / "export.json")
+    return report
+
+
+def exported_metadata(path: str | Path) -> dict[str, Any]:
+    """An exported graph's `dcbf.*` metadata, JSON values decoded."""
+    meta = read_metadata(path)
+    for key in ("config", "object_features", "envelope", "filter_defaults"):
+        if key in meta:
+            meta[key] = json.loads(meta[key])
+    return meta
