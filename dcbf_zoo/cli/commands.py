@@ -53,6 +53,7 @@ from dcbf_zoo.sim.robots import ROBOTS
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
 from dcbf_zoo.zoo import export_onnx
 from dcbf_zoo.zoo.publish import publish
+from dcbf_zoo.zoo.record import CARD
 
 Subparsers = argparse._SubParsersAction
 COUNT = whole_number(1)
@@ -550,11 +551,18 @@ def add_export(commands: Subparsers) -> None:
     onnx.add_argument("--dataset", default=None, help=f"recorded windows to check on (default: the first found of {', '.join(export_onnx.DATASETS_CHECKED)})")
     onnx.add_argument("--samples", type=COUNT, default=4096, help="recorded windows checked, each at 17 robot positions (default 4096)")
     onnx.add_argument("--tolerance", type=positive_number, default=export_onnx.TOLERANCE, help=f"largest |ΔB| accepted (default {export_onnx.TOLERANCE:g})")
+    onnx.add_argument(
+        "--record", action="store_true",
+        help="once checked, list the files in the barrier's card (replacing an entry of the same --out): "
+        "a card in your own zoo, in --cards-dir or given by path, not the shipped zoo",
+    )
     onnx.set_defaults(run=run_export_onnx)
 
 
 def run_export_onnx(args: argparse.Namespace) -> int:
     out = _folder_out(args.out)
+    if args.record:  # refused before the graphs are built and checked, so a refusal writes nothing
+        export_onnx.recordable_folder(args.name, args.cards_dir)
     report = export_onnx.export_onnx(args.name, out, args.cards_dir, args.dataset, args.samples, args.tolerance)
     print(f"{report.name}: ONNX graphs checked against torch (one thread)")
     print("| inputs | B values compared | largest abs(ΔB) |")
@@ -564,6 +572,8 @@ def run_export_onnx(args: argparse.Namespace) -> int:
     print(f"largest |ΔB| = {report.largest:.2e} (tolerance {args.tolerance:g})")
     for path in report.files:
         print(f"wrote {path}")
+    if args.record:
+        print(f"recorded the export in {export_onnx.record_export(args.name, report, args.cards_dir) / CARD}")
     return 0
 
 

@@ -9,13 +9,28 @@ Nothing is written until the graphs answer as torch does: on the stored golden i
 `tests/golden/`) and on thousands of recorded dataset windows, every graph's B (the fused one, and
 encode then score) is compared with the torch barrier's on one thread. The largest |ΔB| is reported;
 above the tolerance (1e-5, well below any margin or near-tie the filter acts on) the export refuses.
+
+With `--record` (`record_export`), a checked export is also added to the barrier's card
+(`BarrierRecord.exports`: files, checksums and sizes, the check, versions, date; one entry per
+folder, replaced when the same folder is exported again). The card is rewritten with its weights'
+metadata as one pair (`publish.write_published`), tensors unchanged, so the weights file's checksum
+moves on: the entry keeps the checksum the graphs were made from, which their metadata carries.
+Only a card one may change is recorded in (`recordable_folder`): one in the user's own zoo, in a
+`--cards-dir`, or a barrier folder given by path. The shipped zoo looked up by name is refused,
+before anything is exported: an installed wheel's cards are package data, and a checkout's
+`cards/` are what the wheel ships, which a user's export folder is not; copying the barrier into
+one's own zoo (which comes first) is the way, and a maintainer who means to ship graphs beside a
+shipped card names its folder by path.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shlex
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +42,10 @@ from dcbf_zoo.barriers.modeling_onnx import FILES, META, onnxruntime, read_metad
 from dcbf_zoo.barriers.onnx_graphs import GRAPHS, OPSET, barrier_graph
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.files import atomic_write_bytes, atomic_write_text, file_sha256
-from dcbf_zoo.places import DATASETS, checkout_root, find
-from dcbf_zoo.zoo.load import load_barrier, resolve
-from dcbf_zoo.zoo.record import WEIGHTS
+from dcbf_zoo.places import CARDS, DATASETS, SHIPPED, checkout_root, find, is_path, shipped_dir
+from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
+from dcbf_zoo.zoo.publish import write_published
+from dcbf_zoo.zoo.record import CARD, WEIGHTS
 
 TOLERANCE = 1e-5
 """Largest |ΔB| between a graph and torch the export accepts."""
@@ -39,10 +55,18 @@ DATASETS_CHECKED = ("mixed-6-sample", "bottles-4")
 """Where recorded windows come from by default: the first of these the dataset search path holds."""
 PUSH_HEIGHT = 0.12
 """The zoo scenes' push height (m): the golden inputs' bottles are the paper's, 5 cm by 20 cm."""
+FORMAT = "onnx"
+"""An exported folder's format, as a card's `exports` entry names it."""
+VERSIONS = ("onnx", "onnxruntime", "torch")
+"""The packages (distribution names) whose versions an export records, beside dcbf_zoo's."""
 
 
 class ExportCheckError(ValueError):
     """The graphs do not answer as the torch barrier does: nothing was written."""
+
+
+class ExportRecordError(ValueError):
+    """An export that cannot be added to the barrier's card: the card was not changed."""
 
 
 @dataclass
@@ -53,10 +77,30 @@ class ExportReport:
     """Largest |ΔB| per input source (over every graph)."""
     samples: dict[str, int] = field(default_factory=dict)
     """B values compared per source."""
+    folder: Path | None = None
+    """Where the files were written (`--out`, as given)."""
+    weights_sha256: str = ""
+    """The checksum of the weights file the graphs were made from (each graph's `dcbf.weights_sha256`)."""
+    tolerance: float = TOLERANCE
+    exported: str = ""
+    """UTC time of the export, as `export.json` has it."""
+    versions: dict[str, str] = field(default_factory=dict)
+    """onnx, onnxruntime, torch and dcbf_zoo of the export (`export_versions`)."""
 
     @property
     def largest(self) -> float:
         return max(self.max_abs_delta.values())
+
+
+def export_versions() -> dict[str, str]:
+    """{"onnx": ..., "onnxruntime": ..., "torch": ..., "dcbf_zoo": ...} as installed here."""
+    found = {}
+    for name in VERSIONS:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = "missing"
+    return {**found, "dcbf_zoo": __version__}
 
 
 def _first_dataset() -> Path | None:
@@ -187,8 +231,8 @@ def export_onnx(
     digest = file_sha256(folder / WEIGHTS)
     models = {role: barrier_graph(barrier, role, lstm, graph_metadata(record, digest, role)) for role in GRAPHS}
     report = check_graphs(barrier, {r: m.SerializeToString() for r, m in models.items()}, check_inputs(barrier.config, dataset, samples), tolerance)
-    report.name = record.name
     out = Path(out)
+    report = replace(report, name=record.name, folder=out, weights_sha256=digest, tolerance=tolerance, versions=export_versions())
     out.mkdir(parents=True, exist_ok=True)
     listed = {}
     for role, model in models.items():
@@ -197,6 +241,7 @@ def export_onnx(
         atomic_write_bytes(path, model.SerializeToString())
         report.files.append(path)
         listed[FILES[role]] = {"graph": role, "sha256": file_sha256(path)}
+    report.exported = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     manifest = {
         "name": record.name,
         "weights_sha256": digest,
@@ -204,12 +249,78 @@ def export_onnx(
         "lstm": lstm,
         "files": listed,
         "check": {"max_abs_delta_b": report.max_abs_delta, "values_compared": report.samples, "tolerance": tolerance},
-        "exported": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "exported": report.exported,
         "code_version": __version__,
     }
     atomic_write_text(out / "export.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     report.files.append(out / "export.json")
     return report
+
+
+# -- recording an export in the card ----------------------------------------------------
+
+
+def recordable_folder(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
+    """The barrier folder whose card `record_export` may rewrite, or `ExportRecordError` saying how
+    to make one: the shipped zoo named by a zoo name is refused (see the module docstring), so are
+    an installed wheel's cards however named, and a folder this process cannot write."""
+    folder = resolve(reference, cards_dir)
+    shipped = not is_path(reference) and folder.resolve().parent == shipped_dir(CARDS).resolve()
+    installed = folder.resolve().is_relative_to(SHIPPED.resolve())
+    writable = all(os.access(p, os.W_OK) for p in (folder, folder / CARD, folder / WEIGHTS) if p.exists())
+    if shipped or installed or not writable:
+        why = "is in the zoo shipped with dcbf_zoo" if shipped or installed else "cannot be written here"
+        mine = user_cards_dir()
+        copy = f"mkdir -p {shlex.quote(str(mine))} && cp -r {shlex.quote(str(folder))} {shlex.quote(str(mine))}/"
+        raise ExportRecordError(
+            f"cannot record the export in the card of {str(reference)!r}: {folder} {why}; "
+            f"copy it into your own zoo first (it comes before the shipped one), `{copy}`, then export it again"
+        )
+    return folder
+
+
+def export_entry(report: ExportReport, card_folder: Path) -> dict[str, Any]:
+    """The card's `exports` entry of a checked export: its folder relative to the card's when inside
+    it (graphs that travel with the card), else as given; each file's checksum and size."""
+    out = Path(report.folder)
+    inside = out.resolve().is_relative_to(card_folder.resolve())
+    return {
+        "format": FORMAT,
+        "folder": out.resolve().relative_to(card_folder.resolve()).as_posix() if inside else str(out),
+        "opset": OPSET,
+        "weights_sha256": report.weights_sha256,
+        "files": {p.name: {"sha256": file_sha256(p), "bytes": p.stat().st_size} for p in report.files},
+        "check": {"max_abs_delta_b": report.largest, "values_compared": sum(report.samples.values()), "tolerance": report.tolerance},
+        "versions": dict(report.versions),
+        "exported": report.exported,
+    }
+
+
+def record_export(reference: str | Path, report: ExportReport, cards_dir: str | Path | None = None) -> Path:
+    """Add a checked export to the card of `reference` (a zoo name or folder), replacing the entry of
+    the same folder; the card and the weights' metadata are rewritten as one pair, atomically
+    (`publish.write_published`). Returns the barrier's folder. `ExportRecordError`, the card
+    unchanged, when the card may not be changed (`recordable_folder`) or its weights are not
+    those the graphs were made from (export again)."""
+    folder = recordable_folder(reference, cards_dir)
+    if not report.weights_sha256 or not report.folder:
+        raise ExportRecordError(f"the export of {report.name!r} names no weights or folder; expected the report `export_onnx` returned")
+    digest = file_sha256(folder / WEIGHTS)
+    if digest != report.weights_sha256:
+        raise ExportRecordError(
+            f"cannot record the export in {folder / CARD}: the graphs were made from weights {report.weights_sha256}, "
+            f"the card's are now {digest}; export it again"
+        )
+    barrier = load_barrier(folder)  # by path: the folder just checked, whatever the search path says now
+    entry = export_entry(report, folder)
+    exports = list(barrier.record.exports)
+    same = [i for i, e in enumerate(exports) if Path(e["folder"]) == Path(entry["folder"])]
+    if same:
+        exports[same[0]] = entry  # in its place: the card's order is the order of first export
+        exports = [e for i, e in enumerate(exports) if i not in same[1:]]
+    else:
+        exports.append(entry)
+    return write_published(barrier, replace(barrier.record, exports=exports), folder)
 
 
 def exported_metadata(path: str | Path) -> dict[str, Any]:

@@ -82,6 +82,12 @@ class BarrierRecord:
     benchmark_versions: dict[str, str] = field(default_factory=dict)
     """MuJoCo, torch and NumPy that measured `benchmark` and `calibration` (they can be newer than
     the weights: `dcbf benchmark --update-cards` rewrites them)."""
+    exports: list[dict[str, Any]] = field(default_factory=list)
+    """Folders of graphs exported from these weights for other runtimes (`dcbf export onnx NAME
+    --out DIR --record`, `zoo.export_onnx.export_entry`), one per folder: format, folder, opset,
+    the weights' checksum the graphs carry, files {name: {sha256, bytes}}, the check against torch,
+    versions, UTC date. Empty for a card never exported, which then reads and renders as cards
+    written before exports were kept."""
 
     @property
     def training_data(self) -> list[dict[str, Any]]:
@@ -103,6 +109,8 @@ class BarrierRecord:
             del values["datasets"]
         if not values["aliases"]:  # likewise a record without aliases
             del values["aliases"]
+        if not values["exports"]:  # and one never exported
+            del values["exports"]
         return json.dumps({"record_format": RECORD_FORMAT, **values}, sort_keys=True)
 
     @classmethod
@@ -182,11 +190,13 @@ class BarrierRecord:
                 **({"envelope": self.envelope} if self.envelope else {}),
                 **({"versions": self.versions} if self.versions else {}),
                 **({"benchmark_versions": self.benchmark_versions} if self.benchmark_versions else {}),
+                **({"exports": self.exports} if self.exports else {}),
             },
         }
 
     def card(self, weights_sha256: str) -> str:
-        """The model card: front matter, then intended use, training, results, pictures, limitations."""
+        """The model card: front matter, then intended use, training, results, pictures, exported
+        graphs, limitations."""
         fm = yaml.safe_dump(self.front_matter(weights_sha256), sort_keys=False).rstrip()
         lines = ["---", fm, "---", "", f"# {self.name}", ""]
         lines += [self.summary or "A Dense Contact Barrier Function for pushing through bottles on a table.", ""]
@@ -197,6 +207,8 @@ class BarrierRecord:
             lines += self._calibration()
         for figure in self.figures:
             lines += ["", f"![{figure['caption']}]({figure['file']})", "", f"*{figure['caption']}*"]
+        if self.exports:
+            lines += self._exports()
         lines += ["", "## Limitations", ""]
         lines += [f"- {item}" for item in self.limitations] or ["- Not yet evaluated in closed loop."]
         return "\n".join(lines) + "\n"
@@ -283,6 +295,22 @@ class BarrierRecord:
             "",
             *_table(cal["rows"]),
         ]
+
+    def _exports(self) -> list[str]:
+        lines = ["", "## Exported graphs"]
+        for e in self.exports:
+            v, check = e["versions"], e["check"]
+            lines += [
+                "",
+                f"`{e['folder']}`: {e['format'].upper()} opset {e['opset']}, exported {e['exported']} with "
+                + ", ".join(f"{k} {v[k]}" for k in sorted(v))
+                + f"; against torch, the largest |ΔB| over {check['values_compared']} values is {check['max_abs_delta_b']:.2e}.",
+                "",
+                "| file | sha256 | bytes |",
+                "|---|---|---|",
+                *[f"| {file} | `{f['sha256']}` | {f['bytes']} |" for file, f in sorted(e["files"].items())],
+            ]
+        return lines
 
     def registry_entry(self) -> dict[str, Any]:
         """What `dcbf zoo list` shows."""
