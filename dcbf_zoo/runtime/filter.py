@@ -28,10 +28,11 @@ changes a decision.
 
 Inference runs on `FilterConfig.threads` torch threads (one unless told otherwise), set for the
 step and restored after, so the filter neither fights a busy core nor changes the caller's setting.
-`FilterConfig.backend = "onnxruntime"` runs the barrier's fused ONNX graph instead
-(`barriers.modeling_onnx`): one call a step scores the nominal move and every candidate against
-every evaluated object, into buffers reused from step to step; the decisions are torch's, but for
-near-ties (B equal to within float error, ~1e-6).
+`FilterConfig.backend = "onnxruntime"` runs the barrier's ONNX graphs instead (`barriers.onnx_graphs`);
+the decisions are torch's, but for near-ties (B equal to within float error, ~1e-6). On either, a step
+encodes each evaluated object once (an object at rest keeps its encoding from the step before,
+`barriers.scoring`) and scores the moves nearest u first, a batch a call, until the choice is
+settled (`BATCHES`): the choice scoring every candidate would make, at a fraction of the work.
 """
 
 from __future__ import annotations
@@ -43,10 +44,10 @@ from typing import Any
 
 import numpy as np
 
-from dcbf_zoo.barriers.inference import Barrier, encode_window, score_actions, torch_threads
-from dcbf_zoo.barriers.modeling_onnx import fused_session
+from dcbf_zoo.barriers.inference import Barrier, torch_threads
+from dcbf_zoo.barriers.scoring import StepScorer
 from dcbf_zoo.configs import from_known_fields
-from dcbf_zoo.runtime.candidates import FALLBACKS, TIES, candidate_actions, choose, clip_to
+from dcbf_zoo.runtime.candidates import FALLBACKS, NEAR, TIES, candidate_actions, choose, clip_to
 from dcbf_zoo.runtime.envelope import Envelope, is_close
 from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
 from dcbf_zoo.runtime.estimate import NoiseMeter, line_fit, moving
@@ -111,8 +112,8 @@ class FilterConfig:
     its window, and a moving one as observed (`runtime.estimate`); False reads every object as
     observed. Exact states are never smoothed."""
     backend: str = "torch"
-    """What runs the barrier: `torch`, or `onnxruntime` (its fused ONNX graph, one call a step, on
-    `threads` threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""
+    """What runs the barrier: `torch`, or `onnxruntime` (its encode and score ONNX graphs, on `threads`
+    threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -161,6 +162,13 @@ class FilterConfig:
 BACKENDS = ("torch", "onnxruntime")
 
 
+BATCHES = (9, 16, 32)
+"""Moves scored per call when a step is decided, nearest u first: u and the 8 candidates nearest
+it, then 16 more, 32, and the rest. Most refused moves are settled by a candidate near them, so most
+steps score a sixth of the grid; the choice is the one scoring every candidate gives, since every
+candidate as near u as the chosen one is scored (`_decide`)."""
+
+
 CARD_RULES = {"ties": "grid", "fallback": "safest"}
 """The choice rules of a card whose `filter_defaults` name none: the zoo's first cards were measured
 under them, and keep behaving as they were measured."""
@@ -189,13 +197,14 @@ class SafetyFilter:
         self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
         self._tracks = ObjectTracks(self.config.hold_missing)
         self._noise = NoiseMeter(self.history_length)
-        # the onnxruntime backend's session, built once (None on torch): a missing onnxruntime is one line here
-        self._fused = fused_session(barrier, self.config.threads) if self.config.backend == "onnxruntime" else None
+        # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
+        self._scorer = StepScorer(barrier, self.config.backend, self.config.threads)
         self.reset()
 
     def reset(self) -> None:
         """Forget every object's history and every envelope warning (call at the start of an episode)."""
         self._objects.reset()
+        self._scorer.forget()
         self._history: np.ndarray | None = None  # (T, N, 4) the barrier's window, oldest first
         self._steps = 0
         self._measured = self.envelope.control_period
@@ -235,6 +244,7 @@ class SafetyFilter:
         restarted = self._objects.push(now, self._tracks.update(now, objects))
         if restarted:
             self._noise.reset()
+            self._scorer.forget()
         self._noise.update(objects, robot, self.config.radius, again=not restarted and abs(now - previous) <= MATCH)
         self._history = backfill(self._objects.window())
         self._steps += 1
@@ -346,7 +356,7 @@ class SafetyFilter:
                 info.update(nothing_evaluated(self.config, u))
         else:
             # torch's threads are set once for the step's encoding and both scorings; onnxruntime has its own
-            with torch_threads(self.config.threads) if self._fused is None else nullcontext():
+            with torch_threads(self.config.threads) if self.config.backend == "torch" else nullcontext():
                 u_safe, info = self._decide(robot, u, which, restarted, explain)
         info.update(control_period=period, envelope=envelope)
         if explain and scale != 1.0 and "candidates" in info:
@@ -361,11 +371,9 @@ class SafetyFilter:
         which = self._evaluated(robot)
         if len(which) == 0:
             return np.full(len(actions), np.inf)
-        if self._fused is not None:
-            return self._fused_scores(which, robot, actions).min(axis=0)
-        with torch_threads(self.config.threads):
-            encoding, origin = self._encode(which, robot)
-            return self._score(encoding, origin, robot, actions).min(axis=0)
+        with torch_threads(self.config.threads) if self.config.backend == "torch" else nullcontext():
+            self._begin(which, robot)
+            return self._scores(robot, actions).min(axis=0)
 
     def _keep_history(self, objects: Any, time: Any) -> bool:
         """On an untrusted step: readable object states at a readable time still extend the
@@ -381,60 +389,75 @@ class SafetyFilter:
         self, robot: np.ndarray, u: np.ndarray, which: np.ndarray, restarted: bool, explain: bool = False
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Keep u when B_global(r + (1 + lead) u) >= margin, else the nearest safe candidate (or the
-        safest); with `explain`, info also keeps the scores behind the choice."""
+        best fallback). The moves are scored nearest u first, in batches (`BATCHES`), until the
+        choice is settled: a safe candidate, and every candidate as near u as it scored; every one
+        when none is safe. info's `n_candidates` counts the moves scored, u included; `explain`
+        scores the rest after the choice, to show them all."""
         zero, cfg = np.zeros(2), self.config
-        if self._fused is not None:  # one call: the nominal move and every candidate, against every object
-            candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
-            both = self._fused_scores(which, robot, np.concatenate([u[None], candidates]))
-            scores = both[:, :1]
-        else:
-            encoding, origin = self._encode(which, robot)  # once per step, shared by every candidate
-            scores = self._score(encoding, origin, robot, u[None])  # (M, 1)
-        if not np.all(np.isfinite(scores)):
-            return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
-        b_nominal = float(scores.min())
-        if b_nominal >= self.config.margin:
+        candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
+        distance = np.linalg.norm(candidates - u, axis=1)
+        order = np.argsort(distance, kind="stable")  # u itself (index 0, distance 0) first
+        self._begin(which, robot)
+        scores = np.empty((len(which), len(candidates)))
+        done = np.zeros(len(candidates), bool)
+        untrusted = lambda: self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)  # noqa: E731
+        batches, start, b_nominal = iter(BATCHES), 0, None
+        while True:
+            stop = min(len(candidates), start + next(batches, len(candidates)))
+            batch = order[start:stop]
+            part = self._scores(robot, candidates[batch])
+            if not np.all(np.isfinite(part)):
+                return zero, untrusted()
+            scores[:, batch], done[batch], start = part, True, stop
+            if b_nominal is None:  # the first batch holds u
+                b_nominal = float(scores[:, 0].min())
+                if b_nominal >= cfg.margin:
+                    break
+            b = np.min(scores, axis=0, initial=np.inf, where=done[None, :])
+            safe = done & (b >= cfg.margin)
+            if start == len(candidates) or (safe.any() and distance[order[start]] > np.min(distance[safe]) + NEAR):
+                break
+        n_scored = int(np.count_nonzero(done))
+        if b_nominal >= cfg.margin:
             info = self._info(
                 b_global=b_nominal,
                 b_nominal=b_nominal,
                 nominal_kept=True,
                 binding_object=int(which[int(np.argmin(scores[:, 0]))]),
                 n_objects_evaluated=len(which),
-                n_candidates=1,
+                n_candidates=n_scored,
                 history_reset=restarted,
             )
             if explain:
-                info.update(explanation(self.config, self._history, robot, which, u[None], scores, 0, self._why(which)))
+                info.update(explanation(self.config, self._history, robot, which, u[None], scores[:, :1], 0, self._why(which)))
             return u, info
-        if self._fused is None:
-            candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
-            scores = self._score(encoding, origin, robot, candidates)  # (M, C), one batched call
-        else:
-            scores = both[:, 1:]
-        if not np.all(np.isfinite(scores)):
-            return zero, self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)
-        b = scores.min(axis=0)
-        best, fallback = choose(candidates, b, u, cfg.margin, cfg.ties, cfg.fallback)
+        scored = np.flatnonzero(done)  # in the grid's order, as `choose` breaks its ties
+        pick, fallback = choose(candidates[scored], b[scored], u, cfg.margin, cfg.ties, cfg.fallback)
+        best = int(scored[pick])
         info = self._info(
             b_global=float(b[best]),
             b_nominal=b_nominal,
             fallback=fallback,
             binding_object=int(which[int(np.argmin(scores[:, best]))]),
             n_objects_evaluated=len(which),
-            n_candidates=len(candidates),
+            n_candidates=n_scored,
             history_reset=restarted,
         )
         if explain:
+            if n_scored < len(candidates):  # the rest too, for the picture: the choice is made
+                rest = np.flatnonzero(~done)
+                scores[:, rest] = self._scores(robot, candidates[rest])
             info.update(explanation(self.config, self._history, robot, which, candidates, scores, best, self._why(which)))
         return candidates[best], info
 
-    def _encode(self, which: np.ndarray, robot: np.ndarray):
-        if len(self._lost):  # the unknown objects at the end of `which` are not the barrier's to judge
-            which = which[: len(which) - len(self._lost)]
-            if len(which) == 0:
-                return None, None
-        geometry = None if self._object_geometry is None else self._object_geometry[which]
-        return encode_window(self.barrier, self._read(which), self.config.threads, geometry, robot)
+    def _begin(self, which: np.ndarray, robot: np.ndarray) -> None:
+        """Encode the step's known evaluated objects once (`barriers.scoring`); the unknown ones at
+        the end of `which` are not the barrier's to judge (`_scores` adds their rows)."""
+        known = which[: len(which) - len(self._lost)]
+        self._n_known = len(known)
+        if len(known):
+            geometry = None if self._object_geometry is None else self._object_geometry[known]
+            self._scorer.begin(self._read(known), geometry, robot, known)
 
     def _read(self, which: np.ndarray) -> np.ndarray:
         """(T, M, 4) the window the barrier reads for the objects `which`: as observed, or, under
@@ -445,33 +468,11 @@ class SafetyFilter:
             window[:, resting] = line_fit(window[:, resting])  # `window` is a copy (fancy indexing)
         return window
 
-    def _score(self, encoding, origin: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    def _scores(self, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """(M, C) B of every evaluated object (of the last `_begin`) for each of (C, 2) actions; the
+        unknown objects' rows after (`tracks.approach`)."""
         judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)
-        if not len(self._lost):
-            return score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
-        learned = np.zeros((0, len(judged))) if encoding is None else score_actions(self.barrier, encoding, origin, robot, judged, self.config.threads)
-        return np.vstack([learned, approach(robot, judged, self._tracks.last[self._lost, :2], self.config.margin)])
-
-    def _fused_scores(self, which: np.ndarray, robot: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """(M, C) B of every evaluated object and action in one call of the fused graph, the inputs
-        put in each object's frame exactly as `encode_window` and `score_actions` put them; the
-        unknown objects' rows after, as `_score` adds them."""
-        judged = actions if self.config.lead == 0 else actions * (1.0 + self.config.lead)
-        known = which[: len(which) - len(self._lost)]
-        learned = np.zeros((0, len(judged)))
-        if len(known):
-            window = self._read(known)
-            feeds = self._fused.inputs(len(known), len(judged))
-            history = feeds["history"]
-            history[...] = window.transpose(1, 0, 2)
-            origin = history[:, 0, :2].copy()
-            history[:, :, :2] -= origin[:, None, :]
-            if "geometry" in feeds:
-                feeds["geometry"][...] = self._object_geometry[known]
-            if "reference" in feeds:
-                feeds["reference"][...] = robot - origin
-            feeds["robot"][...] = robot[None, None, :] + judged[None, :, :] - origin[:, None, :]
-            learned = self._fused.run().astype(np.float64)
+        learned = self._scorer.score(judged) if self._n_known else np.zeros((0, len(judged)))
         if not len(self._lost):
             return learned
         return np.vstack([learned, approach(robot, judged, self._tracks.last[self._lost, :2], self.config.margin)])

@@ -17,7 +17,9 @@ def agrees_with_the_decision(u: np.ndarray, info: dict) -> None:
     """The explanation names the move returned, its B is b_global, and the binding object is the argmin."""
     c, b, m = len(info["candidates"]), info["candidate_b"], len(info["evaluated"])
     assert info["candidates"].shape == (c, 2) and b.shape == (c,) and info["object_b"].shape == (m,)
-    assert len(info["evaluated_why"]) == m and info["n_candidates"] == c and info["n_objects_evaluated"] == m
+    assert len(info["evaluated_why"]) == m and info["n_objects_evaluated"] == m
+    # kept: u is the move shown; refused: every candidate, of which the step scored n_candidates
+    assert c == 1 if info["nominal_kept"] else c >= info["n_candidates"]
     np.testing.assert_allclose(info["candidates"][info["chosen"]], u)
     assert b[info["chosen"]] == pytest.approx(info["b_global"])
     assert info["object_b"].min() == pytest.approx(info["b_global"])
@@ -27,7 +29,7 @@ def agrees_with_the_decision(u: np.ndarray, info: dict) -> None:
 def test_a_rejected_nominal_explains_every_candidate_and_the_choice():
     f = SafetyFilter(DiscBarrier(clearance=0.1))
     u, info = f.step([0, 0], [UPRIGHT(0.105, 0), UPRIGHT(0.0, 0.2), UPRIGHT(2.0, 0)], [0.01, 0], explain=True)
-    assert not info["nominal_kept"] and info["n_candidates"] == 66 and info["margin"] == 0.0
+    assert not info["nominal_kept"] and len(info["candidates"]) == 66 and info["margin"] == 0.0
     agrees_with_the_decision(u, info)
     np.testing.assert_array_equal(info["evaluated"], [0, 1])  # the far one is neither near nor moving
     assert info["evaluated_why"] == ["near", "near"]

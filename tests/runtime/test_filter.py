@@ -6,6 +6,7 @@ from hypothesis.extra.numpy import arrays
 from toy_barriers import DiscBarrier
 
 from dcbf_zoo.runtime import FilterConfig, SafetyFilter, candidate_actions, choose
+from dcbf_zoo.runtime.filter import BATCHES
 
 UPRIGHT = lambda x, y: [x, y, 0.1, 0.0]
 
@@ -31,7 +32,8 @@ def test_keeps_the_nominal_action_when_it_is_safe():
     f = SafetyFilter(barrier)
     u, info = f.step([0, 0], [UPRIGHT(0.25, 0)], [0.01, 0])
     np.testing.assert_array_equal(u, [0.01, 0])
-    assert info["nominal_kept"] and info["n_candidates"] == 1 and info["b_global"] == pytest.approx(0.24 - 0.1)
+    # the first call scores u and the candidates nearest it (`BATCHES`): u was kept on that one call
+    assert info["nominal_kept"] and info["n_candidates"] == BATCHES[0] and info["b_global"] == pytest.approx(0.24 - 0.1)
 
 
 def test_replaces_an_unsafe_nominal_with_the_nearest_safe_candidate():
@@ -45,9 +47,12 @@ def test_replaces_an_unsafe_nominal_with_the_nearest_safe_candidate():
     safe = np.linalg.norm(np.array([0.105, 0]) - c, axis=1) >= 0.1
     nearest = c[safe][np.argmin(np.linalg.norm(c[safe] - [0.01, 0], axis=1))]
     np.testing.assert_allclose(u, nearest)
-    assert info["binding_object"] == 0 and info["n_candidates"] == 66
+    # scored nearest u first, a batch a call, until the choice was settled: not the whole grid
+    assert info["binding_object"] == 0 and info["n_candidates"] < 66
     assert barrier.encode_calls == 1  # history encoded once, shared by nominal check and candidates
-    assert barrier.score_shapes[-1] == (1, 66, 2)  # every (object, candidate) pair in one call
+    sizes = [shape[1] for shape in barrier.score_shapes]
+    assert sizes[:-1] == list(BATCHES[: len(sizes) - 1]) and sizes[-1] <= (BATCHES + (66,))[len(sizes) - 1]
+    assert sum(shape[1] for shape in barrier.score_shapes) == info["n_candidates"]
 
 
 def test_falls_back_to_the_safest_candidate_when_none_is_safe_under_the_papers_rule():
@@ -171,3 +176,33 @@ def test_a_margin_refuses_moves_the_barrier_calls_safe_by_a_hair():
 def test_a_negative_margin_is_refused_by_name():
     with pytest.raises(ValueError, match="FilterConfig.margin=-0.1"):
         FilterConfig(margin=-0.1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    objects=arrays(np.float64, (6, 2), elements=st.floats(-0.2, 0.2)),
+    heading=st.floats(-np.pi, np.pi),
+    length=st.floats(0.001, 0.01),
+    clearance=st.sampled_from([0.05, 0.08, 0.12]),
+    ties=st.sampled_from(["grid", "barrier"]),
+    fallback=st.sampled_from(["safest", "no-retreat"]),
+    margin=st.sampled_from([0.0, 0.01]),
+)
+def test_scoring_nearest_first_chooses_what_scoring_every_candidate_chooses(objects, heading, length, clearance, ties, fallback, margin):
+    """The filter scores moves nearest u first and stops once the choice is settled; the choice is
+    the one `choose` makes with every candidate's B (`global_b`), tie rules and fallbacks alike."""
+    barrier = DiscBarrier(clearance=clearance)
+    f = SafetyFilter(barrier, ties=ties, fallback=fallback, margin=margin, radius=1.0)
+    u_nom = length * np.array([np.cos(heading), np.sin(heading)])
+    u, info = f.step([0, 0], [UPRIGHT(x, y) for x, y in objects], u_nom)
+    candidates = candidate_actions(u_nom, 16, 4, 0.01)
+    b = f.global_b([0, 0], candidates)
+    if b[0] >= margin:
+        assert info["nominal_kept"]
+        np.testing.assert_array_equal(u, u_nom)
+        return
+    best, fell_back = choose(candidates, b, u_nom, margin, ties, fallback)
+    assert not info["nominal_kept"] and info["fallback"] == fell_back
+    np.testing.assert_array_equal(u, candidates[best])
+    assert info["b_global"] == pytest.approx(b[best], abs=1e-12)
+    assert info["n_candidates"] == 66 or not fell_back  # a fallback is chosen among the whole grid

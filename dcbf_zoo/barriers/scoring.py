@@ -1,0 +1,192 @@
+"""One control step's questions to a barrier: each evaluated object encoded once, the moves scored in batches.
+
+A filter step asks B of every evaluated object for several moves: the nominal one, then, when it is
+refused, candidates in order of their distance to it. `StepScorer` answers for either backend
+(`torch`, or `onnxruntime` on the barrier's `encode` and `score` graphs, `onnx_graphs`):
+
+- `begin(window, geometry, robot, ids)` puts each object's history in its own frame and encodes it,
+  once for all the step's moves;
+- `score(moves)` gives B (M, C) of moves (C, 2), the robot at robot + move in each object's frame:
+  the arithmetic of `inference.encode_window` and `score_actions`, so either backend's numbers are
+  theirs to float error.
+
+An object at rest keeps its encoding from step to step. Its history, in its own frame, has every
+planar position zero, so what the history encoder reads of it (its height and tilt, its geometry;
+in the canonical frame a zero turned is still zero, and its mirror sign is zero) does not change
+while it stays still; only its frame, which turns with the robot, is computed again (in numpy, six
+numbers). "At rest" and "unchanged" are to within `STILL` of a metre and of a radian: a simulator's
+resting bottle jitters by 1e-9 to 1e-6 (MuJoCo's contact solver), far below anything the barrier
+was trained to tell apart (its data's objects are 2 mm in motion before they count as moving); the
+error this costs in B is measured in `tests/barriers/test_scoring.py`. The encoder runs on the
+objects that moved, appeared, or changed; `begin` keys the kept encodings by the caller's object
+`ids` (stable within an episode; `forget` at a new one).
+This holds for the kinds whose encoding is laid out as the paper's barrier's (the history encoder's
+state, then the canonical frame's map): `dcbf-lstm` and its export, `dcbf-onnx`. Any other kind is
+encoded whole every step.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dcbf_zoo.barriers.frames import FRAME_WIDTH
+from dcbf_zoo.barriers.inference import Barrier, reads_reference
+from dcbf_zoo.barriers.modeling_onnx import FILES, OnnxBarrier, onnxruntime, require_onnx, session
+from dcbf_zoo.barriers.onnx_graphs import barrier_graph
+
+SCORING_BACKENDS = ("torch", "onnxruntime")
+STILL = 1e-6
+"""m and rad: an object whose planar positions all lie within this of its oldest one is at rest, and
+its kept encoding stands while its height and tilt stay within this of those it was encoded with."""
+
+
+def encoding_layout(barrier: Barrier) -> int | None:
+    """H, the columns of an encoding that are the history encoder's state (the rest, in the
+    canonical frame, its map), for a kind whose still objects' encodings can be kept; else None."""
+    torch_kind = hasattr(barrier, "history_encoder") and getattr(barrier.config, "type", None) == "dcbf-lstm"
+    if (torch_kind or isinstance(barrier, OnnxBarrier)) and getattr(barrier.config, "lstm_layers", 1) == 1:
+        return int(barrier.config.lstm_hidden)
+    return None
+
+
+def still_frames(reference: np.ndarray) -> np.ndarray:
+    """(M, FRAME_WIDTH) float32 the canonical frames (`frames.canonical_planar`, flattened) of objects at
+    rest, whose mirror sign is zero, given the robot now in each object's frame (M, 2) float32."""
+    norm = np.maximum(np.sqrt(np.sum(reference * reference, axis=1, dtype=np.float32)), np.float32(1e-12))
+    unit = reference / norm[:, None]
+    cos, sin = unit[:, 0], unit[:, 1]
+    frames = np.zeros((len(reference), FRAME_WIDTH), np.float32)  # (along, across, across * 0) per row
+    frames[:, 0], frames[:, 1], frames[:, 3], frames[:, 4] = cos, -sin, sin, cos
+    return frames
+
+
+class StepScorer:
+    """B of a step's moves against the objects it evaluates, the histories encoded once a step."""
+
+    def __init__(self, barrier: Barrier, backend: str = "torch", threads: int = 1, keep_still: bool = True) -> None:
+        if backend not in SCORING_BACKENDS:
+            raise ValueError(f"backend={backend!r}: expected one of {SCORING_BACKENDS}")
+        self.barrier = barrier
+        self.backend = backend
+        self._reference = reads_reference(barrier)
+        self._hidden = encoding_layout(barrier) if keep_still else None
+        self._sessions = onnx_sessions(barrier, threads) if backend == "onnxruntime" else None
+        self.encoded = 0  # objects the last `begin` ran the encoder on (the rest were kept)
+        self.forget()
+
+    def forget(self) -> None:
+        """Drop every kept encoding (a new episode: the ids may name other objects)."""
+        self._kept_h = np.zeros((0, self._hidden or 0), np.float32)  # (N, H) by id
+        self._kept_key = np.zeros((0, 0, 2), np.float32)  # (N, T, 2) height and tilt of the still window
+        self._kept_geometry = np.zeros((0, 3), np.float32)
+        self._kept = np.zeros(0, bool)
+
+    def begin(self, window: np.ndarray, geometry: np.ndarray | None, robot: np.ndarray, ids: np.ndarray | None = None) -> None:
+        """Encode the histories `window` (T, M, 4), oldest first, of objects `ids` (M,) (None: keep
+        nothing), with their geometry (M, 3) when the barrier reads it, the robot now at `robot` (2,)."""
+        hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
+        origin = hist[:, 0, :2].copy()
+        hist[:, :, :2] -= origin[:, None, :]
+        self._origin, self._robot = origin, robot
+        reference = (robot - origin).astype(np.float32) if self._reference else None
+        geometry = None if geometry is None else np.asarray(geometry, np.float32)
+        if self._hidden is None or ids is None:
+            self.encoded = len(hist)
+            self._encoding = self._encode(hist, geometry, reference)
+            return
+        hit, still = self._lookup(hist, geometry, ids)
+        miss = ~hit
+        self.encoded = int(np.count_nonzero(miss))
+        if not hit.any():
+            encoding = self._numpy(self._encode(hist, geometry, reference))
+        else:
+            width = self._hidden + (FRAME_WIDTH if self._reference else 0)
+            encoding = np.empty((len(hist), width), np.float32)
+            encoding[hit, : self._hidden] = self._kept_h[ids[hit]]
+            if self._reference:
+                encoding[hit, self._hidden :] = still_frames(reference[hit])
+            if self.encoded:
+                pick = lambda a: None if a is None else a[miss]  # noqa: E731
+                encoding[miss] = self._numpy(self._encode(hist[miss], pick(geometry), pick(reference)))
+        keep = miss & still
+        if keep.any():
+            self._store(ids[keep], encoding[keep, : self._hidden], hist[keep, :, 2:], None if geometry is None else geometry[keep])
+        self._encoding = encoding
+
+    def score(self, moves: np.ndarray) -> np.ndarray:
+        """B (M, C) float64 of every (object, move) pair, for (C, 2) moves from the robot of `begin`."""
+        robots = (self._robot[None, None, :] + moves[None, :, :] - self._origin[:, None, :]).astype(np.float32)
+        if self._sessions is not None:
+            encoding = self._encoding
+            return self._sessions[1].run(None, {"encoding": encoding, "robot": robots})[0].astype(np.float64)
+        import torch
+
+        encoding = torch.from_numpy(self._encoding) if isinstance(self._encoding, np.ndarray) else self._encoding
+        with torch.inference_mode():
+            return self.barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
+
+    # -- kept encodings ------------------------------------------------------------------
+
+    def _lookup(self, hist: np.ndarray, geometry: np.ndarray | None, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M,) whether each object's encoding is kept and still valid, and whether it is at rest."""
+        still = np.all(np.abs(hist[:, :, :2]) <= STILL, axis=(1, 2))
+        if not len(self._kept) or self._kept_key.shape[1] != hist.shape[1]:
+            return np.zeros(len(hist), bool), still
+        known = ids < len(self._kept)
+        hit = still & known
+        if hit.any():
+            at = np.where(known, ids, 0)
+            hit &= self._kept[at] & np.all(np.abs(self._kept_key[at] - hist[:, :, 2:]) <= STILL, axis=(1, 2))
+            if geometry is not None:
+                hit &= np.all(self._kept_geometry[at] == geometry, axis=1)
+        return hit, still
+
+    def _store(self, ids: np.ndarray, h: np.ndarray, key: np.ndarray, geometry: np.ndarray | None) -> None:
+        need = int(ids.max()) + 1
+        if need > len(self._kept) or self._kept_key.shape[1] != key.shape[1]:
+            size = max(need, 2 * len(self._kept))
+            grow = lambda a, shape: np.concatenate([a, np.zeros((size - len(a), *shape), np.float32)])  # noqa: E731
+            if self._kept_key.shape[1] != key.shape[1]:
+                self.forget()
+                self._kept_key = np.zeros((0, key.shape[1], 2), np.float32)
+            self._kept_h = grow(self._kept_h, (self._hidden,))
+            self._kept_key = grow(self._kept_key, key.shape[1:])
+            self._kept_geometry = grow(self._kept_geometry, (3,))
+            self._kept = np.concatenate([self._kept, np.zeros(size - len(self._kept), bool)])
+        self._kept_h[ids], self._kept_key[ids], self._kept[ids] = h, key, True
+        if geometry is not None:
+            self._kept_geometry[ids] = geometry
+
+    # -- the backends --------------------------------------------------------------------
+
+    def _encode(self, hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None):
+        if self._sessions is not None:
+            feeds = {"history": hist}
+            if geometry is not None:
+                feeds["geometry"] = geometry
+            if reference is not None:
+                feeds["reference"] = np.ascontiguousarray(reference)
+            return self._sessions[0].run(None, feeds)[0]
+        import torch
+
+        inputs = [torch.from_numpy(hist), None if geometry is None else torch.from_numpy(np.ascontiguousarray(geometry))]
+        if reference is not None:
+            inputs.append(torch.from_numpy(np.ascontiguousarray(reference)))
+        with torch.inference_mode():
+            return self.barrier.encode(*inputs) if reference is not None or geometry is not None else self.barrier.encode(inputs[0])
+
+    @staticmethod
+    def _numpy(encoding) -> np.ndarray:
+        return encoding if isinstance(encoding, np.ndarray) else encoding.numpy()
+
+
+def onnx_sessions(barrier: Barrier, threads: int = 1):
+    """The (encode, score) onnxruntime sessions of any barrier that has graphs: an `OnnxBarrier`'s
+    exported files, or a torch `DenseContactBarrier` written out in memory (`onnx_graphs`)."""
+    if isinstance(barrier, OnnxBarrier):
+        return tuple(session(barrier.folder / FILES[g], threads) for g in ("encode", "score"))
+    if not hasattr(barrier, "history_encoder"):
+        raise ValueError(f"barrier kind {barrier.config.type!r} has no ONNX graph; the onnxruntime backend runs dcbf-lstm and dcbf-onnx barriers")
+    onnxruntime()  # the backend's own message first, before onnx's
+    require_onnx()
+    return tuple(session(barrier_graph(barrier, g).SerializeToString(), threads) for g in ("encode", "score"))
