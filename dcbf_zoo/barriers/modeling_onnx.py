@@ -118,6 +118,8 @@ class FusedSession:
                 view = views[name]
                 self._binding.bind_input(name, "cpu", 0, np.float32, list(view.shape), view.ctypes.data)
             self._binding.bind_output("b", "cpu", 0, np.float32, [m, c], out.ctypes.data)
+            if len(self.session.get_outputs()) > 1:  # the encoding, which this one-call use has no need of
+                self._binding.bind_output("encoding", "cpu")
             self._bound = (m, c)
         self.session.run_with_iobinding(self._binding)
         return out

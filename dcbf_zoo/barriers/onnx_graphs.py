@@ -5,8 +5,9 @@ Three graphs, the same arithmetic as `DenseContactBarrier`, the object frame inc
 - `encode`: history (M, T, 4) object-centric, [geometry (M, 3)], [reference (M, 2)] -> encoding
   (M, E), E = lstm_hidden (+ 6, the frame map, in the canonical frame), exactly `encode`'s layout;
 - `score`: encoding (M, E), robot (M, C, 2) object-centric -> b (M, C), exactly `score`;
-- `barrier`: the two fused, history [, geometry] [, reference], robot (M, C, 2) -> b (M, C): what a
-  filter runs once per control step, every evaluated object and every candidate in one call.
+- `barrier`: the two fused, history [, geometry] [, reference], robot (M, C, 2) -> b (M, C), and the
+  encoding (M, E) as a second output: a filter step's first call, which scores its first moves and
+  keeps the encoding for any more it scores with `score` (a runtime that wants B alone ignores it).
 
 `geometry` is an input only for a barrier whose features read it, `reference` (the robot now, in
 each object's frame) only for a barrier in the canonical frame (`frames`). M (objects) and C
@@ -257,15 +258,14 @@ def barrier_graph(barrier, graph: str = "barrier", lstm: str = "op", metadata: d
         outputs = [value("b", ["objects", "candidates"])]
     else:
         h, frame = _encode(g, barrier, "history", "geometry" if "geometry" in names else None, "reference" if "reference" in names else None, lstm)
-        if graph == "encode":
-            inputs = encoded
-            flat = [h] if frame is None else [h, g.op("Reshape", frame, g.const([-1, FRAME_WIDTH], "shape", np.int64))]
-            g.op("Concat", *flat, axis=-1, out="encoding") if len(flat) > 1 else g.op("Identity", h, out="encoding")
-            outputs = [value("encoding", ["objects", width])]
-        else:
+        flat = [h] if frame is None else [h, g.op("Reshape", frame, g.const([-1, FRAME_WIDTH], "shape", np.int64))]
+        g.op("Concat", *flat, axis=-1, out="encoding") if len(flat) > 1 else g.op("Identity", h, out="encoding")
+        outputs = [value("encoding", ["objects", width])]
+        inputs = encoded
+        if graph == "barrier":  # B first; the encoding too, for more moves scored later in the same step
             inputs = [*encoded, robot]
             _score(g, barrier, h, frame, "robot", out="b")
-            outputs = [value("b", ["objects", "candidates"])]
+            outputs.insert(0, value("b", ["objects", "candidates"]))
     body = helper.make_graph(g.nodes, f"dcbf_{graph}", [value(n, s) for n, s in inputs], outputs, g.initializers)
     model = helper.make_model(body, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="dcbf_zoo")
     model.ir_version = 8  # what opset 17 needs; older runtimes refuse newer IR versions

@@ -8,7 +8,9 @@ refused, candidates in order of their distance to it. `StepScorer` answers for e
   once for all the step's moves;
 - `score(moves)` gives B (M, C) of moves (C, 2), the robot at robot + move in each object's frame:
   the arithmetic of `inference.encode_window` and `score_actions`, so either backend's numbers are
-  theirs to float error.
+  theirs to float error. On onnxruntime the step's first `score` runs the fused graph (the histories
+  encoded and the first moves scored in one call, the encoding kept), later ones the score graph:
+  a call costs tens of microseconds whatever its size, so a step makes as few as it can.
 
 An object at rest keeps its encoding from step to step. Its history, in its own frame, has every
 planar position zero, so what the history encoder reads of it (its height and tilt, its geometry;
@@ -35,6 +37,10 @@ from dcbf_zoo.barriers.modeling_onnx import FILES, OnnxBarrier, onnxruntime, req
 from dcbf_zoo.barriers.onnx_graphs import barrier_graph
 
 SCORING_BACKENDS = ("torch", "onnxruntime")
+KEEP_FROM = 32
+"""Objects evaluated in a step from which still objects' encodings are kept: below it, one call of the
+encoder costs about the same for one object as for all of them (its cost is the call's, not the
+arithmetic's), and finding the still ones costs more than it saves (`benchmarks/inference_overheads.py`)."""
 STILL = 1e-6
 """m and rad: an object whose planar positions all lie within this of its oldest one is at rest, and
 its kept encoding stands while its height and tilt stay within this of those it was encoded with."""
@@ -72,6 +78,7 @@ class StepScorer:
         self._hidden = encoding_layout(barrier) if keep_still else None
         self._sessions = onnx_sessions(barrier, threads) if backend == "onnxruntime" else None
         self.encoded = 0  # objects the last `begin` ran the encoder on (the rest were kept)
+        self._pending = None  # onnxruntime: histories the first `score` encodes in the same call
         self.forget()
 
     def forget(self) -> None:
@@ -90,9 +97,13 @@ class StepScorer:
         self._origin, self._robot = origin, robot
         reference = (robot - origin).astype(np.float32) if self._reference else None
         geometry = None if geometry is None else np.asarray(geometry, np.float32)
-        if self._hidden is None or ids is None:
+        self._pending = None
+        if self._hidden is None or ids is None or len(hist) < KEEP_FROM:
             self.encoded = len(hist)
-            self._encoding = self._encode(hist, geometry, reference)
+            if self._sessions is not None and self._sessions[2] is not None:
+                self._pending = (hist, geometry, reference)  # encoded by the first `score`, in the same call
+            else:
+                self._encoding = self._encode(hist, geometry, reference)
             return
         hit, still = self._lookup(hist, geometry, ids)
         miss = ~hit
@@ -116,6 +127,12 @@ class StepScorer:
     def score(self, moves: np.ndarray) -> np.ndarray:
         """B (M, C) float64 of every (object, move) pair, for (C, 2) moves from the robot of `begin`."""
         robots = (self._robot[None, None, :] + moves[None, :, :] - self._origin[:, None, :]).astype(np.float32)
+        if self._pending is not None:  # the fused graph: B of these moves, and the encoding for any later ones
+            feeds = self._feeds(*self._pending)
+            feeds["robot"] = robots
+            self._pending = None
+            b, self._encoding = self._sessions[2].run(None, feeds)
+            return b.astype(np.float64)
         if self._sessions is not None:
             encoding = self._encoding
             return self._sessions[1].run(None, {"encoding": encoding, "robot": robots})[0].astype(np.float64)
@@ -161,12 +178,7 @@ class StepScorer:
 
     def _encode(self, hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None):
         if self._sessions is not None:
-            feeds = {"history": hist}
-            if geometry is not None:
-                feeds["geometry"] = geometry
-            if reference is not None:
-                feeds["reference"] = np.ascontiguousarray(reference)
-            return self._sessions[0].run(None, feeds)[0]
+            return self._sessions[0].run(None, self._feeds(hist, geometry, reference))[0]
         import torch
 
         inputs = [torch.from_numpy(hist), None if geometry is None else torch.from_numpy(np.ascontiguousarray(geometry))]
@@ -176,17 +188,29 @@ class StepScorer:
             return self.barrier.encode(*inputs) if reference is not None or geometry is not None else self.barrier.encode(inputs[0])
 
     @staticmethod
+    def _feeds(hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> dict[str, np.ndarray]:
+        feeds = {"history": hist}
+        if geometry is not None:
+            feeds["geometry"] = np.ascontiguousarray(geometry)
+        if reference is not None:
+            feeds["reference"] = np.ascontiguousarray(reference)
+        return feeds
+
+    @staticmethod
     def _numpy(encoding) -> np.ndarray:
         return encoding if isinstance(encoding, np.ndarray) else encoding.numpy()
 
 
 def onnx_sessions(barrier: Barrier, threads: int = 1):
-    """The (encode, score) onnxruntime sessions of any barrier that has graphs: an `OnnxBarrier`'s
-    exported files, or a torch `DenseContactBarrier` written out in memory (`onnx_graphs`)."""
+    """The (encode, score, fused) onnxruntime sessions of any barrier that has graphs: an
+    `OnnxBarrier`'s exported files, or a torch `DenseContactBarrier` written out in memory
+    (`onnx_graphs`). The fused one is None for an export whose graph does not give the encoding too
+    (written before it did): its steps take one call more."""
     if isinstance(barrier, OnnxBarrier):
-        return tuple(session(barrier.folder / FILES[g], threads) for g in ("encode", "score"))
+        encode, score, fused = (session(barrier.folder / FILES[g], threads) for g in ("encode", "score", "barrier"))
+        return encode, score, fused if len(fused.get_outputs()) > 1 else None
     if not hasattr(barrier, "history_encoder"):
         raise ValueError(f"barrier kind {barrier.config.type!r} has no ONNX graph; the onnxruntime backend runs dcbf-lstm and dcbf-onnx barriers")
     onnxruntime()  # the backend's own message first, before onnx's
     require_onnx()
-    return tuple(session(barrier_graph(barrier, g).SerializeToString(), threads) for g in ("encode", "score"))
+    return tuple(session(barrier_graph(barrier, g).SerializeToString(), threads) for g in ("encode", "score", "barrier"))

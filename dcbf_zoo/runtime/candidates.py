@@ -9,6 +9,10 @@ import numpy as np
 
 def clip_to(u: np.ndarray, max_step: float) -> np.ndarray:
     """Scale (..., 2) actions down to length max_step where longer."""
+    if u.shape == (2,):  # one action, in Python floats: the same IEEE operations, a fifth of the time
+        x, y = float(u[0]), float(u[1])
+        scale = min(1.0, max_step / max(math.sqrt(x * x + y * y), 1e-12))
+        return np.array([x * scale, y * scale])
     norm = np.linalg.norm(u, axis=-1, keepdims=True)
     return u * np.minimum(1.0, max_step / np.maximum(norm, 1e-12))
 
@@ -19,8 +23,11 @@ def candidate_actions(u_nom: np.ndarray, directions: int, lengths: int, max_step
     heading = math.atan2(u_nom[1], u_nom[0]) if np.any(u_nom) else 0.0
     angles = heading + np.arange(directions) * (2 * np.pi / directions)
     steps = max_step * np.arange(1, lengths + 1) / lengths
-    grid = (steps[None, :, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)[:, None, :]).reshape(-1, 2)
-    return np.vstack([u_nom[None], np.zeros((1, 2)), grid])
+    out = np.empty((2 + directions * lengths, 2))
+    out[0], out[1] = u_nom, 0.0
+    out[2:, 0] = (np.cos(angles)[:, None] * steps).ravel()  # heading-major, as the grid is read
+    out[2:, 1] = (np.sin(angles)[:, None] * steps).ravel()
+    return out
 
 
 TIES = ("grid", "barrier")
@@ -39,12 +46,19 @@ mirror pairs differ by float error only)."""
 
 
 def choose(
-    candidates: np.ndarray, b: np.ndarray, u_nom: np.ndarray, margin: float = 0.0, ties: str = "grid", fallback: str = "safest"
+    candidates: np.ndarray,
+    b: np.ndarray,
+    u_nom: np.ndarray,
+    margin: float = 0.0,
+    ties: str = "grid",
+    fallback: str = "safest",
+    distance: np.ndarray | None = None,
 ) -> tuple[int, bool]:
     """Index of the safe candidate (b >= margin) nearest u_nom, or of the best fallback; and
     whether it fell back. candidates (C, 2), b (C,) global barrier values; `ties` and
-    `fallback` name the rules (`TIES`, `FALLBACKS`)."""
-    distance = np.linalg.norm(candidates - u_nom, axis=1)
+    `fallback` name the rules (`TIES`, `FALLBACKS`); `distance` (C,) to u_nom, when known."""
+    if distance is None:
+        distance = np.linalg.norm(candidates - u_nom, axis=1)
     safe = b >= margin
     if np.any(safe):
         if ties == "grid":

@@ -101,7 +101,9 @@ class NoiseMeter:
 
     def reset(self) -> None:
         self._recent: deque[np.ndarray] = deque(maxlen=3)  # the last observations (N, 4), NaN rows unseen
-        self._samples: deque[np.ndarray] = deque(maxlen=self.span)  # per step (N, 4) normalised differences
+        self._ring: np.ndarray | None = None  # (span, N, 4) per step normalised differences, a ring
+        self._count = 0  # samples held in the ring
+        self._next = 0  # where the next goes
         self._sampled = False  # whether the last observation added samples
         self.level = NoiseLevel()
 
@@ -111,26 +113,43 @@ class NoiseMeter:
         observation replaces the last one (a call at the same moment). Returns the level so far."""
         if again and self._recent:
             self._recent.pop()
-            if self._sampled and self._samples:
-                self._samples.pop()
-                self.level = estimate(np.stack(self._samples)) if self._samples else NoiseLevel()
+            if self._sampled and self._count:
+                self._count -= 1
+                self._next = (self._next - 1) % self.span
+                self.level = estimate(self._held()) if self._count else NoiseLevel()
         self._recent.append(objects)
         self._sampled = False
         if len(self._recent) < 2 or robot is None:
             return self.level
-        samples = differences(np.stack(self._recent))
+        recent = self._recent
+        samples = differences(recent)
         samples[np.hypot(objects[:, 0] - robot[0], objects[:, 1] - robot[1]) <= radius] = np.nan
         if np.isfinite(samples[:, 0]).any():
-            self._samples.append(samples)
+            if self._ring is None or self._ring.shape[1:] != samples.shape:
+                self._ring, self._count, self._next = np.empty((self.span, *samples.shape)), 0, 0
+            self._ring[self._next] = samples
+            self._next = (self._next + 1) % self.span
+            self._count = min(self._count + 1, self.span)
             self._sampled = True
-            self.level = estimate(np.stack(self._samples))
+            self.level = estimate(self._held())
         return self.level
 
+    def _held(self) -> np.ndarray:
+        """(S, N, 4) the samples of the last `span` steps that gave any, in no particular order (the
+        estimate is an order statistic of them all)."""
+        if self._count == self.span:
+            return self._ring
+        start = (self._next - self._count) % self.span
+        if start + self._count <= self.span:
+            return self._ring[start : start + self._count]
+        return np.concatenate([self._ring[start:], self._ring[: self._next]])
 
-def differences(states: np.ndarray) -> np.ndarray:
-    """(2 or 3, N, 4) consecutive observations, oldest first -> (N, 4) noise samples: the second
-    difference / √6 (the first / √2 for two), each N(0, σ²) for a still or steadily moving object
-    under white noise of std σ; NaN where the object was not seen in one of them."""
+
+def differences(states) -> np.ndarray:
+    """(2 or 3, N, 4) consecutive observations, oldest first (an array, or a sequence of (N, 4)) ->
+    (N, 4) noise samples: the second difference / √6 (the first / √2 for two), each N(0, σ²) for a
+    still or steadily moving object under white noise of std σ; NaN where the object was not seen
+    in one of them."""
     if len(states) == 2:
         return (states[1] - states[0]) / math.sqrt(2)
     return (states[2] - 2 * states[1] + states[0]) / math.sqrt(6)

@@ -114,6 +114,13 @@ class FilterConfig:
     backend: str = "torch"
     """What runs the barrier: `torch`, or `onnxruntime` (its encode and score ONNX graphs, on `threads`
     threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""
+    scoring: str = "nearest-first"
+    """How a refused u's candidates are scored: `nearest-first`, in batches nearest u until the choice
+    is settled (`BATCHES`), or `all`, every candidate in one call after u alone. The same choice; a
+    deployment choice, not stored in cards."""
+    keep_still: bool = True
+    """Keep the encodings of objects at rest from step to step (`barriers.scoring`); False encodes
+    every evaluated object every step. A deployment choice, not stored in cards."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -146,6 +153,10 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.smooth_resting={self.smooth_resting!r}: expected True or False")
         if self.backend not in BACKENDS:
             raise ValueError(f"FilterConfig.backend={self.backend!r}: expected one of {BACKENDS}")
+        if self.scoring not in SCORING:
+            raise ValueError(f"FilterConfig.scoring={self.scoring!r}: expected one of {SCORING}")
+        if not isinstance(self.keep_still, bool):
+            raise ValueError(f"FilterConfig.keep_still={self.keep_still!r}: expected True or False")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
@@ -155,11 +166,14 @@ class FilterConfig:
         return from_known_fields(cls, {**CARD_RULES, **{k: v for k, v in defaults.items() if k in known}, **overrides})
 
     def to_card(self) -> dict[str, Any]:
-        """Every setting but the backend, as a card's `filter_defaults`."""
-        return {k: v for k, v in asdict(self).items() if k != "backend"}
+        """Every setting but the deployment's (`DEPLOYMENT`), as a card's `filter_defaults`."""
+        return {k: v for k, v in asdict(self).items() if k not in DEPLOYMENT}
 
 
 BACKENDS = ("torch", "onnxruntime")
+SCORING = ("nearest-first", "all")
+DEPLOYMENT = ("backend", "scoring", "keep_still")
+"""Settings that change how fast a step is taken, not what it decides: cards do not store them."""
 
 
 BATCHES = (9, 16, 32)
@@ -198,7 +212,7 @@ class SafetyFilter:
         self._tracks = ObjectTracks(self.config.hold_missing)
         self._noise = NoiseMeter(self.history_length)
         # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
-        self._scorer = StepScorer(barrier, self.config.backend, self.config.threads)
+        self._scorer = StepScorer(barrier, self.config.backend, self.config.threads, self.config.keep_still)
         self.reset()
 
     def reset(self) -> None:
@@ -210,6 +224,7 @@ class SafetyFilter:
         self._measured = self.envelope.control_period
         self._watch.reset()
         self._object_geometry: np.ndarray | None = None  # (N, 3), for a barrier that reads geometry
+        self._geometry_key: tuple | None = None  # (sizes, push height, geometry) last read
         self._tracks.reset()
         self._noise.reset()
         self._lost = np.zeros(0, dtype=np.intp)  # unknown objects near the robot, judged by `approach`
@@ -308,13 +323,15 @@ class SafetyFilter:
     def _perceived(self) -> dict[str, Any]:
         """What the step saw of its objects: the noise measured on them and who was missing."""
         tracks, level = self._tracks, self._noise.level
-        return {
-            "noise_pos_estimate": level.position,
-            "noise_tilt_estimate_deg": math.degrees(level.tilt),
-            "n_missing": int(np.count_nonzero(~tracks.seen & ~tracks.unseen)),
-            "n_unknown": int(np.count_nonzero(tracks.unknown)),
-            "n_unseen": int(np.count_nonzero(tracks.unseen)),
-        }
+        seen = {"n_missing": 0, "n_unknown": 0, "n_unseen": 0}
+        if not tracks.complete:
+            unseen = tracks.unseen
+            seen = {
+                "n_missing": int(np.count_nonzero(~tracks.seen & ~unseen)),
+                "n_unknown": int(np.count_nonzero(tracks.unknown)),
+                "n_unseen": int(np.count_nonzero(unseen)),
+            }
+        return {"noise_pos_estimate": level.position, "noise_tilt_estimate_deg": math.degrees(level.tilt), **seen}
 
     def step(
         self,
@@ -336,14 +353,19 @@ class SafetyFilter:
         `explain=True` also keeps what the step knew: the candidates, their B, the objects evaluated
         and why (`dcbf_zoo.runtime.explain`); off, the step does none of that work."""
         inputs, reason = read_inputs(robot_xy, objects, u_nom)
+        known = self._known_geometry(sizes, push_height)  # the last step's, read and checked then
         if reason is None:
-            reason = read_extras(time, sizes, push_height, len(inputs[1]))
+            reason = read_extras(time, None if known is not None else sizes, push_height, len(inputs[1]))
         if reason is None and self._uses_geometry:
             reason = missing_geometry(self.barrier.config.object_features, sizes, push_height, len(inputs[1]))
         if reason is not None:
             return np.zeros(2), self._info(untrusted=reason, history_reset=self._keep_history(objects, time))
         robot, objects, u_raw = inputs
-        self._object_geometry = geometry_of(sizes, push_height, len(objects)) if self._uses_geometry else None
+        if known is None and self._uses_geometry:
+            known = geometry_of(sizes, push_height, len(objects))
+            if known is not None and type(sizes) is np.ndarray:
+                self._geometry_key = (sizes.copy(), push_height, known)
+        self._object_geometry = known if self._uses_geometry else None
         restarted, period = self._push(self._stamp(time), objects, robot)
         envelope = self._watch.check(period, u_raw, sizes, push_height, self._noise.level)
         # called faster than the barrier's period P: judge P of travel at the commanded speed
@@ -362,6 +384,14 @@ class SafetyFilter:
         if explain and scale != 1.0 and "candidates" in info:
             info["candidates"] = info["candidates"] / scale  # in the caller's units, as the returned move
         return (u_safe / scale if scale != 1.0 else u_safe), info
+
+    def _known_geometry(self, sizes: Any, push_height: Any) -> np.ndarray | None:
+        """The (N, 3) geometry of the last step that read it, when these are the same sizes array
+        values and push height (a loop passes the same ones every step); else None."""
+        key = self._geometry_key
+        if key is None or type(sizes) is not np.ndarray or push_height != key[1] or sizes.shape != key[0].shape:
+            return None
+        return key[2] if np.array_equal(sizes, key[0]) else None
 
     def global_b(self, robot_xy: Any, actions: Any) -> np.ndarray:
         """B_global (C,) of (C, 2) actions from robot_xy, judged as the last step judged its moves
@@ -401,7 +431,7 @@ class SafetyFilter:
         scores = np.empty((len(which), len(candidates)))
         done = np.zeros(len(candidates), bool)
         untrusted = lambda: self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)  # noqa: E731
-        batches, start, b_nominal = iter(BATCHES), 0, None
+        batches, start, b_nominal = iter(BATCHES if cfg.scoring == "nearest-first" else (1,)), 0, None
         while True:
             stop = min(len(candidates), start + next(batches, len(candidates)))
             batch = order[start:stop]
@@ -432,7 +462,7 @@ class SafetyFilter:
                 info.update(explanation(self.config, self._history, robot, which, u[None], scores[:, :1], 0, self._why(which)))
             return u, info
         scored = np.flatnonzero(done)  # in the grid's order, as `choose` breaks its ties
-        pick, fallback = choose(candidates[scored], b[scored], u, cfg.margin, cfg.ties, cfg.fallback)
+        pick, fallback = choose(candidates[scored], b[scored], u, cfg.margin, cfg.ties, cfg.fallback, distance[scored])
         best = int(scored[pick])
         info = self._info(
             b_global=float(b[best]),

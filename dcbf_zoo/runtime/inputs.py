@@ -75,9 +75,26 @@ def _seen_rows(table: np.ndarray) -> np.ndarray:
     return rows[~np.all(np.isnan(rows), axis=1)]
 
 
+def _fast(value: Any, columns: int) -> np.ndarray | None:
+    """`value` itself when it is already a float64 array of shape (N, columns) (columns 0: (2,)) of
+    finite numbers within BOUND, the common case of a control loop, checked in one pass; else None
+    (and the full reading converts it, or says what is wrong)."""
+    if type(value) is not np.ndarray or value.dtype != np.float64:
+        return None
+    shape = value.shape
+    if not (shape == (2,) if columns == 0 else (len(shape) == 2 and shape[1] == columns)):
+        return None
+    if value.size and not np.max(np.abs(value)) <= BOUND:  # NaN and inf fail the comparison
+        return None
+    return value
+
+
 def read_inputs(robot_xy: Any, objects: Any, u_nom: Any) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray] | None, str | None]:
     """(robot (2,), objects (N, 4), u_nom (2,)) as float64 arrays and None; or None and the first
     reason one of them cannot be read or trusted."""
+    robot, table, u = _fast(robot_xy, 0), _fast(objects, 4), _fast(u_nom, 0)
+    if robot is not None and table is not None and u is not None:
+        return (robot.copy(), table.copy(), u.copy()), None
     arrays = []
     for value, name in zip((robot_xy, objects, u_nom), INPUTS):
         array, reason = read_input(value, name)

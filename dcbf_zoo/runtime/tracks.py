@@ -45,11 +45,12 @@ class ObjectTracks:
         """(N,) in this step's observation."""
         self.unknown = np.zeros(0, dtype=bool)
         """(N,) seen before, missing for longer than `hold`."""
+        self._complete = True
 
     @property
     def complete(self) -> bool:
         """Every object seen this step (the exact-state case: nothing to carry)."""
-        return bool(np.all(self.seen))
+        return self._complete
 
     @property
     def known(self) -> np.ndarray:
@@ -73,11 +74,20 @@ class ObjectTracks:
         n = len(objects)
         if self._last is None or len(self._last) != n or (self._time is not None and time < self._time):
             self._last, self._seen_at = np.full((n, 4), np.nan), np.full(n, -np.inf)
+            self.seen, self.unknown = np.ones(n, bool), np.zeros(n, bool)
         self._time = time
+        if not np.isnan(objects[:, 0]).any():  # every object seen (a row is all NaN or none of it)
+            if not self._complete:
+                self.seen, self.unknown = np.ones(n, bool), np.zeros(n, bool)
+            self._complete = True
+            self._last[...] = objects
+            self._seen_at[...] = time
+            return objects
         self.seen = ~np.all(np.isnan(objects), axis=1)
         self._last[self.seen] = objects[self.seen]
         self._seen_at[self.seen] = time
         self.unknown = ~self.seen & np.isfinite(self._seen_at) & (time - self._seen_at > self.hold + MATCH)
+        self._complete = bool(np.all(self.seen))
         return objects if self.complete else self._last.copy()
 
 
