@@ -18,7 +18,11 @@ MATCH = 1e-6
 
 
 class ObjectHistory:
-    """Time-stamped object states, read back as a (T, N, 4) window at the trained period."""
+    """Time-stamped object states, read back as a (T, N, 4) window at the trained period.
+
+    Stamps and states are kept in arrays that grow by doubling and forget from the front, so a step
+    called much faster than P (a 1 kHz loop keeps 400 states for a 40 ms barrier of T = 10) adds one
+    row and reads T interpolated rows, and copies nothing else."""
 
     def __init__(self, length: int, period: float) -> None:
         self.length = length
@@ -26,30 +30,43 @@ class ObjectHistory:
         self.reset()
 
     def reset(self) -> None:
-        self._times: list[float] = []
-        self._states: list[np.ndarray] = []
+        self._time_store = np.zeros(0)
+        self._state_store = np.zeros((0, 0, 4))
+        self._start = self._stop = 0  # the rows held: [start, stop)
         self._window: np.ndarray | None = None  # kept step by step while the stamps are P apart
 
     @property
+    def _times(self) -> np.ndarray:
+        return self._time_store[self._start : self._stop]
+
+    @property
+    def _states(self) -> np.ndarray:
+        return self._state_store[self._start : self._stop]
+
+    @property
     def last_time(self) -> float | None:
-        return self._times[-1] if self._times else None
+        return float(self._time_store[self._stop - 1]) if self._stop > self._start else None
 
     def push(self, time: float, objects: np.ndarray) -> bool:
         """Add the states (N, 4) observed at `time`; True when the history had to start over (the
         first step, objects that appeared or vanished, or a clock that went back: a new episode).
         States at the time of the newest ones replace them."""
-        if self._times and self._states[-1].shape == objects.shape and abs(time - self._times[-1]) <= MATCH:
-            self._states[-1] = np.array(objects, dtype=np.float64)  # called again at the same moment
+        held = self._stop > self._start
+        last = self._time_store[self._stop - 1] if held else None
+        same_shape = held and self._state_store.shape[1:] == objects.shape
+        if same_shape and abs(time - last) <= MATCH:
+            self._state_store[self._stop - 1] = objects  # called again at the same moment
             self._window = None
             return False
-        restarted = not self._times or self._states[-1].shape != objects.shape or time < self._times[-1]
+        restarted = not same_shape or time < last
         if restarted:
             self.reset()
-        aligned = not restarted and self._window is not None and abs(time - self._times[-1] - self.period) <= MATCH
-        self._times.append(float(time))
-        self._states.append(np.array(objects, dtype=np.float64))
+            self._state_store = np.zeros((max(2 * self.length, 16), *objects.shape))
+            self._time_store = np.zeros(len(self._state_store))
+        aligned = not restarted and self._window is not None and abs(time - last - self.period) <= MATCH
+        self._append(float(time), objects)
         self._forget(time)
-        newest = self._states[-1][None].astype(np.float32)
+        newest = objects[None].astype(np.float32)
         if restarted:  # padded as a training window at an episode's start
             self._window = np.repeat(newest, self.length, axis=0)
         elif aligned:  # one training period on: the window moves by one state, as in training
@@ -58,38 +75,52 @@ class ObjectHistory:
             self._window = None
         return restarted
 
+    def _append(self, time: float, objects: np.ndarray) -> None:
+        if self._stop == len(self._time_store):  # full: move the held rows to the front, or double
+            held = self._stop - self._start
+            if held * 2 > len(self._time_store):
+                times, states = np.zeros(2 * len(self._time_store)), np.zeros((2 * len(self._state_store), *self._state_store.shape[1:]))
+            else:
+                times, states = self._time_store, self._state_store
+            times[:held], states[:held] = self._time_store[self._start : self._stop], self._state_store[self._start : self._stop]
+            self._time_store, self._state_store, self._start, self._stop = times, states, 0, held
+        self._time_store[self._stop] = time
+        self._state_store[self._stop] = objects
+        self._stop += 1
+
     def _forget(self, now: float) -> None:
         """Drop states older than the one just before the window's oldest target (it brackets it)."""
         oldest = now - (self.length - 1) * self.period - MATCH
         times = self._times
-        keep = 0
-        while keep + 1 < len(times) and times[keep + 1] <= oldest:
-            keep += 1
-        if keep:
-            del times[:keep], self._states[:keep]
+        # the last stamp at or before `oldest` stays (it brackets the oldest target); every one before it goes
+        keep = int(np.searchsorted(times, oldest, side="right")) - 1
+        if keep > 0:
+            self._start += min(keep, len(times) - 1)
 
     def window(self) -> np.ndarray:
         """(T, N, 4) float32, oldest first, at the trained period back from the newest stamp."""
         if self._window is not None:
             return self._window
-        times = np.array(self._times)
-        states = np.stack(self._states)
+        times, states = self._times, self._states
         targets = times[-1] - self.period * np.arange(self.length - 1, -1, -1)
-        out = np.empty((self.length, *states.shape[1:]))
-        for j, target in enumerate(targets):
-            out[j] = self._at(times, states, target)
-        self._window = out.astype(np.float32)  # the next stamp one period on moves it by one state
+        self._window = self._at(times, states, targets).astype(np.float32)  # the next stamp one period on moves it by one state
         return self._window
 
     @staticmethod
-    def _at(times: np.ndarray, states: np.ndarray, target: float) -> np.ndarray:
-        after = int(np.searchsorted(times, target - MATCH, side="left"))
-        if after >= len(times):
-            return states[-1]
-        if abs(times[after] - target) <= MATCH or after == 0:
-            return states[after]
-        before = after - 1
-        if abs(times[before] - target) <= MATCH:
-            return states[before]
-        w = (target - times[before]) / (times[after] - times[before])
-        return (1 - w) * states[before] + w * states[after]
+    def _at(times: np.ndarray, states: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """(T, N, 4) the states at each target time: a stamp's own within MATCH, the first before
+        the first stamp, the newest after the last, else the two stamps' linear interpolation."""
+        after = np.searchsorted(times, targets - MATCH, side="left")
+        last = len(times) - 1
+        a = np.minimum(after, last)
+        b = np.maximum(after - 1, 0)
+        exact_after = (after > last) | (after == 0) | (np.abs(times[a] - targets) <= MATCH)
+        exact_before = ~exact_after & (np.abs(times[b] - targets) <= MATCH)
+        pick = np.where(exact_before, b, a)
+        out = states[pick]
+        between = ~(exact_after | exact_before)
+        if between.any():
+            j = np.flatnonzero(between)
+            w = ((targets[j] - times[b[j]]) / (times[a[j]] - times[b[j]]))[:, None, None]
+            out[j] = (1 - w) * states[b[j]] + w * states[a[j]]
+        return out

@@ -1,0 +1,71 @@
+"""`barriers.scoring.StepScorer` and the filter's nearest-first scoring: what they save changes no
+decision. Still objects' kept encodings move B by float error only, and scoring nearest first
+chooses what scoring every candidate chooses, on a recorded episode of the recommended barrier."""
+
+import numpy as np
+import pytest
+import torch
+
+import dcbf_zoo
+from dcbf_zoo.barriers.scoring import KEEP_FROM, StepScorer
+from dcbf_zoo.control import DoNothing
+from dcbf_zoo.runtime import SafetyFilter, candidate_actions
+from dcbf_zoo.sim import ClutterWorld, SceneConfig, make_episode
+
+KEPT_TOLERANCE = 1e-5
+"""Largest |ΔB| a kept encoding may cost, on this episode (measured: 6.9e-7, float32 error)."""
+
+
+@pytest.fixture(scope="module")
+def episode():
+    """A 40-bottle episode of Do Nothing behind the recommended barrier's filter: per step the robot,
+    the objects, the nominal move, the sizes and the push height."""
+    torch.set_num_threads(1)
+    barrier = dcbf_zoo.load_barrier("recommended")
+    config = SceneConfig(n_objects=40)
+    spec, task = make_episode(config, 5)
+    world = ClutterWorld(spec, config)
+    world.reset(task.start)
+    safety, nominal, steps = SafetyFilter(barrier), DoNothing(), []
+    for _ in range(70):
+        o = world.observation(task.goal)
+        steps.append((o["robot"], o["objects"], nominal.act(o), {"sizes": o["object_sizes"], "push_height": o["push_height"]}))
+        world.step(safety.step(*steps[-1][:3], **steps[-1][3])[0])
+    return barrier, steps
+
+
+def test_kept_encodings_of_still_objects_move_b_by_float_error_only(episode):
+    barrier, steps = episode
+    kept, fresh = (SafetyFilter(barrier, radius=10.0, keep_still=k) for k in (True, False))  # every object: the keeping applies
+    largest, encoded = 0.0, []
+    for robot, objects, u_nom, extra in steps:
+        (u_k, i_k), (u_f, i_f) = kept.step(robot, objects, u_nom, **extra), fresh.step(robot, objects, u_nom, **extra)
+        assert i_k["n_objects_evaluated"] == 40 >= KEEP_FROM
+        encoded.append(kept._scorer.encoded)
+        moves = candidate_actions(np.asarray(u_nom, float), 16, 4, 0.01)
+        b_k, b_f = kept.global_b(robot, moves), fresh.global_b(robot, moves)
+        largest = max(largest, float(np.max(np.abs(b_k - b_f))))
+        if not np.array_equal(u_k, u_f):  # only where two moves' B are equal to float error
+            assert abs(fresh.global_b(robot, [u_k])[0] - fresh.global_b(robot, [u_f])[0]) <= KEPT_TOLERANCE
+    assert largest <= KEPT_TOLERANCE, largest
+    assert np.median(encoded[1:]) < 10  # most objects rest, and were not encoded again
+
+
+def test_nearest_first_chooses_what_scoring_every_candidate_chooses(episode):
+    barrier, steps = episode
+    nearest, every = (SafetyFilter(barrier, scoring=s) for s in ("nearest-first", "all"))
+    refused, scored = 0, []
+    for robot, objects, u_nom, extra in steps:
+        (u_n, i_n), (u_a, i_a) = nearest.step(robot, objects, u_nom, **extra), every.step(robot, objects, u_nom, **extra)
+        assert (i_n["nominal_kept"], i_n["fallback"]) == (i_a["nominal_kept"], i_a["fallback"])
+        np.testing.assert_allclose(u_n, u_a, atol=1e-12)
+        assert i_n["b_global"] == pytest.approx(i_a["b_global"], abs=1e-5)
+        if not i_n["nominal_kept"]:
+            refused += 1
+            scored.append(i_n["n_candidates"])
+    assert refused >= 5 and np.median(scored) < 66  # the refused steps were settled before the whole grid
+
+
+def test_a_scorer_refuses_an_unknown_backend():
+    with pytest.raises(ValueError, match=r"backend='jax': expected one of \('torch', 'onnxruntime'\)"):
+        StepScorer(dcbf_zoo.load_barrier("bottles4-initial"), backend="jax")
