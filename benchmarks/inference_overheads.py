@@ -12,11 +12,15 @@ against the variant before it:
 - the filter's torch step with the caller on two torch threads (set to one and back every step)
   against the caller already on one (no switch);
 - onnxruntime: the encode and score graphs called as the torch halves are (three calls: encode,
-  nominal, candidates) with new arrays each call; the fused graph in one call with new arrays; the
-  fused graph into buffers bound once and reused (IO binding, what the backend runs); the last on
+  nominal, candidates) with new arrays each call; the fused graph in one call with new arrays (the
+  call a step's first batch makes); the fused graph into buffers bound once and reused (IO binding:
+  it saves nothing measurable, so the backend does not bind); the last on
   onnxruntime's default session options (a thread per core, its spinning pool), and with the LSTM
   unrolled into matmuls instead of one LSTM node, for comparison;
-- the filter's whole step on each backend, and what of it is not inference.
+- the filter's whole step on each backend with each of its cuts: every candidate scored at once
+  after u (`FilterConfig.scoring = "all"`, the step as it was) against nearest-first (the default),
+  and still objects' encodings kept (`keep_still`), at N = 40 (selective evaluation) and at N = 160
+  with every object evaluated.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # run as a script from the repository root
-from filter_latency import Cell, rejected_state  # noqa: E402
+from filter_latency import Cell, alternate, rejected_state, scaled_window  # noqa: E402
 
 import dcbf_zoo  # noqa: E402
 from dcbf_zoo.barriers.modeling_onnx import FusedSession, onnxruntime, session  # noqa: E402
@@ -163,18 +167,28 @@ def main() -> None:
     report("onnxruntime inference", timed({
         "encode + score + score graphs, new arrays": three_calls,
         "fused graph, one call, new arrays": fused_new,
-        "fused graph, reused bound buffers (the backend)": into(bound),
+        "fused graph, reused bound buffers": into(bound),
         "the same, onnxruntime's default session options": into(loose),
         "the backend's, the LSTM unrolled into matmuls": into(unrolled),
-    }, args.repeats), against={k: "fused graph, reused bound buffers (the backend)" for k in (
+    }, args.repeats), against={k: "fused graph, reused bound buffers" for k in (
         "the same, onnxruntime's default session options", "the backend's, the LSTM unrolled into matmuls")})
 
-    cells = {b: Cell(SafetyFilter(barrier, backend=b), window, sizes, push, robot, u_nom) for b in ("torch", "onnxruntime")}
-    for _ in range(args.repeats):
-        for x in cells.values():
-            x.once()
-    report("the filter's whole step", {f"{b} backend": 1e3 * np.array(x.times) for b, x in cells.items()})
-
+    # the filter's whole step, each of its cuts on and off: the candidates scored nearest u first (until
+    # the choice is settled) or all at once, and still objects' encodings kept (it acts from KEEP_FROM
+    # objects evaluated: here on the N = 160 state with every object evaluated)
+    for label, n, extra in (("N = 40, selective", 40, {}), ("N = 160, every object", 160, {"radius": 1e3})):
+        w, s = scaled_window(window, sizes, robot, n)
+        variants = {
+            f"{b}, {scoring}{', still kept' if keep else ''}": Cell(SafetyFilter(barrier, backend=b, scoring=scoring, keep_still=keep, **extra), w, s, push, robot, u_nom)
+            for b in ("torch", "onnxruntime")
+            for scoring, keep in (("all", False), ("nearest-first", False), ("nearest-first", True))
+        }
+        alternate(variants, max(20, args.repeats // (4 if n > 40 else 1)))
+        first = {name: next(k for k in variants if k.split(",")[0] == name.split(",")[0]) for name in variants}  # each backend's "all"
+        first = {k: (None if v == k else v) for k, v in first.items()}
+        report(f"the filter's whole step, {label} (scored / encoded by the last step: "
+               + "; ".join(f"{k}: {c.info['n_candidates']} / {c.safety._scorer.encoded}" for k, c in variants.items()) + ")",
+               {k: 1e3 * np.array(c.times) for k, c in variants.items()}, against=first)
 
 if __name__ == "__main__":
     main()

@@ -52,6 +52,10 @@ def object_features(history, geometry, names: tuple[str, ...]):
             f"this barrier's features {tuple(names)} use each object's geometry: pass its radius, height and the push height "
             "(SafetyFilter.step(..., sizes=(N, 2), push_height=...))"
         )
+    if tuple(names) == GEOMETRY:  # the geometry barriers' layout, in fewer tensor operations (the same numbers)
+        per_object = torch.stack([geometry[:, 0], geometry[:, 1], geometry[:, 2] / geometry[:, 1]], dim=-1)  # radius, height, push
+        dz = history[..., 2:3] - (geometry[:, 1] / 2)[:, None, None]
+        return torch.cat([history[..., :2], dz, history[..., 3:4], per_object[:, None, :].expand(-1, history.shape[1], -1)], dim=-1)
     steps = history.shape[1]
     column = lambda k: geometry[:, None, k].expand(-1, steps)  # noqa: E731 - one value per object, every step
     values = {"x": history[..., 0], "y": history[..., 1], "z": history[..., 2], "tilt": history[..., 3]}

@@ -5,9 +5,10 @@ Two ways in:
 - `OnnxBarrier`, the kind `dcbf-onnx`: the `encode` / `score` halves of `barriers.inference.Barrier`
   run on an exported folder's graphs (`dcbf export onnx`), so anything that asks a barrier (the
   filter, the value map) can ask it; it takes and returns torch tensors like the torch kinds.
-- `FusedSession`: the fused `barrier` graph, one call for every (object, candidate) pair of a
-  control step, into buffers allocated once and reused (IO binding), on one thread, sequential.
-  This is what `FilterConfig.backend = "onnxruntime"` runs (`fused_session`).
+- `FusedSession`: the fused `barrier` graph, one call for every (object, candidate) pair asked,
+  into buffers allocated once and reused (IO binding), on one thread, sequential (`fused_session`):
+  for a caller of its own. `FilterConfig.backend = "onnxruntime"` runs these graphs through
+  `barriers.scoring.StepScorer` (the fused graph for a step's first moves, then `score`).
 
 onnxruntime is an optional extra (`pip install "dcbf_zoo[onnx]"`); without it, asking for it is one
 line (`OnnxUnavailable`). It loads when first used, not with this module.
