@@ -116,8 +116,9 @@ class FilterConfig:
     threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""
     scoring: str = "nearest-first"
     """How a refused u's candidates are scored: `nearest-first`, in batches nearest u until the choice
-    is settled (`BATCHES`), or `all`, every candidate in one call after u alone. The same choice; a
-    deployment choice, not stored in cards."""
+    is settled (`BATCHES`), or `all`, u alone and then every candidate (u among them) in one call, the
+    step as it was before issue 26, float for float on torch. The same choice but where two moves' B
+    are equal to float error; a deployment choice, not stored in cards."""
     keep_still: bool = True
     """Keep the encodings of objects at rest from step to step (`barriers.scoring`); False encodes
     every evaluated object every step. A deployment choice, not stored in cards."""
@@ -213,6 +214,7 @@ class SafetyFilter:
         self._noise = NoiseMeter(self.history_length)
         # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
         self._scorer = StepScorer(barrier, self.config.backend, self.config.threads, self.config.keep_still)
+        self._batches = BATCHES
         self.reset()
 
     def reset(self) -> None:
@@ -431,7 +433,7 @@ class SafetyFilter:
         scores = np.empty((len(which), len(candidates)))
         done = np.zeros(len(candidates), bool)
         untrusted = lambda: self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)  # noqa: E731
-        batches, start, b_nominal = iter(BATCHES if cfg.scoring == "nearest-first" else (1,)), 0, None
+        batches, start, b_nominal = iter(self._batches if cfg.scoring == "nearest-first" else (1,)), 0, None
         while True:
             stop = min(len(candidates), start + next(batches, len(candidates)))
             batch = order[start:stop]
@@ -443,6 +445,11 @@ class SafetyFilter:
                 b_nominal = float(scores[:, 0].min())
                 if b_nominal >= cfg.margin:
                     break
+                if cfg.scoring == "all":  # the step as it was: every candidate, u among them, in one call
+                    part = self._scores(robot, candidates)
+                    if not np.all(np.isfinite(part)):
+                        return zero, untrusted()
+                    scores[:], done[:], start = part, True, len(candidates)
             b = np.min(scores, axis=0, initial=np.inf, where=done[None, :])
             safe = done & (b >= cfg.margin)
             if start == len(candidates) or (safe.any() and distance[order[start]] > np.min(distance[safe]) + NEAR):
