@@ -30,7 +30,7 @@ TINY = {
     "data_throughput.py": (["--episodes", "2", "--repeats", "1", "--paper-episodes", "4", "--paper-steps", "50"], "5. paper scale: 784 transitions"),
     "explain_overhead.py": (["--repeats", "3", "--runs", "0"], "explain=True / plain"),
     "filter_latency.py": (["--repeats", "2"], "power-law exponent"),
-    "inference_overheads.py": (["--repeats", "3"], "| onnxruntime backend |"),
+    "inference_overheads.py": (["--repeats", "3"], "| onnxruntime, nearest-first |"),
     "filter_step_overhead.py": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
     "frame_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
     "geometry_latency.py": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
@@ -60,6 +60,7 @@ TINY = {
         "| mixed-4 | 1/1 / 1/1 | 3/3 / 3/3 (+0) | exact 0, quarter 0 |",
     ),
     "sim_throughput.py": (["--repeats", "1", "--steps", "5"], "40"),
+    "step_speedup.py": (["--repeats", "2", "--backends", "torch", "--before", "HEAD"], "| torch | 10 |"),
     "tipping_table.py": ([], "agreement: 36/36"),
     "user_scenes.py": (
         ["--families", "soda-cans", "--headings=+x,random", "--tasks", "1", "--objects", "3", "--max-steps", "20", "--noise", "none", "2mm", "--noise-families", "cartons"],
