@@ -5,7 +5,9 @@ the filter does about it (DESIGN §5c "Exact states"; issue 24).
 belongs to a few (the ones being pushed). So each step's noise samples are the second differences
 of the objects' observed states over their last three observations, (s_t - 2 s_t-1 + s_t-2) / √6,
 which is N(0, σ²) for an object at rest or moving at a steady speed (the first difference / √2 at
-an episode's second step, before there are three). Only objects beyond the filter's radius from
+an episode's second step, before there are three). The filter gives the meter observations one
+barrier period apart (every call at the barrier's own period; every P of calls when called faster,
+so that a camera's frame held over several control steps is not read as a still, noiseless one). Only objects beyond the filter's radius from
 the robot give samples (the robot may be pushing the others), and only those seen in all three
 observations. Samples of x, y and z are pooled over objects and over the last `span` steps that
 gave any, and σ is read from their lower quartile (|N(0, 1)|'s is 0.3186): an object that

@@ -229,6 +229,7 @@ class SafetyFilter:
         self._geometry_key: tuple | None = None  # (sizes, push height, geometry) last read
         self._tracks.reset()
         self._noise.reset()
+        self._noise_at: float | None = None  # the time of the last observation the noise meter sampled
         self._lost = np.zeros(0, dtype=np.intp)  # unknown objects near the robot, judged by `approach`
         self._resting: np.ndarray | None = None  # (N,) read along a fitted line, under measured noise
 
@@ -262,7 +263,13 @@ class SafetyFilter:
         if restarted:
             self._noise.reset()
             self._scorer.forget()
-        self._noise.update(objects, robot, self.config.radius, again=not restarted and abs(now - previous) <= MATCH)
+            self._noise_at = None
+        # the noise is sampled on observations one barrier period apart: a loop called faster (a 1 kHz
+        # controller, a camera's frames held between updates) would otherwise see mostly repeats
+        again = not restarted and abs(now - previous) <= MATCH
+        if self._noise_at is None or (again and self._noise_at == previous) or now - self._noise_at >= self.envelope.control_period - MATCH:
+            self._noise.update(objects, robot, self.config.radius, again=again and self._noise_at == previous)
+            self._noise_at = now
         self._history = backfill(self._objects.window())
         self._steps += 1
         return restarted, self._period(now, previous)

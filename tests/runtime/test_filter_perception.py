@@ -212,3 +212,22 @@ def test_explain_names_the_filters_own_reasons_under_noise_and_for_unknown_objec
         _, info = g.step([0, 0], seen, [0.01, 0], time=k * P, explain=True)
     assert info["noise_pos_estimate"] > 0.001
     assert set(info["evaluated_why"]) <= {"near", "near+moving", "moving"} and "near" in info["evaluated_why"][0]
+
+
+@pytest.mark.parametrize("period", [0.04, 0.001])
+def test_the_noise_is_measured_a_barrier_period_apart_whatever_the_loop_and_camera_rates(period):
+    """A 1 kHz loop fed by a 30 Hz camera holds each frame for 33 steps: measured on every call, the
+    repeats read as a still, noiseless scene; measured on observations one barrier period (40 ms)
+    apart, it reads the camera's 3 mm, as the 40 ms loop does."""
+    rng = np.random.default_rng(0)
+    rest = np.array([UPRIGHT(1.0 + 0.2 * (k % 5), 0.2 * (k // 5)) for k in range(20)])  # far from the robot
+    f = SafetyFilter(DiscBarrier(clearance=0.1), control_period=period)
+    frame, shown_at = rest, -1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvelopeWarning)  # the noise is above the (card-less) barrier's
+        for k in range(int(1.2 / period)):
+            now = k * period
+            if now - shown_at >= 1 / 30 - 1e-9:  # a new camera frame
+                frame, shown_at = rest + np.c_[rng.normal(0, 0.003, (20, 3)), np.zeros(20)], now
+            _, info = f.step([0.0, 0.0], frame, [0.01, 0.0], time=now)
+    assert info["noise_pos_estimate"] == pytest.approx(0.003, rel=0.35)
