@@ -179,9 +179,10 @@ DEPLOYMENT = ("backend", "scoring", "keep_still")
 
 BATCHES = (9, 16, 32)
 """Moves scored per call when a step is decided, nearest u first: u and the 8 candidates nearest
-it, then 16 more, 32, and the rest. Most refused moves are settled by a candidate near them, so most
-steps score a sixth of the grid; the choice is the one scoring every candidate gives, since every
-candidate as near u as the chosen one is scored (`_decide`)."""
+it, then 16 more, 32, and the rest. A refused move is often settled by a candidate near it (the
+latency benchmark's refused 40-bottle step scores 9 moves; a recorded 40-bottle episode's refused
+steps, 25 of 66 at the median); only a fallback needs them all. The choice is the one scoring every
+candidate gives, since every candidate as near u as the chosen one is scored (`_decide`)."""
 
 
 CARD_RULES = {"ties": "grid", "fallback": "safest"}
