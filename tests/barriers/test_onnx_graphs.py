@@ -64,3 +64,21 @@ def test_a_perturbed_graph_is_refused_by_the_check(barrier, inputs):
         check_graphs(barrier, graphs(perturbed), inputs)
     report = check_graphs(barrier, graphs(barrier), inputs)
     assert 0 < report.largest <= 1e-5
+
+
+def test_the_fused_graph_also_gives_the_encode_graphs_encodings(barrier, inputs):
+    """`barrier.onnx`'s second output is what `encode.onnx` gives: a step's first call scores its
+    first moves and keeps the encodings, and later moves go through `score.onnx` alone."""
+    from dcbf_zoo.barriers.modeling_onnx import session
+
+    models = graphs(barrier)
+    values = inputs["mixed-6-sample"]
+    names = ["history"] + (["geometry"] if barrier.config.uses_geometry else []) + (["reference"] if barrier.config.canonical else [])
+    feeds = {n: np.ascontiguousarray(values[n][:64], np.float32) for n in names}
+    robot = np.ascontiguousarray(values["robot"][:64], np.float32)  # (64, K, 2)
+    fused = session(models["barrier"])
+    assert [o.name for o in fused.get_outputs()] == ["b", "encoding"]
+    b, encoding = fused.run(None, {**feeds, "robot": robot})
+    np.testing.assert_allclose(encoding, session(models["encode"]).run(None, feeds)[0], atol=1e-6)
+    later = session(models["score"]).run(None, {"encoding": encoding, "robot": robot})[0]
+    np.testing.assert_allclose(later, b, atol=1e-6)
