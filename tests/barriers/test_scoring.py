@@ -9,7 +9,7 @@ import torch
 import dcbf_zoo
 from dcbf_zoo.barriers.scoring import KEEP_FROM, StepScorer
 from dcbf_zoo.control import DoNothing
-from dcbf_zoo.runtime import SafetyFilter, candidate_actions
+from dcbf_zoo.runtime import SafetyFilter, candidate_actions, choose
 from dcbf_zoo.sim import ClutterWorld, SceneConfig, make_episode
 
 KEPT_TOLERANCE = 1e-5
@@ -69,3 +69,30 @@ def test_nearest_first_chooses_what_scoring_every_candidate_chooses(episode):
 def test_a_scorer_refuses_an_unknown_backend():
     with pytest.raises(ValueError, match=r"backend='jax': expected one of \('torch', 'onnxruntime'\)"):
         StepScorer(dcbf_zoo.load_barrier("bottles4-initial"), backend="jax")
+
+
+def test_scoring_all_is_the_inference_modules_arithmetic_float_for_float(episode):
+    """`scoring="all", keep_still=False` scores u alone and then every candidate in one call, as
+    `inference.encode_window` and `score_actions` do: the same B to the last bit on torch."""
+    from dcbf_zoo.barriers.inference import encode_window, score_actions
+
+    barrier, steps = episode
+    safety = SafetyFilter(barrier, scoring="all", keep_still=False)
+    compared = 0
+    for robot, objects, u_nom, extra in steps:
+        u, info = safety.step(robot, objects, u_nom, **extra)
+        if info["nominal_kept"] or info["untrusted"]:
+            continue
+        which = safety._evaluated(np.asarray(robot, float))
+        geometry = safety._object_geometry[which]
+        with torch.inference_mode():
+            encoding, origin = encode_window(barrier, safety._read(which), 1, geometry, np.asarray(robot, float))
+            clipped = np.asarray(u_nom, float) * min(1.0, 0.01 / max(np.linalg.norm(u_nom), 1e-12))
+            b = score_actions(barrier, encoding, origin, np.asarray(robot, float), candidate_actions(clipped, 16, 4, 0.01), 1).min(axis=0)
+        candidates = candidate_actions(clipped, 16, 4, 0.01)
+        best, fell_back = choose(candidates, b, clipped, safety.config.margin, safety.config.ties, safety.config.fallback)
+        assert info["b_global"] == b[best] and info["fallback"] == fell_back  # to the bit
+        np.testing.assert_array_equal(u, candidates[best])
+        assert info["n_candidates"] == 66
+        compared += 1
+    assert compared >= 5
