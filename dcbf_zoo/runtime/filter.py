@@ -182,7 +182,10 @@ BATCHES = (9, 16, 32)
 it, then 16 more, 32, and the rest. A refused move is often settled by a candidate near it (the
 latency benchmark's refused 40-bottle step scores 9 moves; a recorded 40-bottle episode's refused
 steps, 25 of 66 at the median); only a fallback needs them all. The choice is the one scoring every
-candidate gives, since every candidate as near u as the chosen one is scored (`_decide`)."""
+candidate gives, since every candidate as near u as the chosen one is scored (`_decide`). After a step
+that fell back, the first batch is followed by the rest in one call: fallbacks come in runs (a robot
+held in contact), and two calls cost less than four (p99 at 1 kHz on 40 bottles 1.49-1.51 against
+1.58-1.64 ms, the same moves: measured side by side on the same observations)."""
 
 
 CARD_RULES = {"ties": "grid", "fallback": "safest"}
@@ -222,6 +225,7 @@ class SafetyFilter:
         """Forget every object's history and every envelope warning (call at the start of an episode)."""
         self._objects.reset()
         self._scorer.forget()
+        self._fell_back = False  # whether the last decided step fell back (`_decide` plans its calls by it)
         self._history: np.ndarray | None = None  # (T, N, 4) the barrier's window, oldest first
         self._steps = 0
         self._measured = self.envelope.control_period
@@ -441,7 +445,10 @@ class SafetyFilter:
         scores = np.empty((len(which), len(candidates)))
         done = np.zeros(len(candidates), bool)
         untrusted = lambda: self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)  # noqa: E731
-        batches, start, b_nominal = iter(self._batches if cfg.scoring == "nearest-first" else (1,)), 0, None
+        # after a fallback (no safe candidate: the robot held in contact, often for many steps) the
+        # rest of the grid goes in the second call rather than three: the same moves, two calls fewer
+        plan = self._batches[:1] if self._fell_back else self._batches
+        batches, start, b_nominal = iter(plan if cfg.scoring == "nearest-first" else (1,)), 0, None
         while True:
             stop = min(len(candidates), start + next(batches, len(candidates)))
             batch = order[start:stop]
@@ -464,6 +471,7 @@ class SafetyFilter:
                 break
         n_scored = int(np.count_nonzero(done))
         if b_nominal >= cfg.margin:
+            self._fell_back = False
             info = self._info(
                 b_global=b_nominal,
                 b_nominal=b_nominal,
@@ -478,6 +486,7 @@ class SafetyFilter:
             return u, info
         scored = np.flatnonzero(done)  # in the grid's order, as `choose` breaks its ties
         pick, fallback = choose(candidates[scored], b[scored], u, cfg.margin, cfg.ties, cfg.fallback, distance[scored])
+        self._fell_back = fallback
         best = int(scored[pick])
         info = self._info(
             b_global=float(b[best]),

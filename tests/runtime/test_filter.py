@@ -194,15 +194,16 @@ def test_scoring_nearest_first_chooses_what_scoring_every_candidate_chooses(obje
     barrier = DiscBarrier(clearance=clearance)
     f = SafetyFilter(barrier, ties=ties, fallback=fallback, margin=margin, radius=1.0)
     u_nom = length * np.array([np.cos(heading), np.sin(heading)])
-    u, info = f.step([0, 0], [UPRIGHT(x, y) for x, y in objects], u_nom)
     candidates = candidate_actions(u_nom, 16, 4, 0.01)
-    b = f.global_b([0, 0], candidates)
-    if b[0] >= margin:
-        assert info["nominal_kept"]
-        np.testing.assert_array_equal(u, u_nom)
-        return
-    best, fell_back = choose(candidates, b, u_nom, margin, ties, fallback)
-    assert not info["nominal_kept"] and info["fallback"] == fell_back
-    np.testing.assert_array_equal(u, candidates[best])
-    assert info["b_global"] == pytest.approx(b[best], abs=1e-12)
-    assert info["n_candidates"] == 66 or not fell_back  # a fallback is chosen among the whole grid
+    for _ in range(2):  # the second step follows the first's outcome (after a fallback the calls are planned otherwise)
+        u, info = f.step([0, 0], [UPRIGHT(x, y) for x, y in objects], u_nom)
+        b = f.global_b([0, 0], candidates)
+        if b[0] >= margin:
+            assert info["nominal_kept"]
+            np.testing.assert_array_equal(u, u_nom)
+            continue
+        best, fell_back = choose(candidates, b, u_nom, margin, ties, fallback)
+        assert not info["nominal_kept"] and info["fallback"] == fell_back
+        np.testing.assert_array_equal(u, candidates[best])
+        assert info["b_global"] == pytest.approx(b[best], abs=1e-12)
+        assert info["n_candidates"] == 66 or not fell_back  # a fallback is chosen among the whole grid
