@@ -35,6 +35,7 @@ from dcbf_zoo.barriers.frames import FRAME_WIDTH
 from dcbf_zoo.barriers.inference import Barrier, reads_reference
 from dcbf_zoo.barriers.modeling_onnx import FILES, OnnxBarrier, onnxruntime, require_onnx, session
 from dcbf_zoo.barriers.onnx_graphs import barrier_graph
+from dcbf_zoo.barriers.torch_graphs import step_graphs
 
 SCORING_BACKENDS = ("torch", "onnxruntime")
 KEEP_FROM = 32
@@ -69,7 +70,7 @@ def still_frames(reference: np.ndarray) -> np.ndarray:
 class StepScorer:
     """B of a step's moves against the objects it evaluates, the histories encoded once a step."""
 
-    def __init__(self, barrier: Barrier, backend: str = "torch", threads: int = 1, keep_still: bool = True) -> None:
+    def __init__(self, barrier: Barrier, backend: str = "torch", threads: int = 1, keep_still: bool = True, compiled: bool = True) -> None:
         if backend not in SCORING_BACKENDS:
             raise ValueError(f"backend={backend!r}: expected one of {SCORING_BACKENDS}")
         self.barrier = barrier
@@ -77,12 +78,15 @@ class StepScorer:
         self._reference = reads_reference(barrier)
         self._hidden = encoding_layout(barrier) if keep_still else None
         self._sessions = onnx_sessions(barrier, threads) if backend == "onnxruntime" else None
+        self._trace = backend == "torch" and compiled  # torch: run the frozen step graphs (`torch_graphs`)
         self.encoded = 0  # objects the last `begin` ran the encoder on (the rest were kept)
         self._pending = None  # onnxruntime: histories the first `score` encodes in the same call
         self.forget()
 
     def forget(self) -> None:
-        """Drop every kept encoding (a new episode: the ids may name other objects)."""
+        """Drop every kept encoding (a new episode: the ids may name other objects), and the step graphs
+        (the next `begin` looks them up again, traced anew if the barrier's weights changed)."""
+        self._compiled, self._graphs = self._trace, None
         self._kept_h = np.zeros((0, self._hidden or 0), np.float32)  # (N, H) by id
         self._kept_key = np.zeros((0, 0, 2), np.float32)  # (N, T, 2) height and tilt of the still window
         self._kept_geometry = np.zeros((0, 3), np.float32)
@@ -98,9 +102,12 @@ class StepScorer:
         reference = (robot - origin).astype(np.float32) if self._reference else None
         geometry = None if geometry is None else np.asarray(geometry, np.float32)
         self._pending = None
+        if self._compiled and self._graphs is None:
+            graphs = step_graphs(self.barrier, geometry is not None, reference is not None)
+            self._graphs, self._compiled = (graphs, True) if graphs.reason is None else (None, False)
         if self._hidden is None or ids is None or len(hist) < KEEP_FROM:
             self.encoded = len(hist)
-            if self._sessions is not None and self._sessions[2] is not None:
+            if (self._sessions is not None and self._sessions[2] is not None) or self._graphs is not None:
                 self._pending = (hist, geometry, reference)  # encoded by the first `score`, in the same call
             else:
                 self._encoding = self._encode(hist, geometry, reference)
@@ -127,20 +134,25 @@ class StepScorer:
     def score(self, moves: np.ndarray) -> np.ndarray:
         """B (M, C) float64 of every (object, move) pair, for (C, 2) moves from the robot of `begin`."""
         robots = (self._robot[None, None, :] + moves[None, :, :] - self._origin[:, None, :]).astype(np.float32)
-        if self._pending is not None:  # the fused graph: B of these moves, and the encoding for any later ones
-            feeds = self._feeds(*self._pending)
-            feeds["robot"] = robots
-            self._pending = None
-            b, self._encoding = self._sessions[2].run(None, feeds)
-            return b.astype(np.float64)
         if self._sessions is not None:
-            encoding = self._encoding
-            return self._sessions[1].run(None, {"encoding": encoding, "robot": robots})[0].astype(np.float64)
+            if self._pending is not None:  # the fused graph: B of these moves, and the encoding for any later ones
+                feeds = self._feeds(*self._pending)
+                feeds["robot"] = robots
+                self._pending = None
+                b, self._encoding = self._sessions[2].run(None, feeds)
+                return b.astype(np.float64)
+            return self._sessions[1].run(None, {"encoding": self._encoding, "robot": robots})[0].astype(np.float64)
         import torch
 
-        encoding = torch.from_numpy(self._encoding) if isinstance(self._encoding, np.ndarray) else self._encoding
         with torch.inference_mode():
-            return self.barrier.score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
+            if self._pending is not None:  # torch's fused graph, as onnxruntime's
+                inputs = self._tensors(*self._pending)
+                self._pending = None
+                b, self._encoding = self._graphs.fused(*inputs, torch.from_numpy(robots))
+                return b.numpy().astype(np.float64)
+            encoding = torch.from_numpy(self._encoding) if isinstance(self._encoding, np.ndarray) else self._encoding
+            score = self.barrier.score if self._graphs is None else self._graphs.score
+            return score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
 
     # -- kept encodings ------------------------------------------------------------------
 
@@ -181,11 +193,20 @@ class StepScorer:
             return self._sessions[0].run(None, self._feeds(hist, geometry, reference))[0]
         import torch
 
-        inputs = [torch.from_numpy(hist), None if geometry is None else torch.from_numpy(np.ascontiguousarray(geometry))]
-        if reference is not None:
-            inputs.append(torch.from_numpy(np.ascontiguousarray(reference)))
         with torch.inference_mode():
+            if self._graphs is not None:
+                return self._graphs.encode(*self._tensors(hist, geometry, reference))
+            inputs = [torch.from_numpy(hist), None if geometry is None else torch.from_numpy(np.ascontiguousarray(geometry))]
+            if reference is not None:
+                inputs.append(torch.from_numpy(np.ascontiguousarray(reference)))
             return self.barrier.encode(*inputs) if reference is not None or geometry is not None else self.barrier.encode(inputs[0])
+
+    @staticmethod
+    def _tensors(hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> list:
+        """The step graphs' inputs (`torch_graphs`): the history, then geometry and reference where read."""
+        import torch
+
+        return [torch.from_numpy(np.ascontiguousarray(a)) for a in (hist, geometry, reference) if a is not None]
 
     @staticmethod
     def _feeds(hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> dict[str, np.ndarray]:

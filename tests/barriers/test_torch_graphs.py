@@ -1,0 +1,105 @@
+"""`barriers.torch_graphs`: the torch backend's frozen step graphs give the eager modules' numbers to
+the bit, on inputs of other sizes than they were traced on; a barrier whose trace would not give them
+keeps its eager modules; the graphs follow the weights."""
+
+import numpy as np
+import pytest
+import torch
+
+import dcbf_zoo
+from dcbf_zoo.barriers.scoring import StepScorer
+from dcbf_zoo.barriers.torch_graphs import step_graphs
+from dcbf_zoo.runtime import SafetyFilter
+
+
+def _inputs(barrier, m: int, c: int, seed: int = 1):
+    """Histories (m, T, 4), geometry (m, 3) and the robot now (m, 2) where the barrier reads them, and
+    moves (m, c, 2): a little motion, bottles' sizes, the robot 5-30 cm away."""
+    rng = np.random.default_rng(seed)
+    t = barrier.config.history
+    history = np.zeros((m, t, 4), np.float32)
+    history[:, :, :2] = np.cumsum(rng.normal(0, 0.002, (m, t, 2)), axis=1)
+    history[:, :, 2] = rng.uniform(0.05, 0.12, (m, 1))
+    history[:, :, 3] = np.abs(np.cumsum(rng.normal(0, 0.01, (m, t)), axis=1))
+    inputs = [history]
+    if barrier.config.uses_geometry:
+        inputs.append(np.column_stack([rng.uniform(0.02, 0.05, m), rng.uniform(0.1, 0.25, m), np.full(m, 0.05)]).astype(np.float32))
+    if barrier.config.frame != "translate":
+        inputs.append(rng.uniform(-0.3, 0.3, (m, 2)).astype(np.float32))
+    robot = rng.uniform(-0.3, 0.3, (m, c, 2)).astype(np.float32)
+    return [torch.from_numpy(a) for a in inputs], torch.from_numpy(robot)
+
+
+def _eager_encode(barrier, inputs):
+    geometry = inputs[1] if barrier.config.uses_geometry else None
+    rest = inputs[2:] if barrier.config.uses_geometry else inputs[1:]
+    return barrier.encode(inputs[0], geometry, *rest)
+
+
+@pytest.mark.parametrize("name", ["recommended", "bottles4-initial"])
+def test_the_graphs_give_the_eager_numbers_to_the_bit(name):
+    """The recommended barrier (geometry, canonical frame) and a paper barrier (neither)."""
+    barrier = dcbf_zoo.load_barrier(name)
+    graphs = step_graphs(barrier, barrier.config.uses_geometry, barrier.config.frame != "translate")
+    assert graphs.reason is None
+    for m, c in ((1, 1), (12, 9), (40, 66)):  # not the probe's sizes
+        inputs, robot = _inputs(barrier, m, c)
+        with torch.inference_mode():
+            encoding = _eager_encode(barrier, inputs)
+            b = barrier.score(encoding, robot)
+            fused_b, fused_encoding = graphs.fused(*inputs, robot)
+            assert torch.equal(graphs.encode(*inputs), encoding)
+            assert torch.equal(graphs.score(encoding, robot), b)
+            assert torch.equal(fused_b, b) and torch.equal(fused_encoding, encoding)
+
+
+def test_the_scorer_with_graphs_scores_as_without(tmp_path):
+    barrier = dcbf_zoo.load_barrier("recommended")
+    compiled, eager = StepScorer(barrier), StepScorer(barrier, compiled=False)
+    rng = np.random.default_rng(3)
+    window = np.zeros((barrier.config.history, 6, 4))
+    window[:, :, :2] = rng.uniform(-0.2, 0.2, (6, 2)) + np.cumsum(rng.normal(0, 0.002, (barrier.config.history, 6, 2)), axis=0)
+    window[:, :, 2] = 0.1
+    geometry = np.tile([0.03, 0.2, 0.05], (6, 1))
+    for scorer in (compiled, eager):
+        scorer.begin(window, geometry, np.array([0.01, -0.02]))
+    moves = rng.uniform(-0.01, 0.01, (9, 2))
+    first = compiled.score(moves)
+    assert compiled._graphs is not None and eager._graphs is None
+    np.testing.assert_array_equal(first, eager.score(moves))
+    np.testing.assert_array_equal(compiled.score(moves[::-1]), eager.score(moves[::-1]))  # the score graph, after the fused one
+
+
+def test_a_barrier_the_trace_cannot_reproduce_keeps_its_eager_modules():
+    """A barrier whose score draws noise: traced, its numbers are not the eager ones, so the check refuses
+    the graphs and the filter runs the modules themselves."""
+    barrier = dcbf_zoo.load_barrier("bottles4-initial")
+
+    class Noisy(type(barrier)):
+        def score(self, encoding, robot):
+            return super().score(encoding, robot) + 1e-3 * torch.rand(robot.shape[:-1])
+
+    noisy = Noisy(barrier.config)
+    noisy.load_state_dict(barrier.state_dict())
+    noisy.eval()
+    graphs = step_graphs(noisy, False, False)
+    assert graphs.fused is None and "differ" in graphs.reason
+    safety = SafetyFilter(noisy, radius=10.0)
+    objects = np.array([[0.1, 0.0, 0.1, 0.0], [0.3, 0.2, 0.1, 0.0]])
+    for _ in range(barrier.config.history):
+        _, info = safety.step(np.zeros(2), objects, np.array([0.005, 0.0]))
+    assert info["untrusted"] is None and info["n_objects_evaluated"] == 2
+    assert safety._scorer._graphs is None
+
+
+def test_the_graphs_follow_the_weights():
+    barrier = dcbf_zoo.load_barrier("bottles4-initial")
+    first = step_graphs(barrier, False, False)
+    assert step_graphs(barrier, False, False) is first  # traced once for every filter on this barrier
+    with torch.no_grad():
+        barrier.head[-1].bias.add_(0.25)  # what an optimiser's step does to the weights
+    second = step_graphs(barrier, False, False)
+    assert second is not first
+    inputs, robot = _inputs(barrier, 3, 4)
+    with torch.inference_mode():
+        assert torch.equal(second.fused(*inputs, robot)[0], barrier.score(_eager_encode(barrier, inputs), robot))
