@@ -2,15 +2,17 @@
 
 A filter step asks B of every evaluated object for several moves: the nominal one, then, when it is
 refused, candidates in order of their distance to it. `StepScorer` answers for either backend
-(`torch`, or `onnxruntime` on the barrier's `encode` and `score` graphs, `onnx_graphs`):
+(`torch`, on the barrier's frozen TorchScript step graphs, `torch_graphs`, or on its modules; or
+`onnxruntime` on its `encode`, `score` and fused ONNX graphs, `onnx_graphs`):
 
 - `begin(window, geometry, robot, ids)` puts each object's history in its own frame and encodes it,
   once for all the step's moves;
 - `score(moves)` gives B (M, C) of moves (C, 2), the robot at robot + move in each object's frame:
   the arithmetic of `inference.encode_window` and `score_actions`, so either backend's numbers are
-  theirs to float error. On onnxruntime the step's first `score` runs the fused graph (the histories
-  encoded and the first moves scored in one call, the encoding kept), later ones the score graph:
-  a call costs tens of microseconds whatever its size, so a step makes as few as it can.
+  theirs to float error (torch's graphs: to the bit). On either backend the step's first `score` runs
+  the fused graph (the histories encoded and the first moves scored in one call, the encoding kept),
+  later ones the score graph: a call costs tens of microseconds whatever its size, so a step makes as
+  few as it can.
 
 An object at rest keeps its encoding from step to step. Its history, in its own frame, has every
 planar position zero, so what the history encoder reads of it (its height and tilt, its geometry;
@@ -70,7 +72,7 @@ def still_frames(reference: np.ndarray) -> np.ndarray:
 class StepScorer:
     """B of a step's moves against the objects it evaluates, the histories encoded once a step."""
 
-    def __init__(self, barrier: Barrier, backend: str = "torch", threads: int = 1, keep_still: bool = True, compiled: bool = True) -> None:
+    def __init__(self, barrier: Barrier, backend: str = "torch", threads: int = 1, keep_still: bool = True, traced: bool = True) -> None:
         if backend not in SCORING_BACKENDS:
             raise ValueError(f"backend={backend!r}: expected one of {SCORING_BACKENDS}")
         self.barrier = barrier
@@ -78,7 +80,7 @@ class StepScorer:
         self._reference = reads_reference(barrier)
         self._hidden = encoding_layout(barrier) if keep_still else None
         self._sessions = onnx_sessions(barrier, threads) if backend == "onnxruntime" else None
-        self._trace = backend == "torch" and compiled  # torch: run the frozen step graphs (`torch_graphs`)
+        self._trace = backend == "torch" and traced  # torch: run the frozen step graphs (`torch_graphs`)
         self.encoded = 0  # objects the last `begin` ran the encoder on (the rest were kept)
         self._pending = None  # onnxruntime: histories the first `score` encodes in the same call
         self.forget()
@@ -86,7 +88,7 @@ class StepScorer:
     def forget(self) -> None:
         """Drop every kept encoding (a new episode: the ids may name other objects), and the step graphs
         (the next `begin` looks them up again, traced anew if the barrier's weights changed)."""
-        self._compiled, self._graphs = self._trace, None
+        self._look_up, self._graphs = self._trace, None
         self._kept_h = np.zeros((0, self._hidden or 0), np.float32)  # (N, H) by id
         self._kept_key = np.zeros((0, 0, 2), np.float32)  # (N, T, 2) height and tilt of the still window
         self._kept_geometry = np.zeros((0, 3), np.float32)
@@ -102,9 +104,9 @@ class StepScorer:
         reference = (robot - origin).astype(np.float32) if self._reference else None
         geometry = None if geometry is None else np.asarray(geometry, np.float32)
         self._pending = None
-        if self._compiled and self._graphs is None:
+        if self._look_up and self._graphs is None:
             graphs = step_graphs(self.barrier, geometry is not None, reference is not None)
-            self._graphs, self._compiled = (graphs, True) if graphs.reason is None else (None, False)
+            self._graphs, self._look_up = (graphs, True) if graphs.reason is None else (None, False)
         if self._hidden is None or ids is None or len(hist) < KEEP_FROM:
             self.encoded = len(hist)
             if (self._sessions is not None and self._sessions[2] is not None) or self._graphs is not None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -20,14 +21,25 @@ def clip_to(u: np.ndarray, max_step: float) -> np.ndarray:
 def candidate_actions(u_nom: np.ndarray, directions: int, lengths: int, max_step: float) -> np.ndarray:
     """(C, 2) candidates: u_nom, the zero action, then a grid of `directions` headings (the first
     along u_nom) times `lengths` step lengths up to max_step. C = 2 + directions * lengths."""
-    heading = math.atan2(u_nom[1], u_nom[0]) if np.any(u_nom) else 0.0
-    angles = heading + np.arange(directions) * (2 * np.pi / directions)
-    steps = max_step * np.arange(1, lengths + 1) / lengths
+    x, y = float(u_nom[0]), float(u_nom[1])
+    heading = math.atan2(y, x) if x or y else 0.0
+    turns, steps = _grid(directions, lengths, max_step)
     out = np.empty((2 + directions * lengths, 2))
-    out[0], out[1] = u_nom, 0.0
-    out[2:, 0] = (np.cos(angles)[:, None] * steps).ravel()  # heading-major, as the grid is read
-    out[2:, 1] = (np.sin(angles)[:, None] * steps).ravel()
+    out[0], out[1] = (x, y), 0.0
+    grid = out[2:].reshape(directions, lengths, 2)  # heading-major, as the grid is read
+    angles = heading + turns
+    np.multiply(np.cos(angles)[:, None], steps, out=grid[:, :, 0])
+    np.multiply(np.sin(angles)[:, None], steps, out=grid[:, :, 1])
     return out
+
+
+@lru_cache(maxsize=16)
+def _grid(directions: int, lengths: int, max_step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's turns from u_nom's heading (directions,) and its step lengths (lengths,), read-only."""
+    turns = np.arange(directions) * (2 * np.pi / directions)
+    steps = max_step * np.arange(1, lengths + 1) / lengths
+    turns.flags.writeable = steps.flags.writeable = False
+    return turns, steps
 
 
 TIES = ("grid", "barrier")

@@ -160,20 +160,22 @@ def differences(states) -> np.ndarray:
 def estimate(samples: np.ndarray) -> NoiseLevel:
     """(S, N, 4) noise samples (NaN: none) -> the level: lower quartile of |x, y, z| and of |tilt| / QUARTILE."""
     sampled = np.isfinite(samples[..., 0])  # (S, N): a sample has all four coordinates or none
-    if not sampled.any():
+    count = int(np.count_nonzero(sampled))
+    if not count:
         return NoiseLevel()
-    rows = np.abs(samples[sampled])  # (K, 4)
+    rows = np.abs(samples).reshape(-1, 4)  # the rows of no sample are NaN, which a partition puts last
     return NoiseLevel(
-        position=lower_quartile(rows[:, :3].ravel()) / QUARTILE,
-        tilt_spread=lower_quartile(rows[:, 3]) / QUARTILE,
-        samples=3 * int(np.count_nonzero(sampled)),
+        position=lower_quartile(rows[:, :3].ravel(), 3 * count) / QUARTILE,
+        tilt_spread=lower_quartile(rows[:, 3], count) / QUARTILE,
+        samples=3 * count,
         objects=int(np.count_nonzero(sampled.any(axis=0))),
     )
 
 
-def lower_quartile(values: np.ndarray) -> float:
-    """The lower quartile of (K,) values, K >= 1 (the order statistic nearest it: a partition, not a sort)."""
-    k = (len(values) - 1) // 4
+def lower_quartile(values: np.ndarray, count: int | None = None) -> float:
+    """The lower quartile of the `count` finite ones of (K,) values, the others NaN (default: all K
+    finite, K >= 1): the order statistic nearest it, by a partition, which puts NaN last."""
+    k = ((len(values) if count is None else count) - 1) // 4
     return float(np.partition(values, k)[k])
 
 

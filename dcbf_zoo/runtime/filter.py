@@ -122,6 +122,11 @@ class FilterConfig:
     keep_still: bool = True
     """Keep the encodings of objects at rest from step to step (`barriers.scoring`); False encodes
     every evaluated object every step. A deployment choice, not stored in cards."""
+    traced: bool = True
+    """torch: run each step's encode and score as the barrier's frozen TorchScript graphs, traced at the
+    first step and checked to give the modules' numbers to the bit (`barriers.torch_graphs`; a barrier
+    that will not trace runs its modules); False calls the modules from Python. The same numbers, in
+    less time; a deployment choice, not stored in cards."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
@@ -156,8 +161,9 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.backend={self.backend!r}: expected one of {BACKENDS}")
         if self.scoring not in SCORING:
             raise ValueError(f"FilterConfig.scoring={self.scoring!r}: expected one of {SCORING}")
-        if not isinstance(self.keep_still, bool):
-            raise ValueError(f"FilterConfig.keep_still={self.keep_still!r}: expected True or False")
+        for name in ("keep_still", "traced"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"FilterConfig.{name}={getattr(self, name)!r}: expected True or False")
 
     @classmethod
     def from_card(cls, defaults: dict[str, Any], **overrides: Any) -> FilterConfig:
@@ -173,7 +179,7 @@ class FilterConfig:
 
 BACKENDS = ("torch", "onnxruntime")
 SCORING = ("nearest-first", "all")
-DEPLOYMENT = ("backend", "scoring", "keep_still")
+DEPLOYMENT = ("backend", "scoring", "keep_still", "traced")
 """Settings that change how fast a step is taken, not what it decides: cards do not store them."""
 
 
@@ -217,7 +223,7 @@ class SafetyFilter:
         self._tracks = ObjectTracks(self.config.hold_missing)
         self._noise = NoiseMeter(self.history_length)
         # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
-        self._scorer = StepScorer(barrier, self.config.backend, self.config.threads, self.config.keep_still)
+        self._scorer = StepScorer(barrier, self.config.backend, self.config.threads, self.config.keep_still, self.config.traced)
         self._batches = BATCHES
         self.reset()
 
@@ -290,8 +296,9 @@ class SafetyFilter:
             self._resting = ~motion if self.config.smooth_resting else None
             self._reasons = (near, motion, None)  # why each was looked at, for `explain` (references, no work)
         else:
-            moved = np.max(np.hypot(h[:, :, 0] - h[0, :, 0], h[:, :, 1] - h[0, :, 1]), axis=0) > self.config.motion_tolerance
-            tilted = np.max(np.abs(h[:, :, 3] - h[0, :, 3]), axis=0) > math.radians(self.config.tilt_tolerance_deg)
+            change = h - h[0]  # every state against the window's oldest
+            moved = np.hypot(change[:, :, 0], change[:, :, 1]).max(axis=0) > self.config.motion_tolerance
+            tilted = np.abs(change[:, :, 3]).max(axis=0) > math.radians(self.config.tilt_tolerance_deg)
             motion, self._resting = moved | tilted, None
             self._reasons = (near, moved, tilted)
         if self._tracks.complete:
@@ -439,11 +446,13 @@ class SafetyFilter:
         scores the rest after the choice, to show them all."""
         zero, cfg = np.zeros(2), self.config
         candidates = candidate_actions(u, cfg.candidates // cfg.lengths, cfg.lengths, cfg.max_step)
-        distance = np.linalg.norm(candidates - u, axis=1)
+        gap = candidates - u
+        distance = np.sqrt(np.add.reduce(gap * gap, axis=1))  # np.linalg.norm's arithmetic, without its checks
         order = np.argsort(distance, kind="stable")  # u itself (index 0, distance 0) first
         self._begin(which, robot)
         scores = np.empty((len(which), len(candidates)))
         done = np.zeros(len(candidates), bool)
+        b = np.full(len(candidates), -np.inf)  # B_global of each move scored so far (-inf: not yet)
         untrusted = lambda: self._info(untrusted="the barrier returned a non-finite value", n_objects_evaluated=len(which), history_reset=restarted)  # noqa: E731
         # after a fallback (no safe candidate: the robot held in contact, often for many steps) the
         # rest of the grid goes in the second call rather than three: the same moves, two calls fewer
@@ -453,21 +462,23 @@ class SafetyFilter:
             stop = min(len(candidates), start + next(batches, len(candidates)))
             batch = order[start:stop]
             part = self._scores(robot, candidates[batch])
-            if not np.all(np.isfinite(part)):
+            if not np.isfinite(part).all():
                 return zero, untrusted()
-            scores[:, batch], done[batch], start = part, True, stop
-            if b_nominal is None:  # the first batch holds u
-                b_nominal = float(scores[:, 0].min())
+            least = part.min(axis=0)
+            scores[:, batch], done[batch], b[batch], start = part, True, least, stop
+            if b_nominal is None:  # the first batch holds u, first
+                b_nominal = float(least[0])
                 if b_nominal >= cfg.margin:
                     break
                 if cfg.scoring == "all":  # the step as it was: every candidate, u among them, in one call
                     part = self._scores(robot, candidates)
-                    if not np.all(np.isfinite(part)):
+                    if not np.isfinite(part).all():
                         return zero, untrusted()
-                    scores[:], done[:], start = part, True, len(candidates)
-            b = np.min(scores, axis=0, initial=np.inf, where=done[None, :])
-            safe = done & (b >= cfg.margin)
-            if start == len(candidates) or (safe.any() and distance[order[start]] > np.min(distance[safe]) + NEAR):
+                    scores[:], done[:], b[:], start = part, True, part.min(axis=0), len(candidates)
+            if start == len(candidates):
+                break
+            safe = b >= cfg.margin  # moves not scored yet are -inf
+            if safe.any() and distance[order[start]] > distance[safe].min() + NEAR:
                 break
         n_scored = int(np.count_nonzero(done))
         if b_nominal >= cfg.margin:

@@ -55,7 +55,7 @@ def test_the_graphs_give_the_eager_numbers_to_the_bit(name):
 
 def test_the_scorer_with_graphs_scores_as_without(tmp_path):
     barrier = dcbf_zoo.load_barrier("recommended")
-    compiled, eager = StepScorer(barrier), StepScorer(barrier, compiled=False)
+    compiled, eager = StepScorer(barrier), StepScorer(barrier, traced=False)
     rng = np.random.default_rng(3)
     window = np.zeros((barrier.config.history, 6, 4))
     window[:, :, :2] = rng.uniform(-0.2, 0.2, (6, 2)) + np.cumsum(rng.normal(0, 0.002, (barrier.config.history, 6, 2)), axis=0)
@@ -103,3 +103,28 @@ def test_the_graphs_follow_the_weights():
     inputs, robot = _inputs(barrier, 3, 4)
     with torch.inference_mode():
         assert torch.equal(second.fused(*inputs, robot)[0], barrier.score(_eager_encode(barrier, inputs), robot))
+
+
+def test_a_filter_with_the_graphs_takes_the_moves_it_takes_without():
+    """A 12-bottle episode of Do Nothing behind the recommended barrier, turned to 120 degrees: the
+    traced filter's moves and B are the untraced one's to the bit, every step."""
+    from dcbf_zoo.control import DoNothing
+    from dcbf_zoo.sim import ClutterWorld, SceneConfig, make_episode
+
+    barrier = dcbf_zoo.load_barrier("recommended")
+    config = SceneConfig(n_objects=12, heading=(120.0, 120.0))
+    spec, task = make_episode(config, 7)
+    world = ClutterWorld(spec, config)
+    world.reset(task.start)
+    traced, untraced, nominal = SafetyFilter(barrier), SafetyFilter(barrier, traced=False), DoNothing()
+    refused = 0
+    for _ in range(60):
+        o = world.observation(task.goal)
+        args, extra = (o["robot"], o["objects"], nominal.act(o)), {"sizes": o["object_sizes"], "push_height": o["push_height"]}
+        (u_t, i_t), (u_u, i_u) = traced.step(*args, **extra), untraced.step(*args, **extra)
+        np.testing.assert_array_equal(u_t, u_u)
+        assert (i_t["b_global"], i_t["b_nominal"], i_t["n_candidates"]) == (i_u["b_global"], i_u["b_nominal"], i_u["n_candidates"])
+        refused += not i_t["nominal_kept"]
+        world.step(u_t)
+    assert traced._scorer._graphs is not None and untraced._scorer._graphs is None
+    assert refused >= 3  # the refused path was taken, not only the nominal one
