@@ -4,7 +4,8 @@ The timed state is real: Do Nothing runs through a seeded 40-bottle scene behind
 filter until the filter rejects the nominal action (the observation's sizes and push height go to
 the filter, so any zoo barrier works, geometry and frame included). From that moment's history
 window: N = 4 and 10 keep the bottles nearest the end effector; N = 160 and 640 add still bottles
-on a grid around the table at the same density (40 per square metre). The filter is primed with
+off the table, on a grid at the same density (40 per square metre), the nearest the robot first
+(`scaled_window`). The filter is primed with
 the window and its next step timed REPEATS times per cell (median, p99, max), on one thread
 (`FilterConfig.threads`), with selective evaluation (the card's radius and motion tolerance) and
 with every object evaluated (the composition's own cost). The backends (and the cells of a row)
@@ -74,15 +75,26 @@ def rejected_state(barrier, seeds: int = 50):
     raise RuntimeError("the filter never rejected the nominal action")
 
 
-def scaled_window(window: np.ndarray, sizes: np.ndarray, robot: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The window and sizes with N objects: the N nearest the robot, or the 40 plus still bottles around the table."""
+def scaled_window(window: np.ndarray, sizes: np.ndarray, robot: np.ndarray, n: int, around: str = "robot") -> tuple[np.ndarray, np.ndarray]:
+    """The window and sizes with N objects: the N nearest the robot, or the 40 plus still bottles off
+    the table, on a grid at the same density, the nearest the robot first (`around="robot"`), or in
+    the grid's order about the table's centre (`"table"`, the layout of the runs before 2026-12-18
+    14:30 UTC). About the table, N = 160 puts bottles up to 2.7 m from the robot: the recommended
+    barrier's data never had an object so far, and from about 2 m its B for a still bottle is below
+    zero, so every step there fell back and scored all 66 candidates. About the robot, the 120 added
+    bottles lie 0.6-1.3 m from it, where that barrier's B for a still bottle is 0.19 or more."""
     if n <= window.shape[1]:
         nearest = np.sort(np.argsort(np.linalg.norm(window[-1, :, :2] - robot, axis=1))[:n])
         return window[:, nearest], sizes[nearest]
+    if around not in ("robot", "table"):
+        raise ValueError(f"around={around!r}: expected 'robot' or 'table'")
     spacing = 1.0 / math.sqrt(DENSITY)
     side = math.ceil(math.sqrt(n)) + 12
     ij = np.stack(np.meshgrid(np.arange(side), np.arange(side)), -1).reshape(-1, 2)
     grid = (ij - (side - 1) / 2) * spacing
+    if around == "robot":
+        grid = grid + robot
+        grid = grid[np.argsort(np.linalg.norm(grid - robot, axis=1), kind="stable")]
     outside = grid[np.max(np.abs(grid), axis=1) > 0.8][: n - window.shape[1]]
     extra = np.zeros((window.shape[0], len(outside), 4))
     extra[:, :, :2] = outside

@@ -8,7 +8,9 @@ on one thread, so the machine's load falls on all alike. Medians and p99, and ea
 against the variant before it:
 
 - torch, module calls (the barrier as it was: nn.LSTM and nn.Sequential forwards) against the
-  functions those modules call (`modeling_dcbf._run`, `_lstm_last`; the same numbers, bit for bit);
+  functions those modules call (`modeling_dcbf._run`, `_lstm_last`; the same numbers, bit for bit),
+  and those functions traced and frozen (`barriers.torch_graphs`: the same numbers, bit for bit),
+  called as the halves are and as a filter step calls them (the fused graph, then the score graph);
 - the filter's torch step with the caller on two torch threads (set to one and back every step)
   against the caller already on one (no switch);
 - onnxruntime: the encode and score graphs called as the torch halves are (three calls: encode,
@@ -19,8 +21,9 @@ against the variant before it:
   unrolled into matmuls instead of one LSTM node, for comparison;
 - the filter's whole step on each backend with each of its cuts: every candidate scored at once
   after u (`FilterConfig.scoring = "all"`, the step as it was) against nearest-first (the default),
-  and still objects' encodings kept (`keep_still`), at N = 40 (selective evaluation) and at N = 160
-  with every object evaluated.
+  torch's step graphs (`traced`), and still objects' encodings kept (`keep_still`), at N = 40
+  (selective evaluation) and at N = 160 with every object evaluated (the still bottles around the
+  robot, `filter_latency.scaled_window`).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from filter_latency import Cell, alternate, rejected_state, scaled_window  # noq
 import dcbf_zoo  # noqa: E402
 from dcbf_zoo.barriers.modeling_onnx import FusedSession, onnxruntime, session  # noqa: E402
 from dcbf_zoo.barriers.onnx_graphs import barrier_graph  # noqa: E402
+from dcbf_zoo.barriers.torch_graphs import step_graphs  # noqa: E402
 from dcbf_zoo.runtime import SafetyFilter  # noqa: E402
 from dcbf_zoo.runtime.candidates import candidate_actions  # noqa: E402
 
@@ -80,6 +84,22 @@ def function_path(barrier, t):
     return barrier.score(encoding, t["robot"][:, :1]), barrier.score(encoding, t["robot"][:, 1:])
 
 
+def graph_inputs(t) -> list:
+    return [t[k] for k in ("history", "geometry", "reference") if k in t]
+
+
+def graph_path(graphs, t):
+    """The same three questions through the frozen step graphs (`barriers.torch_graphs`)."""
+    encoding = graphs.encode(*graph_inputs(t))
+    return graphs.score(encoding, t["robot"][:, :1]), graphs.score(encoding, t["robot"][:, 1:])
+
+
+def fused_graph_path(graphs, t):
+    """The fused graph for the nominal (encoding kept), the score graph for the candidates: a filter step's calls."""
+    b, encoding = graphs.fused(*graph_inputs(t), t["robot"][:, :1])
+    return b, graphs.score(encoding, t["robot"][:, 1:])
+
+
 def timed(variants: dict, repeats: int) -> dict[str, np.ndarray]:
     times = {k: [] for k in variants}
     for _ in range(repeats):
@@ -118,13 +138,19 @@ def main() -> None:
           f"{args.repeats} calls per variant, alternating; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}")
     torch.set_num_threads(1)
     t = {k: torch.from_numpy(v) for k, v in feeds.items()}
+    graphs = step_graphs(barrier, barrier.config.uses_geometry, barrier.config.canonical)
+    assert graphs.reason is None, graphs.reason
     with torch.inference_mode():
         a, b = module_path(barrier, t), function_path(barrier, t)
         assert all(torch.equal(x, y) for x, y in zip(a, b)), "the function path must give the module path's numbers bit for bit"
+        for path in (graph_path, fused_graph_path):
+            assert all(torch.equal(x, y) for x, y in zip(a, path(graphs, t))), "the step graphs must give the modules' numbers bit for bit"
         report("torch inference (encode + nominal + candidates)", timed({
             "module calls": lambda: module_path(barrier, t),
             "the modules' functions": lambda: function_path(barrier, t),
-        }, args.repeats))
+            "frozen step graphs (encode, score, score)": lambda: graph_path(graphs, t),
+            "frozen step graphs (fused, score): the filter's calls": lambda: fused_graph_path(graphs, t),
+        }, args.repeats), against={"frozen step graphs (fused, score): the filter's calls": "the modules' functions"})
 
     # the whole torch step, the caller on two threads (switched every step) or already on one
     switched, plain = Cell(SafetyFilter(barrier), window, sizes, push, robot, u_nom), Cell(SafetyFilter(barrier), window, sizes, push, robot, u_nom)
@@ -178,10 +204,13 @@ def main() -> None:
     # objects evaluated: here on the N = 160 state with every object evaluated)
     for label, n, extra in (("N = 40, selective", 40, {}), ("N = 160, every object", 160, {"radius": 1e3})):
         w, s = scaled_window(window, sizes, robot, n)
+        cuts = {"torch": (("all", False, False), ("nearest-first", False, False), ("nearest-first", False, True), ("nearest-first", True, True)),
+                "onnxruntime": (("all", False, True), ("nearest-first", False, True), ("nearest-first", True, True))}
         variants = {
-            f"{b}, {scoring}{', still kept' if keep else ''}": Cell(SafetyFilter(barrier, backend=b, scoring=scoring, keep_still=keep, **extra), w, s, push, robot, u_nom)
-            for b in ("torch", "onnxruntime")
-            for scoring, keep in (("all", False), ("nearest-first", False), ("nearest-first", True))
+            f"{b}, {scoring}{', step graphs' if traced and b == 'torch' else ''}{', still kept' if keep else ''}": Cell(
+                SafetyFilter(barrier, backend=b, scoring=scoring, keep_still=keep, traced=traced, **extra), w, s, push, robot, u_nom)
+            for b, settings in cuts.items()
+            for scoring, keep, traced in settings
         }
         alternate(variants, max(20, args.repeats // (4 if n > 40 else 1)))
         first = {name: next(k for k in variants if k.split(",")[0] == name.split(",")[0]) for name in variants}  # each backend's "all"
