@@ -23,7 +23,9 @@ against the variant before it:
   after u (`FilterConfig.scoring = "all"`, the step as it was) against nearest-first (the default),
   torch's step graphs (`traced`), and still objects' encodings kept (`keep_still`), at N = 40
   (selective evaluation) and at N = 160 with every object evaluated (the still bottles around the
-  robot, `filter_latency.scaled_window`).
+  robot, `filter_latency.scaled_window`);
+- the calls a step cannot avoid, each in a loop by itself, the best case for each (`floors`): the
+  floor under the step's latency, whatever the Python around it.
 """
 
 from __future__ import annotations
@@ -145,12 +147,15 @@ def main() -> None:
         assert all(torch.equal(x, y) for x, y in zip(a, b)), "the function path must give the module path's numbers bit for bit"
         for path in (graph_path, fused_graph_path):
             assert all(torch.equal(x, y) for x, y in zip(a, path(graphs, t))), "the step graphs must give the modules' numbers bit for bit"
+        first_batch = graph_inputs(t) + [t["robot"][:, :9]]
         report("torch inference (encode + nominal + candidates)", timed({
             "module calls": lambda: module_path(barrier, t),
             "the modules' functions": lambda: function_path(barrier, t),
             "frozen step graphs (encode, score, score)": lambda: graph_path(graphs, t),
             "frozen step graphs (fused, score): the filter's calls": lambda: fused_graph_path(graphs, t),
-        }, args.repeats), against={"frozen step graphs (fused, score): the filter's calls": "the modules' functions"})
+            "the fused graph on the first batch alone (9 moves)": lambda: graphs.fused(*first_batch),
+        }, args.repeats), against={"frozen step graphs (fused, score): the filter's calls": "the modules' functions",
+                                   "the fused graph on the first batch alone (9 moves)": "the modules' functions"})
 
     # the whole torch step, the caller on two threads (switched every step) or already on one
     switched, plain = Cell(SafetyFilter(barrier), window, sizes, push, robot, u_nom), Cell(SafetyFilter(barrier), window, sizes, push, robot, u_nom)
@@ -175,6 +180,9 @@ def main() -> None:
     def fused_new():
         return fused_s.run(None, {k: v.copy() for k, v in feeds.items()})
 
+    def fused_nine():  # the call a refused step's first batch makes: u and its 8 nearest candidates
+        return fused_s.run(None, {**halves, "robot": feeds["robot"][:, :9].copy()})
+
     bound = FusedSession(models["barrier"], barrier.config.history, barrier.config.uses_geometry, barrier.config.canonical)
     unrolled = FusedSession(barrier_graph(barrier, "barrier", lstm="unrolled").SerializeToString(), barrier.config.history,
                             barrier.config.uses_geometry, barrier.config.canonical)
@@ -196,8 +204,10 @@ def main() -> None:
         "fused graph, reused bound buffers": into(bound),
         "the same, onnxruntime's default session options": into(loose),
         "the backend's, the LSTM unrolled into matmuls": into(unrolled),
+        "the fused graph on the first batch alone (9 moves)": fused_nine,
     }, args.repeats), against={k: "fused graph, reused bound buffers" for k in (
-        "the same, onnxruntime's default session options", "the backend's, the LSTM unrolled into matmuls")})
+        "the same, onnxruntime's default session options", "the backend's, the LSTM unrolled into matmuls",
+        "the fused graph on the first batch alone (9 moves)")})
 
     # the filter's whole step, each of its cuts on and off: the candidates scored nearest u first (until
     # the choice is settled) or all at once, and still objects' encodings kept (it acts from KEEP_FROM
@@ -218,6 +228,55 @@ def main() -> None:
         report(f"the filter's whole step, {label} (scored / encoded by the last step: "
                + "; ".join(f"{k}: {c.info['n_candidates']} / {c.safety._scorer.encoded}" for k, c in variants.items()) + ")",
                {k: 1e3 * np.array(c.times) for k, c in variants.items()}, against=first)
+
+    floors(barrier, graphs, fused_s, session(models["score"]), t, feeds, halves, window, sizes, push, robot, u_nom, args.repeats)
+
+
+def floors(barrier, graphs, fused_s, score_s, t, feeds, halves, window, sizes, push, robot, u_nom, repeats: int) -> None:
+    """The calls a step cannot do without, each in a loop by itself (nothing between calls: code and
+    weights stay in cache, the best case): the refused N = 40 step's one call (10 histories encoded, u
+    and its 8 nearest candidates scored), and the score call of the N = 160 step with every object
+    evaluated (160 encodings kept, 9 moves each)."""
+    w, s = scaled_window(window, sizes, robot, 160)
+    probe = Cell(SafetyFilter(barrier, backend="onnxruntime", radius=1e3), w, s, push, robot, u_nom)
+    probe.once()
+    scorer = probe.safety._scorer
+    moves = candidate_actions(u_nom, 16, 4, 0.01)[:9]
+    robots = (robot[None, None] + moves[None] - scorer._origin[:, None]).astype(np.float32)
+    encoding = np.ascontiguousarray(scorer._encoding)
+    nine = {**halves, "robot": feeds["robot"][:, :9].copy()}
+    first_batch = graph_inputs(t) + [t["robot"][:, :9].contiguous()]
+    calls = {
+        "onnxruntime, N = 40: the fused graph, 10 histories, 9 moves": lambda: fused_s.run(None, nine),
+        "torch, N = 40: the fused step graph, the same": lambda: graphs.fused(*first_batch),
+        f"onnxruntime, N = 160: the score graph, {len(encoding)} encodings x 9 moves": lambda: score_s.run(None, {"encoding": encoding, "robot": robots}),
+    }
+    print(f"\nthe calls a step cannot avoid, each {4 * repeats} times in a loop by itself (after {repeats} to warm up)\n")
+    print("| call | median (ms) | p99 (ms) |\n|---|---|---|")
+    with torch.inference_mode():
+        for name, call in calls.items():
+            for _ in range(repeats):
+                call()
+            times = []
+            for _ in range(4 * repeats):
+                started = time.perf_counter()
+                call()
+                times.append(time.perf_counter() - started)
+            ms = 1e3 * np.array(times)
+            print(f"| {name} | {np.median(ms):.3f} | {np.percentile(ms, 99):.3f} |")
+    pairs, macs = len(encoding) * 9, pair_macs(barrier)
+    print(f"\nN = 160: {pairs} (object, move) pairs x {macs / 1000:.1f} k multiply-adds = {2 * pairs * macs / 1e6:.0f} MFLOP "
+          f"in the score graph's matmuls alone")
+
+
+def pair_macs(barrier) -> int:
+    """Multiply-adds per (object, move) pair of the score half: the robot encoder, the fusion layer's
+    robot share (its history share is computed once per object), and the rest of the head."""
+    robot = [m for m in barrier.robot_encoder if hasattr(m, "weight")]
+    head = [m for m in barrier.head if hasattr(m, "weight")]
+    share = head[0].weight.shape[0] * robot[-1].weight.shape[0]
+    return sum(m.weight.numel() for m in robot) + share + sum(m.weight.numel() for m in head[1:])
+
 
 if __name__ == "__main__":
     main()

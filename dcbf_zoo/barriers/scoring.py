@@ -81,14 +81,20 @@ class StepScorer:
         self._hidden = encoding_layout(barrier) if keep_still else None
         self._sessions = onnx_sessions(barrier, threads) if backend == "onnxruntime" else None
         self._trace = backend == "torch" and traced  # torch: run the frozen step graphs (`torch_graphs`)
+        self._geometry = bool(getattr(barrier.config, "uses_geometry", False))
+        self._traced = False  # whether this step runs the graphs
         self.encoded = 0  # objects the last `begin` ran the encoder on (the rest were kept)
         self._pending = None  # onnxruntime: histories the first `score` encodes in the same call
         self.forget()
 
     def forget(self) -> None:
-        """Drop every kept encoding (a new episode: the ids may name other objects), and the step graphs
-        (the next `begin` looks them up again, traced anew if the barrier's weights changed)."""
-        self._look_up, self._graphs = self._trace, None
+        """Drop every kept encoding (a new episode: the ids may name other objects), and look the step
+        graphs up again: traced here, before any step, the first time (a tenth of a second, once per
+        barrier) and again only if the barrier's weights changed since."""
+        self._graphs = None
+        if self._trace:
+            graphs = step_graphs(self.barrier, self._geometry, self._reference)
+            self._graphs = graphs if graphs.reason is None else None
         self._kept_h = np.zeros((0, self._hidden or 0), np.float32)  # (N, H) by id
         self._kept_key = np.zeros((0, 0, 2), np.float32)  # (N, T, 2) height and tilt of the still window
         self._kept_geometry = np.zeros((0, 3), np.float32)
@@ -104,12 +110,10 @@ class StepScorer:
         reference = (robot - origin).astype(np.float32) if self._reference else None
         geometry = None if geometry is None else np.asarray(geometry, np.float32)
         self._pending = None
-        if self._look_up and self._graphs is None:
-            graphs = step_graphs(self.barrier, geometry is not None, reference is not None)
-            self._graphs, self._look_up = (graphs, True) if graphs.reason is None else (None, False)
+        self._traced = self._graphs is not None and (geometry is not None or not self._geometry)  # else the modules say what is missing
         if self._hidden is None or ids is None or len(hist) < KEEP_FROM:
             self.encoded = len(hist)
-            if (self._sessions is not None and self._sessions[2] is not None) or self._graphs is not None:
+            if (self._sessions is not None and self._sessions[2] is not None) or self._traced:
                 self._pending = (hist, geometry, reference)  # encoded by the first `score`, in the same call
             else:
                 self._encoding = self._encode(hist, geometry, reference)
@@ -153,7 +157,7 @@ class StepScorer:
                 b, self._encoding = self._graphs.fused(*inputs, torch.from_numpy(robots))
                 return b.numpy().astype(np.float64)
             encoding = torch.from_numpy(self._encoding) if isinstance(self._encoding, np.ndarray) else self._encoding
-            score = self.barrier.score if self._graphs is None else self._graphs.score
+            score = self._graphs.score if self._traced else self.barrier.score
             return score(encoding, torch.from_numpy(robots)).numpy().astype(np.float64)
 
     # -- kept encodings ------------------------------------------------------------------
@@ -196,19 +200,18 @@ class StepScorer:
         import torch
 
         with torch.inference_mode():
-            if self._graphs is not None:
+            if self._traced:
                 return self._graphs.encode(*self._tensors(hist, geometry, reference))
             inputs = [torch.from_numpy(hist), None if geometry is None else torch.from_numpy(np.ascontiguousarray(geometry))]
             if reference is not None:
                 inputs.append(torch.from_numpy(np.ascontiguousarray(reference)))
             return self.barrier.encode(*inputs) if reference is not None or geometry is not None else self.barrier.encode(inputs[0])
 
-    @staticmethod
-    def _tensors(hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> list:
+    def _tensors(self, hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> list:
         """The step graphs' inputs (`torch_graphs`): the history, then geometry and reference where read."""
         import torch
 
-        return [torch.from_numpy(np.ascontiguousarray(a)) for a in (hist, geometry, reference) if a is not None]
+        return [torch.from_numpy(np.ascontiguousarray(a)) for a in (hist, geometry if self._geometry else None, reference) if a is not None]
 
     @staticmethod
     def _feeds(hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> dict[str, np.ndarray]:

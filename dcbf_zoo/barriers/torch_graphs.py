@@ -10,10 +10,11 @@ ones the modules call, in the same order: the numbers are the eager ones to the 
 `step_graphs` checks on a probe of every input before it hands the graphs out (a graph that differs,
 or a barrier that will not trace, keeps the eager modules; `StepGraphs.reason` says why).
 
-The graphs hold the barrier's weights as they were when traced: a filter builds them at its first
-step (`barriers.scoring.StepScorer`), once per barrier (every filter made on it shares them), and a
-filter whose barrier is trained on afterwards keeps the graphs of the weights it began with; a new
-filter (or `reset`) traces the new weights.
+The graphs hold the barrier's weights as they were when traced. A filter looks them up when it is
+made and at each `reset` (`barriers.scoring.StepScorer.forget`): traced the first time, about a
+tenth of a second, before any step, so that a control loop's first step does not pay it; shared by
+every filter on the same barrier; traced again only once the barrier's weights have changed (a
+filter whose barrier is trained on mid-episode keeps the graphs it began the episode with).
 `torch.jit` is deprecated in favour of `torch.compile`, which compiles C++ at first use (tens of
 seconds, a compiler on the robot's computer); the pinned torch (`pyproject.toml`) has it, and a torch
 without it keeps the eager modules.

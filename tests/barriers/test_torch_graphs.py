@@ -117,6 +117,7 @@ def test_a_filter_with_the_graphs_takes_the_moves_it_takes_without():
     world = ClutterWorld(spec, config)
     world.reset(task.start)
     traced, untraced, nominal = SafetyFilter(barrier), SafetyFilter(barrier, traced=False), DoNothing()
+    assert traced._scorer._graphs is not None  # traced when the filter was made: a loop's first step does not pay for it
     refused = 0
     for _ in range(60):
         o = world.observation(task.goal)
