@@ -2,8 +2,9 @@
 
 The folder gets the three graphs of `barriers.onnx_graphs` (encode, score, and the two fused), each
 carrying the card's name, the weights' checksum, the config (features, frame), the envelope and the
-filter defaults in its metadata (keys `dcbf.*`), and `export.json`, the list of files with their
-checksums and the check's result, which a card can point to.
+filter defaults in its metadata (keys `dcbf.*`); `RUNTIME.md`, the filter's step around the graphs for a
+runtime outside dcbf_zoo, with the barrier's own numbers (`runtime_guide`); and `export.json`, the list
+of graphs with their checksums and the check's result, which a card can point to.
 
 Nothing is written until the graphs answer as torch does: on the stored golden inputs (a checkout's
 `tests/golden/`) and on thousands of recorded dataset windows, every graph's B (the fused one, and
@@ -46,6 +47,7 @@ from dcbf_zoo.places import CARDS, DATASETS, SHIPPED, checkout_root, find, is_pa
 from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
 from dcbf_zoo.zoo.publish import write_published
 from dcbf_zoo.zoo.record import CARD, WEIGHTS
+from dcbf_zoo.zoo.runtime_guide import GUIDE, runtime_guide
 
 TOLERANCE = 1e-5
 """Largest |ΔB| between a graph and torch the export accepts."""
@@ -251,7 +253,10 @@ def export_onnx(
         "check": {"max_abs_delta_b": report.max_abs_delta, "values_compared": report.samples, "tolerance": tolerance},
         "exported": report.exported,
         "code_version": __version__,
+        "guide": GUIDE,
     }
+    atomic_write_text(out / GUIDE, runtime_guide(barrier))  # the step around the graphs, for a runtime outside dcbf_zoo
+    report.files.append(out / GUIDE)
     atomic_write_text(out / "export.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     report.files.append(out / "export.json")
     return report

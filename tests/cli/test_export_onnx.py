@@ -25,7 +25,7 @@ def test_the_export_writes_checked_graphs_with_the_cards_metadata(tmp_path, caps
     assert "| golden | 4352 |" in printed and "| mixed-6-sample | 5100 |" in printed
     largest = float(printed.split("largest |ΔB| = ")[1].split()[0])
     assert 0 < largest <= 1e-5
-    assert sorted(p.name for p in out.iterdir()) == sorted([*FILES.values(), "export.json"])
+    assert sorted(p.name for p in out.iterdir()) == sorted([*FILES.values(), "RUNTIME.md", "export.json"])
     barrier = dcbf_zoo.load_barrier("recommended")
     digest = file_sha256(resolve("recommended") / "model.safetensors")
     for role, name in FILES.items():
