@@ -546,7 +546,7 @@ def add_export(commands: Subparsers) -> None:
         "onnx", help="write a barrier's graphs as ONNX (encode, score, and both fused), checked against torch before anything is written"
     )
     onnx.add_argument("name", help="a zoo name (or alias, e.g. recommended) or a published folder's path")
-    onnx.add_argument("--out", required=True, help="folder for encode.onnx, score.onnx, barrier.onnx and export.json")
+    onnx.add_argument("--out", required=True, help="folder for encode.onnx, score.onnx, barrier.onnx, RUNTIME.md (the step around them, for other runtimes) and export.json")
     onnx.add_argument("--cards-dir", default=None, help="look the name up only in this folder")
     onnx.add_argument("--dataset", default=None, help=f"recorded windows to check on (default: the first found of {', '.join(export_onnx.DATASETS_CHECKED)})")
     onnx.add_argument("--samples", type=COUNT, default=4096, help="recorded windows checked, each at 17 robot positions (default 4096)")

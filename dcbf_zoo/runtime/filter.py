@@ -27,7 +27,9 @@ than `hold_missing`) and `n_unseen` (not seen yet). On exact, complete states no
 changes a decision.
 
 Inference runs on `FilterConfig.threads` torch threads (one unless told otherwise), set for the
-step and restored after, so the filter neither fights a busy core nor changes the caller's setting.
+step and restored after, so the filter neither fights a busy core nor changes the caller's setting;
+on torch, as the barrier's frozen step graphs, traced when the filter is made (`barriers.torch_graphs`,
+the modules' numbers to the bit; `FilterConfig.traced`).
 `FilterConfig.backend = "onnxruntime"` runs the barrier's ONNX graphs instead (`barriers.onnx_graphs`);
 the decisions are torch's, but for near-ties (B equal to within float error, ~1e-6). On either, a step
 encodes each evaluated object once (an object at rest keeps its encoding from the step before,
