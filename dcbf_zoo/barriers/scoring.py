@@ -79,6 +79,7 @@ class StepScorer:
         self.backend = backend
         self._reference = reads_reference(barrier)
         self._hidden = encoding_layout(barrier) if keep_still else None
+        self._threads = threads
         self._sessions = onnx_sessions(barrier, threads) if backend == "onnxruntime" else None
         self._trace = backend == "torch" and traced  # torch: run the frozen step graphs (`torch_graphs`)
         self._geometry = bool(getattr(barrier.config, "uses_geometry", False))
@@ -87,14 +88,28 @@ class StepScorer:
         self._pending = None  # onnxruntime: histories the first `score` encodes in the same call
         self.forget()
 
+    def __getstate__(self) -> dict:
+        """A scorer pickles (a filter sent to another process) without its TorchScript graphs or
+        onnxruntime sessions, which do not pickle: they are made again where it is unpickled."""
+        return {**self.__dict__, "_graphs": None, "_sessions": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._graphs = self._step_graphs()
+        if self.backend == "onnxruntime":
+            self._sessions = onnx_sessions(self.barrier, self._threads)
+
+    def _step_graphs(self):
+        if not self._trace:
+            return None
+        graphs = step_graphs(self.barrier, self._geometry, self._reference)
+        return graphs if graphs.reason is None else None
+
     def forget(self) -> None:
         """Drop every kept encoding (a new episode: the ids may name other objects), and look the step
         graphs up again: traced here, before any step, the first time (a tenth of a second, once per
         barrier) and again only if the barrier's weights changed since."""
-        self._graphs = None
-        if self._trace:
-            graphs = step_graphs(self.barrier, self._geometry, self._reference)
-            self._graphs = graphs if graphs.reason is None else None
+        self._graphs = self._step_graphs()
         self._kept_h = np.zeros((0, self._hidden or 0), np.float32)  # (N, H) by id
         self._kept_key = np.zeros((0, 0, 2), np.float32)  # (N, T, 2) height and tilt of the still window
         self._kept_geometry = np.zeros((0, 3), np.float32)
