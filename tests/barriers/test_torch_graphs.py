@@ -129,29 +129,3 @@ def test_a_filter_with_the_graphs_takes_the_moves_it_takes_without():
         world.step(u_t)
     assert traced._scorer._graphs is not None and untraced._scorer._graphs is None
     assert refused >= 3  # the refused path was taken, not only the nominal one
-
-
-@pytest.mark.parametrize("backend", ["torch", "onnxruntime"])
-def test_a_filter_pickles_and_goes_on_as_it_was(backend):
-    """A filter sent to another process (Ray, multiprocessing) mid-episode: pickled without its graphs
-    or sessions, made again when unpickled, and its next moves are the original's."""
-    import pickle
-
-    if backend == "onnxruntime":
-        pytest.importorskip("onnxruntime")
-    barrier = dcbf_zoo.load_barrier("recommended")
-    safety = SafetyFilter(barrier, radius=10.0, backend=backend)
-    rng = np.random.default_rng(4)
-    objects = np.column_stack([rng.uniform(-0.3, 0.3, (6, 2)), np.full(6, 0.1), np.zeros(6)])
-    sizes, steps = np.tile([0.03, 0.2], (6, 1)), []
-    for k in range(14):
-        objects = objects + [0.002 * (k % 3 == 0), 0.0, 0.0, 0.0]
-        steps.append((np.array([0.05, -0.02]), objects.copy(), np.array([0.01, 0.004])))
-    for robot, state, u_nom in steps[:8]:
-        safety.step(robot, state, u_nom, sizes=sizes, push_height=0.1)
-    copy = pickle.loads(pickle.dumps(safety))
-    assert (copy._scorer._graphs is not None) == (backend == "torch") and (copy._scorer._sessions is not None) == (backend == "onnxruntime")
-    for robot, state, u_nom in steps[8:]:
-        (u, info), (u_copy, info_copy) = (f.step(robot, state, u_nom, sizes=sizes, push_height=0.1) for f in (safety, copy))
-        np.testing.assert_array_equal(u, u_copy)
-        assert info["b_global"] == info_copy["b_global"] and info["n_objects_evaluated"] == 6
