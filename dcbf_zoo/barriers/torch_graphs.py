@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from dcbf_zoo.barriers.inference import torch_threads
+
 PROBE_OBJECTS = 5
 PROBE_MOVES = 3
 _BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -61,7 +63,11 @@ def step_graphs(barrier, uses_geometry: bool, uses_reference: bool) -> StepGraph
     built = _BUILT.setdefault(barrier, {})
     kept = built.get((uses_geometry, uses_reference))
     if kept is None or kept[0] != versions:
-        built[(uses_geometry, uses_reference)] = kept = (versions, _build(torch, barrier, uses_geometry, uses_reference))
+        # on one thread, as the filter's steps run: a process forked from one whose OpenMP pool had run
+        # (a benchmark's worker) hangs in its first parallel region, which one thread never enters
+        with torch_threads(1):
+            graphs = _build(torch, barrier, uses_geometry, uses_reference)
+        built[(uses_geometry, uses_reference)] = kept = (versions, graphs)
     return kept[1]
 
 

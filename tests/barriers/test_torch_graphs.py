@@ -129,3 +129,41 @@ def test_a_filter_with_the_graphs_takes_the_moves_it_takes_without():
         world.step(u_t)
     assert traced._scorer._graphs is not None and untraced._scorer._graphs is None
     assert refused >= 3  # the refused path was taken, not only the nominal one
+
+
+def _make_and_step() -> None:
+    """In a forked child: make a traced filter (the graphs are traced here, this barrier being new to
+    this process) and take a step."""
+    barrier = dcbf_zoo.load_barrier("recommended")
+    safety = SafetyFilter(barrier)
+    objects = np.array([[0.1, 0.0, 0.1, 0.0], [0.2, 0.1, 0.1, 0.0]])
+    _, info = safety.step(np.zeros(2), objects, np.array([0.01, 0.0]), sizes=np.tile([0.03, 0.2], (2, 1)), push_height=0.1)
+    assert info["untrusted"] is None and safety._scorer._graphs is not None
+
+
+def test_a_filter_made_in_a_forked_worker_does_not_hang():
+    """A benchmark's workers are forked from a process whose torch has run on two threads (OpenMP's pool
+    started); a child entering a parallel region then waits forever. The graphs are traced on one
+    thread, as the steps run, so a filter made in such a worker traces and steps."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        lstm = torch.nn.LSTM(8, 64, batch_first=True)
+        with torch.inference_mode():
+            for _ in range(3):  # the parent's pool runs, as a training step or an eager inference does
+                lstm(torch.randn(64, 10, 8))
+        child = multiprocessing.get_context("fork").Process(target=_make_and_step)
+        child.start()
+        child.join(timeout=60)
+        hung = child.is_alive()
+        if hung:
+            child.kill()
+            child.join()
+    finally:
+        torch.set_num_threads(before)
+    assert not hung, "the forked worker hung making its filter"
+    assert child.exitcode == 0
