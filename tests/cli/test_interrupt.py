@@ -45,8 +45,9 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
             run.wait()
     assert run.returncode == 130, err
     assert "Traceback" not in err and "Error" not in err
-    lines = [line for line in err.split("\n") if line.strip()]
-    assert len(lines) <= 4, err  # at most the progress bar's lines, then ours
+    lines = [line for line in err.replace("\r", "\n").split("\n") if line.strip()]
+    # the progress bar's lines (how many depends on the load: it may redraw as the signal lands), then ours
+    assert all(line.startswith("collect ") for line in lines[:-1]), err
     assert lines[-1].startswith("dcbf collect: interrupted; finished episodes stay staged in " + str(out / ".staging"))
     assert "--resume" in lines[-1]
 
