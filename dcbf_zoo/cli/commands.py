@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import shlex
 import sys
+import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -38,8 +40,8 @@ from dcbf_zoo.evaluation.closed_loop import make_perception, published_barrier, 
 from dcbf_zoo.evaluation.rerun_view import rerun_sdk, write_recording
 from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
 from dcbf_zoo.evaluation import explain as explaining
-from dcbf_zoo.evaluation.explain_plot import plot_step_map, plot_story
-from dcbf_zoo.evaluation.recorded_steps import read_recorded
+from dcbf_zoo.evaluation.explain_plot import picture_file, plot_step_map, plot_story
+from dcbf_zoo.evaluation.recorded_steps import RecordedSteps, read_recorded
 from dcbf_zoo.evaluation.suite import SUITES, run_suite, suite_methods, suite_table, write_suite
 from dcbf_zoo.evaluation.targets import card_notes
 from dcbf_zoo.evaluation.value_map import default_out, plot_value_maps
@@ -275,16 +277,32 @@ def _turned(heading: float | str) -> str:
     return heading if heading == RANDOM else f"{heading:g}°"
 
 
-def _story(args: argparse.Namespace, barrier) -> explaining.Story:
+def _story(args: argparse.Namespace, barrier, steps: RecordedSteps | None) -> explaining.Story:
     if args.dataset:
         return explaining.story_of_dataset(barrier, args.dataset, args.episode, args.part, args.version, args.margin)
-    if args.steps:
-        steps = read_recorded(args.steps, episode=args.episode)
+    if steps is not None:
         return explaining.story_of_recording(barrier, steps, f"{Path(args.steps).name} (filtered by {args.barrier})", args.margin)
     config = replace(scene_for(args.objects, family_name=args.family), heading=setting_range(args.heading))
     heading = "" if args.heading == 0 else f", heading {_turned(args.heading)}"
     title = f"{args.barrier} on {args.objects} {args.family}, seed {args.seed}, {args.robot}{heading}"
     return explaining.story_of_task(barrier, config, args.seed, robot=args.robot, margin=args.margin, title=title)
+
+
+def _writable(out: Path, option: str, given: str) -> None:
+    """Refuse, before any step runs, an output that could not be written: the folder that would
+    hold it (or the nearest one that exists, when its folders are still to be made) must take a
+    new file, which is tried with one and removed; an existing file must open for writing."""
+    folder = next(p for p in (out, *out.parents) if p.exists()) if not out.exists() else out
+    try:
+        if folder == out:
+            with open(out, "ab"):  # appends nothing: the file is left as it was
+                pass
+        else:
+            handle, probe = tempfile.mkstemp(prefix=".dcbf-probe-", dir=folder)
+            os.close(handle)
+            os.unlink(probe)
+    except OSError as error:
+        raise ValueError(f"{option} {given}: cannot be written ({folder}: {error.strerror or error}); expected a path in a folder you can write to") from None
 
 
 def run_explain(args: argparse.Namespace) -> int:
@@ -293,16 +311,19 @@ def run_explain(args: argparse.Namespace) -> int:
     if args.video and args.steps:
         raise ValueError("--video with --steps: recorded states carry no MuJoCo scene to draw; a video needs a task or a dataset episode")
     name = _explain_name(args)
-    out = _picture_out(args.out) if args.out else EXPLAIN_DIR / f"{name}.png"
+    out = picture_file(_picture_out(args.out)) if args.out else EXPLAIN_DIR / f"{name}.png"
+    _writable(out, "--out", args.out or str(out))  # the value map goes beside it
     recording = _picture_out(args.rerun, "--rerun") if args.rerun else None
     if recording is not None and recording.suffix != ".rrd":
         raise ValueError(f"--rerun {args.rerun}: expected a file name ending in .rrd")
     if recording is not None:
         rerun_sdk()  # before the episode: say now that the SDK is missing
+        _writable(recording, "--rerun", args.rerun)
     video = _video_out(args.video) if args.video else None
     config = from_args(explaining.ExplainConfig, args)
+    steps = read_recorded(args.steps, episode=args.episode) if args.steps else None  # a refused file says so before the barrier loads
     barrier = published_barrier(args.barrier)
-    story = _story(args, barrier)
+    story = _story(args, barrier, steps)
     summary = explaining.summarise(story, config)
     print(explaining.format_summary(summary))
     print(f"picture: {plot_story(summary, out)}")

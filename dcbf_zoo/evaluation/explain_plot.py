@@ -23,6 +23,23 @@ B_SPAN = 0.02
 """B this far from the margin is drawn fully red or fully green."""
 FAN_SCALE = 8.0
 """The value map draws the candidate moves this many times their length."""
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".svg", ".pdf")
+"""A picture named with one of these is written in that format; any other name gets .png added."""
+
+
+def picture_file(out: str | Path) -> Path:
+    """The file a picture named `out` is written to: `out` itself when it ends in an image suffix
+    (IMAGE_SUFFIXES), else `out` with .png added (`story` -> `story.png`, `story.v2` -> `story.v2.png`)."""
+    out = Path(out)
+    return out if out.suffix.lower() in IMAGE_SUFFIXES else out.with_name(out.name + ".png")
+
+
+def _save(fig, out: str | Path) -> Path:
+    """Write `fig` to `picture_file(out)` and return that path: the one written."""
+    out = picture_file(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90, format=out.suffix[1:].lower())
+    return out
 
 
 def b_colours(b: np.ndarray, margin: float, span: float = B_SPAN) -> np.ndarray:
@@ -40,7 +57,8 @@ def _finite(values: np.ndarray) -> np.ndarray:
 
 
 def plot_story(summary: Summary, out: str | Path) -> Path:
-    """B of the nominal and of the chosen move against the margin (top), the binding object (bottom)."""
+    """B of the nominal and of the chosen move against the margin (top), the binding object (bottom);
+    returns the file written (`picture_file(out)`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -75,9 +93,7 @@ def plot_story(summary: Summary, out: str | Path) -> Path:
     bottom.set_xlabel("time (s)")
     bottom.set_xlim(0, max(t[-1] if len(t) else 0.0, story.period))
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
+    out = _save(fig, out)
     plt.close(fig)
     return out
 
@@ -154,9 +170,7 @@ def plot_step_map(story: Story, barrier, step: int, out: str | Path, extent: flo
     ax.legend(loc="lower left", fontsize=7)
     fig.colorbar(image, ax=ax, shrink=0.8, label="B_global")
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=90)
+    out = _save(fig, out)
     plt.close(fig)
     return out
 

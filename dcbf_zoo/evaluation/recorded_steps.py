@@ -28,22 +28,37 @@ nominal move (`read_recorded(path, episode=K)`).
 
 `write_recorded` writes either file; `read_recorded(write_recorded(path, steps))` gives the
 steps back.
+
+Every array holds real numbers (integers or floats; not text, booleans or complex numbers) and
+a scalar is one number (shape ()); anything else is refused, naming the file and the array. A
+file holds at most `MAX_STEPS` steps and `MAX_BYTES` of arrays (counted as the float64 they are
+read as): an .npz is measured from its members' headers and its zip directory before any array
+is read, a .csv as its rows are read.
 """
 
 from __future__ import annotations
 
+import array
 import csv
 import math
 import re
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.lib import format as npy
 
 from dcbf_zoo.data.format import DEFAULT_CONTROL_PERIOD
 from dcbf_zoo.data.steps import read_steps
 
 SUFFIXES = (".npz", ".csv", ".parquet")
+MAX_STEPS = 3_600_000
+"""At most this many recorded steps: an hour at 1 kHz (a replay of about a millisecond a step takes
+that long again)."""
+MAX_BYTES = 2 * 1024**3
+"""At most this many bytes of recorded arrays, counted as the float64 they are read as: an hour at
+1 kHz of 16 objects fits (robot, nominal, time and objects: 69 numbers a step)."""
 
 
 class RecordedStepsError(ValueError):
@@ -87,19 +102,24 @@ class RecordedSteps:
             self.goal = self._array("goal", self.goal, (2,))
         for name in ("control_period", "push_height"):
             value = getattr(self, name)
-            if value is not None and not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
+            number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+            if value is not None and not (number and math.isfinite(value) and value > 0):
                 raise RecordedStepsError(f"{self.where}: {name}={value!r}; expected a positive number of {'seconds' if name == 'control_period' else 'metres'}")
         if steps == 0:
             raise RecordedStepsError(f"{self.where}: no steps; expected at least one")
+        if steps > MAX_STEPS:
+            raise RecordedStepsError(f"{self.where}: {steps} steps; expected at most the cap of {MAX_STEPS} steps (an hour at 1 kHz)")
 
     def _array(self, name: str, value, shape: tuple[int | None, ...]) -> np.ndarray:
         try:
-            array = np.asarray(value, dtype=np.float64)
+            numbers = np.asarray(value)
         except (TypeError, ValueError):
             raise RecordedStepsError(f"{self.where}: {name} is not numeric; expected {_shape(shape)} numbers") from None
-        if array.ndim != len(shape) or any(want is not None and got != want for got, want in zip(array.shape, shape)):
-            raise RecordedStepsError(f"{self.where}: {name} has shape {array.shape}; expected {_shape(shape)}")
-        return array
+        _check_numbers(self.where, name, numbers.dtype)
+        numbers = numbers.astype(np.float64, copy=False)
+        if numbers.ndim != len(shape) or any(want is not None and got != want for got, want in zip(numbers.shape, shape)):
+            raise RecordedStepsError(f"{self.where}: {name} has shape {numbers.shape}; expected {_shape(shape)}")
+        return numbers
 
     @property
     def n_steps(self) -> int:
@@ -115,6 +135,18 @@ class RecordedSteps:
 
 def _shape(shape: tuple[int | None, ...]) -> str:
     return "(" + ", ".join("any" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+NOT_NUMBERS = {"c": "complex numbers", "U": "text", "S": "text", "b": "booleans", "O": "Python objects", "V": "records", "M": "dates", "m": "time spans"}
+
+
+def _check_numbers(where: str, name: str, dtype: np.dtype) -> None:
+    """Refuse an array that does not hold real numbers: text would be parsed, complex numbers
+    lose their imaginary parts, booleans read as 0 and 1, all silently, in a float64 cast."""
+    if dtype.kind not in "fiu":
+        what = NOT_NUMBERS.get(dtype.kind, "values that are not numbers")
+        expected = "real numbers" if dtype.kind == "c" else "numbers stored as numbers (integers or floats)"
+        raise RecordedStepsError(f"{where}: {name} holds {what} ({dtype}); expected {expected}")
 
 
 # -- writing -------------------------------------------------------------------------------
@@ -179,25 +211,88 @@ def read_recorded(path: str | Path, episode: int = 0) -> RecordedSteps:
 NPZ_ARRAYS = ("robot", "nominal", "objects", "time", "control_period", "sizes", "push_height", "goal")
 
 
+STEP_ARRAYS = ("robot", "nominal", "objects", "time")
+"""The arrays with one row a step."""
+SCALARS = ("control_period", "push_height")
+
+
 def _read_npz(path: Path) -> RecordedSteps:
+    """The steps of an .npz, measured from its headers and checked against the caps before any
+    array is read (an .npz cannot be memory-mapped: its members are read from the zip whole)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
-    except Exception as error:  # a truncated or foreign file: zipfile, OSError, ValueError
+        with zipfile.ZipFile(path) as archive:
+            members = _npz_members(path, archive)
+            _check_caps(path, members)
+            arrays = {name: _read_member(path, archive, name, info) for name, (info, _, _) in members.items()}
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError) as error:  # a truncated or foreign file
         raise RecordedStepsError(f"{path}: not a readable .npz ({type(error).__name__}: {error})") from None
-    missing = [name for name in ("robot", "nominal", "objects") if name not in arrays]
-    unknown = sorted(set(arrays) - set(NPZ_ARRAYS))
-    if missing or unknown:
-        raise RecordedStepsError(
-            f"{path}: " + (f"no array {', '.join(missing)}" if missing else f"unknown array(s) {', '.join(unknown)}")
-            + f"; expected robot, nominal, objects (and optionally {', '.join(NPZ_ARRAYS[3:])})"
-        )
-    scalar = lambda name: float(arrays[name]) if name in arrays else None  # noqa: E731
     return RecordedSteps(
         robot=arrays["robot"], nominal=arrays["nominal"], objects=arrays["objects"], time=arrays.get("time"),
-        control_period=scalar("control_period") or DEFAULT_CONTROL_PERIOD, sizes=arrays.get("sizes"),
-        push_height=scalar("push_height"), goal=arrays.get("goal"), where=str(path),
+        control_period=float(arrays["control_period"]) if "control_period" in arrays else DEFAULT_CONTROL_PERIOD,
+        sizes=arrays.get("sizes"), push_height=float(arrays["push_height"]) if "push_height" in arrays else None,
+        goal=arrays.get("goal"), where=str(path),
     )
+
+
+def _npz_members(path: Path, archive: zipfile.ZipFile) -> dict[str, tuple[zipfile.ZipInfo, tuple[int, ...], np.dtype]]:
+    """{array name: (its zip entry, shape, dtype)} from each member's .npy header, no data read;
+    refuses members that are not our arrays, or do not hold real numbers."""
+    members = {}
+    for info in archive.infolist():
+        name = info.filename.removesuffix(".npy")
+        if name not in NPZ_ARRAYS or not info.filename.endswith(".npy"):
+            raise RecordedStepsError(
+                f"{path}: unknown array {info.filename!r}; expected robot, nominal, objects (and optionally {', '.join(NPZ_ARRAYS[3:])}) as .npy members"
+            )
+        if name in members:
+            raise RecordedStepsError(f"{path}: {name} appears twice in the archive; expected each array once")
+        shape, dtype = _npy_header(path, archive, name, info)
+        _check_numbers(str(path), name, dtype)
+        if name in SCALARS and shape != ():
+            raise RecordedStepsError(f"{path}: {name} has shape {shape}; expected one number (shape ())")
+        members[name] = (info, shape, dtype)
+    missing = [name for name in ("robot", "nominal", "objects") if name not in members]
+    if missing:
+        raise RecordedStepsError(f"{path}: no array {', '.join(missing)}; expected robot, nominal, objects (and optionally {', '.join(NPZ_ARRAYS[3:])})")
+    return members
+
+
+def _npy_header(path: Path, archive: zipfile.ZipFile, name: str, info: zipfile.ZipInfo) -> tuple[tuple[int, ...], np.dtype]:
+    try:
+        with archive.open(info) as member:
+            version = npy.read_magic(member)
+            read = {(1, 0): npy.read_array_header_1_0, (2, 0): npy.read_array_header_2_0}.get(version)
+            if read is None:
+                raise ValueError(f".npy format version {version[0]}.{version[1]}; numbers are written in 1.0 or 2.0")
+            shape, _, dtype = read(member)
+    except (ValueError, EOFError, OSError, zipfile.BadZipFile, NotImplementedError, RuntimeError) as error:  # RuntimeError: encrypted
+        raise RecordedStepsError(f"{path}: {name} is not a readable .npy array ({type(error).__name__}: {error})") from None
+    return tuple(shape), dtype
+
+
+def _check_caps(path: Path, members: dict) -> None:
+    """Refuse more than MAX_STEPS steps, or arrays that would take more than MAX_BYTES once read
+    as float64 (or once unzipped, whichever is more)."""
+    for name, (_, shape, _) in members.items():
+        if name in STEP_ARRAYS and shape and shape[0] > MAX_STEPS:
+            raise RecordedStepsError(
+                f"{path}: {name} holds {shape[0]} steps (shape {shape}); expected at most the cap of {MAX_STEPS} steps (an hour at 1 kHz)"
+            )
+    size = {name: max(info.file_size, math.prod(shape) * max(dtype.itemsize, 8)) for name, (info, shape, dtype) in members.items()}
+    largest = max(size, key=size.get)
+    if sum(size.values()) > MAX_BYTES:
+        raise RecordedStepsError(
+            f"{path}: {largest} would take {size[largest] / 1e9:.1f} GB once read as float64 (shape {members[largest][1]}), "
+            f"all arrays {sum(size.values()) / 1e9:.1f} GB; expected at most the cap of {MAX_BYTES / 1e9:.1f} GB of recorded arrays"
+        )
+
+
+def _read_member(path: Path, archive: zipfile.ZipFile, name: str, info: zipfile.ZipInfo) -> np.ndarray:
+    try:
+        with archive.open(info) as member:
+            return npy.read_array(member, allow_pickle=False)
+    except (ValueError, EOFError, OSError, zipfile.BadZipFile, NotImplementedError, RuntimeError) as error:  # RuntimeError: encrypted  # a truncated member, a bad CRC
+        raise RecordedStepsError(f"{path}: {name} is not a readable .npy array ({type(error).__name__}: {error})") from None
 
 
 OBJECT_COLUMN = re.compile(r"obj(\d+)_(x|y|z|tilt|radius|height)$")
@@ -205,20 +300,11 @@ PLAIN_COLUMNS = ("time", "robot_x", "robot_y", "nominal_x", "nominal_y", "push_h
 
 
 def _read_csv(path: Path) -> RecordedSteps:
-    with open(path, newline="") as source:
-        rows = list(csv.reader(source))
-    if len(rows) < 2:
-        raise RecordedStepsError(f"{path}: a header and at least one row expected")
-    header = [name.strip() for name in rows[0]]
-    for name in header:
-        if name not in PLAIN_COLUMNS and not OBJECT_COLUMN.match(name):
-            raise RecordedStepsError(f"{path}: unknown column {name!r}; expected {', '.join(PLAIN_COLUMNS)} and obj<i>_x, _y, _z, _tilt (_radius, _height)")
     try:
-        table = np.array([[float(v) for v in row] for row in rows[1:]], dtype=np.float64)
-    except ValueError as error:
-        raise RecordedStepsError(f"{path}: a value that is not a number ({error})") from None
-    if table.shape[1] != len(header):
-        raise RecordedStepsError(f"{path}: rows of {table.shape[1]} values under a header of {len(header)} columns")
+        with open(path, newline="") as source:
+            header, table = _csv_table(path, csv.reader(source))
+    except csv.Error as error:
+        raise RecordedStepsError(f"{path}: not a readable .csv ({error})") from None
     at = {name: k for k, name in enumerate(header)}
     for name in ("robot_x", "robot_y", "nominal_x", "nominal_y"):
         if name not in at:
@@ -236,6 +322,32 @@ def _read_csv(path: Path) -> RecordedSteps:
         objects=objects, time=col("time") if "time" in at else None, sizes=sizes,
         push_height=float(col("push_height")[0]) if "push_height" in at else None, where=str(path),
     )
+
+
+def _csv_table(path: Path, rows) -> tuple[list[str], np.ndarray]:
+    """The header and the (T, columns) values of a CSV's rows, read one row at a time into float64
+    and refused as soon as they pass the caps (a list of Python floats would take four times as much)."""
+    header = [name.strip() for name in next(rows, [])]
+    for name in header:
+        if name not in PLAIN_COLUMNS and not OBJECT_COLUMN.match(name):
+            raise RecordedStepsError(f"{path}: unknown column {name!r}; expected {', '.join(PLAIN_COLUMNS)} and obj<i>_x, _y, _z, _tilt (_radius, _height)")
+    values, n = array.array("d"), 0
+    for row in rows:
+        if len(row) != len(header):
+            raise RecordedStepsError(f"{path}: row {n + 1} has {len(row)} values under a header of {len(header)} columns")
+        n += 1
+        if n > MAX_STEPS or (n * len(header)) * 8 > MAX_BYTES:
+            raise RecordedStepsError(
+                f"{path}: more than {n - 1} rows of {len(header)} columns; expected at most the cap of {MAX_STEPS} steps "
+                f"(an hour at 1 kHz) and {MAX_BYTES / 1e9:.1f} GB of recorded arrays"
+            )
+        try:
+            values.extend(float(v) for v in row)
+        except ValueError as error:
+            raise RecordedStepsError(f"{path}: row {n}: a value that is not a number ({error})") from None
+    if not header or n == 0:
+        raise RecordedStepsError(f"{path}: a header and at least one row expected")
+    return header, np.frombuffer(values, dtype=np.float64).reshape(n, len(header))
 
 
 def _column(at: dict[str, int], name: str, path: Path) -> int:
