@@ -255,7 +255,10 @@ def add_explain(commands: Subparsers) -> None:
         help="instead of a task: your recorded states, a .npz or .csv (columns in dcbf_zoo.evaluation.recorded_steps) or a Parquet steps table",
     )
     add_fields(parser, explaining.ExplainConfig, parsers={"min_frozen_steps": COUNT, "steps_before_tip": whole_number(0), "most_listed": COUNT})
-    parser.add_argument("--out", default=None, help="the plot of B over time (default: runs/explain/, named by the settings)")
+    parser.add_argument(
+        "--out", default=None,
+        help="the plot of B over time: a .png, .jpg, .svg or .pdf, any other name gets .png added (default: runs/explain/, named by the settings)",
+    )
     parser.add_argument("--value-map", type=whole_number(0), default=None, metavar="STEP", help="also draw B_global around the robot at this step")
     parser.add_argument("--rerun", default=None, metavar="FILE.rrd", help='also write the episode as a Rerun recording (needs pip install "dcbf_zoo[viewer]")')
     parser.add_argument("--video", default=None, help="also write an MP4 with the candidate fan (a task or a dataset episode of ours)")

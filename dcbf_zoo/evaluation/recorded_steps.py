@@ -54,8 +54,9 @@ from dcbf_zoo.data.steps import read_steps
 
 SUFFIXES = (".npz", ".csv", ".parquet")
 MAX_STEPS = 3_600_000
-"""At most this many recorded steps: an hour at 1 kHz (a replay of about a millisecond a step takes
-that long again)."""
+"""At most this many recorded steps: an hour at 1 kHz, 40 hours at the package's 25 Hz. (Replaying
+that many still takes about two hours and 6 GB of explained steps, at some 2 ms and 1.8 kB a step
+on four objects: the cap stops absurd files, not long ones.)"""
 MAX_BYTES = 2 * 1024**3
 """At most this many bytes of recorded arrays, counted as the float64 they are read as: an hour at
 1 kHz of 16 objects fits (robot, nominal, time and objects: 69 numbers a step)."""
@@ -331,6 +332,7 @@ def _csv_table(path: Path, rows) -> tuple[list[str], np.ndarray]:
     for name in header:
         if name not in PLAIN_COLUMNS and not OBJECT_COLUMN.match(name):
             raise RecordedStepsError(f"{path}: unknown column {name!r}; expected {', '.join(PLAIN_COLUMNS)} and obj<i>_x, _y, _z, _tilt (_radius, _height)")
+    _check_csv_lines(path, len(header))
     values, n = array.array("d"), 0
     for row in rows:
         if len(row) != len(header):
@@ -348,6 +350,21 @@ def _csv_table(path: Path, rows) -> tuple[list[str], np.ndarray]:
     if not header or n == 0:
         raise RecordedStepsError(f"{path}: a header and at least one row expected")
     return header, np.frombuffer(values, dtype=np.float64).reshape(n, len(header))
+
+
+def _check_csv_lines(path: Path, columns: int) -> None:
+    """Refuse a CSV whose lines alone pass the caps, from a count of its newlines (a gigabyte in
+    about a second), before any row is parsed: a row is at least a line (a value with a newline in
+    it is no number), so more lines than the cap allows means too many rows or a bad value."""
+    lines, chunk = 0, 1 << 20
+    with open(path, "rb") as source:
+        while block := source.read(chunk):
+            lines += block.count(b"\n")
+            if lines - 1 > MAX_STEPS or (lines - 1) * columns * 8 > MAX_BYTES:
+                raise RecordedStepsError(
+                    f"{path}: more than {lines - 1} lines under the header, of {columns} columns; expected at most the cap of "
+                    f"{MAX_STEPS} steps (an hour at 1 kHz) and {MAX_BYTES / 1e9:.1f} GB of recorded arrays"
+                )
 
 
 def _column(at: dict[str, int], name: str, path: Path) -> int:

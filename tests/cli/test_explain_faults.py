@@ -96,6 +96,20 @@ def test_small_stored_numbers_count_at_the_size_they_are_read_at(tmp_path):
         read_recorded(path)
 
 
+def test_a_csv_over_the_step_cap_is_refused_from_its_line_count_before_its_rows_are_parsed(tmp_path):
+    path = tmp_path / "long.csv"
+    with open(path, "wb") as out:
+        out.write(b"robot_x,robot_y,nominal_x,nominal_y\n")
+        for _ in range((MAX_STEPS + 1) // 100_000 + 1):
+            out.write(b"0,0,0,0\n" * 100_000)
+    start = time.perf_counter()
+    with pytest.raises(RecordedStepsError) as refused:
+        read_recorded(path)
+    assert time.perf_counter() - start < 0.5  # parsing every row takes ten seconds and more
+    text = str(refused.value)
+    assert str(path) in text and f"cap of {MAX_STEPS} steps" in text
+
+
 def test_a_member_that_is_not_an_array_is_refused_by_name(tmp_path):
     path = tmp_path / "foreign.npz"
     with zipfile.ZipFile(path, "w") as archive:
