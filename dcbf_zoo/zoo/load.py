@@ -11,8 +11,9 @@ Nothing is unpickled: weights come from safetensors, the record from its JSON me
 card's front matter from YAML without aliases (`files.read_yaml`). The weights' checksum must
 match the card's (or, after a rewrite killed between its two renames, the pending card's: see
 `vouching_card`); the card and the record must agree on everything the runtime uses (config,
-dataset, parameters, filter defaults); every tensor must have the shape and dtype (float32) the
-config implies, and be finite. Whatever is wrong, loading refuses with a `BarrierLoadError`
+dataset, parameters, envelope, filter defaults) and on the aliases the zoo resolves to it (read
+from the record, never from the card's text alone: `alias_entries`); every tensor must have the
+shape and dtype (float32) the config implies, and be finite. Whatever is wrong, loading refuses with a `BarrierLoadError`
 that says so.
 """
 
@@ -31,7 +32,8 @@ from dcbf_zoo.files import file_sha256, read_yaml
 from dcbf_zoo.places import CARDS, describe_search, search_path, shipped_dir, user_dir
 from dcbf_zoo.places import is_path as places_is_path
 from dcbf_zoo.runtime.filter import FilterConfig
-from dcbf_zoo.zoo.record import CARD, METADATA_KEY, NAME, NAME_RULE, PENDING_CARD, WEIGHTS, BarrierRecord
+from dcbf_zoo.zoo.names import NAME_RULE, is_name
+from dcbf_zoo.zoo.record import CARD, METADATA_KEY, PENDING_CARD, WEIGHTS, BarrierRecord
 
 
 class BarrierLoadError(ValueError):
@@ -74,8 +76,8 @@ def resolve(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
         if not folder.is_dir():
             raise BarrierLoadError(f"no published barrier at {text!r}: not a folder")
         return folder
-    if not NAME.match(text):
-        raise BarrierLoadError(f"barrier reference {text!r} is not a zoo name ({NAME_RULE}); write a folder as a path, e.g. './{text}'")
+    if not is_name(text):
+        raise BarrierLoadError(f"barrier reference {text!r} is not a zoo name; expected {NAME_RULE}, or a folder written as a path (e.g. './folder')")
     found = zoo_entries(cards_dir)  # the same entries `dcbf zoo list` shows, so both agree on which folder a name means
     if text not in found:
         aliased = alias_entries(cards_dir)
@@ -203,6 +205,7 @@ def check_agreement(folder: Path, card: dict[str, Any], record: BarrierRecord) -
         "dataset": (card.get("dataset"), record.dataset),
         "parameters": (card.get("parameters"), record.parameters),
         "envelope": (card.get("envelope", {}), record.envelope),  # the runtime adapts to and warns by it
+        "aliases": (card.get("aliases", []), record.aliases),  # a card's text claims no alias its record does not
         # compared as the filter will read them: a field left out means its default on both sides
         "filter_defaults": tuple(
             _filter_config(folder, whose, value).to_card()
@@ -278,7 +281,7 @@ def check_zoo(cards_dir: str | Path | None = None) -> tuple[list[BarrierRecord],
     does not, its folder name -> why (one line)."""
     records, problems = [], {}
     for name, entry in zoo_entries(cards_dir).items():
-        if not NAME.match(name):  # it could not be loaded by its name, so it is not in the zoo
+        if not is_name(name):  # it could not be loaded by its name, so it is not in the zoo
             problems[name] = f"{entry}: the folder name is not a zoo name ({NAME_RULE})"
             continue
         try:
@@ -300,25 +303,40 @@ def zoo_entries(cards_dir: str | Path | None = None) -> dict[str, Path]:
 
 
 def alias_entries(cards_dir: str | Path | None = None) -> dict[str, Path]:
-    """Every alias a card of the search path claims (its record's `aliases`), and the folder of the
-    card that claims it: the first zoo folder that has a claim wins, so a user's own zoo can
-    point `recommended` elsewhere; two claims in one zoo folder are refused. A name always comes
-    before an alias of the same spelling. Cards that cannot be read claim nothing."""
+    """Every alias a barrier of the search path claims, and the folder of the barrier that claims
+    it: the first zoo folder that has a claim wins, so a user's own zoo can point `recommended`
+    elsewhere; two claims in one zoo folder are refused. A name always comes before an alias of
+    the same spelling.
+
+    A claim is the weights' record's `aliases`, read as loading reads it (`verified_record`): the
+    card's text alone claims nothing, a card whose aliases disagree with its record's is refused
+    by `check_agreement` and so claims nothing either, and after a rewrite killed between its
+    renames the claim is the pair's that loads (`vouching_card`), so resolving an alias, the
+    two-claims check and loading by name read one state. Barriers that cannot be read claim nothing."""
     found: dict[str, Path] = {}
     for cards in zoo_search_path(cards_dir):
         mine: dict[str, Path] = {}
         for entry in sorted(cards.glob("*")) if cards.is_dir() else []:
-            try:
-                claimed = card_block(entry).get("aliases", []) if (entry / CARD).is_file() else []
-            except BarrierLoadError:
-                continue
-            for alias in claimed if isinstance(claimed, list) else []:
+            for alias in _claims(entry):
                 if alias in mine:
                     raise BarrierLoadError(f"{cards}: both {mine[alias].name!r} and {entry.name!r} claim the alias {alias!r}; expected one card per alias")
                 mine[alias] = entry
         for alias, entry in mine.items():
             found.setdefault(alias, entry)
     return found
+
+
+def _claims(entry: Path) -> list[str]:
+    """The aliases the barrier in `entry` claims: its verified record's (exact names: BarrierRecord
+    checks its own), none if it would not load by its folder's name."""
+    if not ((entry / WEIGHTS).is_file() and is_name(entry.name)):
+        return []
+    try:
+        with refusing(entry):
+            record = verified_record(entry)
+    except BarrierLoadError:
+        return []
+    return record.aliases if record.name == entry.name else []
 
 
 def list_barriers(cards_dir: str | Path | None = None) -> list[BarrierRecord]:

@@ -26,7 +26,8 @@ from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
 from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
-from dcbf_zoo.zoo.record import CARD, NAME, NAME_RULE, PENDING_CARD, WEIGHTS, BarrierRecord
+from dcbf_zoo.zoo.names import NAME_RULE, alias_problem, is_name
+from dcbf_zoo.zoo.record import CARD, PENDING_CARD, WEIGHTS, BarrierRecord
 
 FULL = 1.0
 """Lightning's limit_train_batches / limit_val_batches for "every batch"."""
@@ -149,12 +150,12 @@ def publish(
 ) -> Path:
     """Write `cards_dir/name/` (default: the user's own zoo folder) from a checkpoint and return the
     folder. `aliases`: short names the zoo also resolves to it (`recommended`)."""
-    if not (isinstance(name, str) and NAME.match(name)):
+    if not is_name(name):
         raise PublishError(f"barrier name {name!r} is not a zoo name; expected {NAME_RULE}")
     filter_defaults = _filter_defaults(margin)  # before the checkpoint: a bad setting costs no re-measuring
-    for alias in aliases or []:
-        if not (isinstance(alias, str) and NAME.match(alias)) or alias == name:
-            raise PublishError(f"alias {alias!r} of {name!r}: expected a zoo name ({NAME_RULE}) other than the barrier's own")
+    problem = alias_problem(name, list(aliases or []))
+    if problem:
+        raise PublishError(problem)
     checkpoint = read_publishable(checkpoint_path)
     check_full_fit(checkpoint, checkpoint_path)
     barrier = barrier_from_checkpoint(checkpoint)
@@ -206,13 +207,17 @@ def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: An
     """Rewrite a published barrier's card and metadata with some record fields changed (weights unchanged)."""
     barrier = load_barrier(name, cards_dir)
     folder = resolve(name, cards_dir)
+    try:  # before anything is written: the record checks its own name and aliases
+        record = replace(barrier.record, **changes)
+    except ValueError as error:
+        raise PublishError(f"cannot rewrite {name!r}: {_one_line(error)}") from None
     if cards_dir is None and folder.is_relative_to(SHIPPED):
         # an installed wheel's zoo is package data: the changed card goes into the user's own zoo,
         # which comes first, and the wheel stays as it was installed
         copy = user_cards_dir() / folder.name
         shutil.copytree(folder, copy, dirs_exist_ok=True)
         folder = copy
-    return write_published(barrier, replace(barrier.record, **changes), folder)
+    return write_published(barrier, record, folder)
 
 
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:

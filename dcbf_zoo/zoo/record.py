@@ -15,6 +15,7 @@ from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo.barriers import BarrierSpec, barrier_config
 from dcbf_zoo.runtime.envelope import Envelope, describe
 from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.zoo.names import NAME_RULE, alias_problem, is_name
 
 RECORD_FORMAT = 1
 METADATA_KEY = "dcbf.record"
@@ -23,10 +24,6 @@ CARD = "README.md"
 PENDING_CARD = ".README.md.pending"
 """The card of weights being renamed into place: between the two renames of a rewrite it is the
 card of the weights on disk (`load.vouching_card`, `publish.write_published`)."""
-
-NAME = re.compile(r"^[a-z0-9][a-z0-9.\-_]{1,80}$")
-"""A zoo name: what `publish` accepts and `load_barrier` looks up in the zoo's search path (`dcbf_zoo.places`)."""
-NAME_RULE = "2 to 81 lower-case letters, digits, '.', '-' or '_', starting with a letter or digit"
 
 METRIC_NAMES = {
     "acc_safe": ("accuracy", "validation accuracy on safe samples (B >= 0)"),
@@ -88,6 +85,14 @@ class BarrierRecord:
     the weights' checksum the graphs carry, files {name: {sha256, bytes}}, the check against torch,
     versions, UTC date. Empty for a card never exported, which then reads and renders as cards
     written before exports were kept."""
+
+    def __post_init__(self) -> None:
+        # a name is a zoo folder and an alias points at one: exact identifiers, whoever writes or reads the record
+        if not is_name(self.name):
+            raise ValueError(f"barrier name {self.name!r}: not a zoo name; expected {NAME_RULE}")
+        problem = alias_problem(self.name, self.aliases)
+        if problem:
+            raise ValueError(problem)
 
     @property
     def training_data(self) -> list[dict[str, Any]]:
