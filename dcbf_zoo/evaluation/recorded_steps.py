@@ -33,7 +33,7 @@ Every array holds real numbers (integers or floats; not text, booleans or comple
 a scalar is one number (shape ()); anything else is refused, naming the file and the array. A
 file holds at most `MAX_STEPS` steps and `MAX_BYTES` of arrays (counted as the float64 they are
 read as): an .npz is measured from its members' headers and its zip directory before any array
-is read, a .csv as its rows are read.
+is read, a .csv from a count of its lines before any row is parsed (and again as they are).
 """
 
 from __future__ import annotations
@@ -210,8 +210,6 @@ def read_recorded(path: str | Path, episode: int = 0) -> RecordedSteps:
 
 
 NPZ_ARRAYS = ("robot", "nominal", "objects", "time", "control_period", "sizes", "push_height", "goal")
-
-
 STEP_ARRAYS = ("robot", "nominal", "objects", "time")
 """The arrays with one row a step."""
 SCALARS = ("control_period", "push_height")
