@@ -79,6 +79,17 @@ def reads_reference(barrier: Barrier) -> bool:
     return getattr(barrier.config, "frame", "translate") != "translate"
 
 
+def object_frames(window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, M, 4) histories, oldest first, in the world's frame -> (M, T, 4) float32, each in the frame
+    of its oldest planar position, and those origins (M, 2) float64. The frame is subtracted in
+    float64 and only then rounded, so that a world far from its origin (a float32 9 km out is off by
+    half a millimetre) gets the decisions it gets at the origin."""
+    world = np.array(window.transpose(1, 0, 2), dtype=np.float64)
+    origin = world[:, 0, :2].copy()
+    world[:, :, :2] -= origin[:, None, :]
+    return world.astype(np.float32), origin
+
+
 def encode_window(
     barrier: Barrier, window: np.ndarray, threads: int = 1, geometry: np.ndarray | None = None, robot: np.ndarray | None = None
 ):
@@ -88,9 +99,7 @@ def encode_window(
     one per history), for a barrier in the canonical frame. Runs on `threads` torch threads."""
     import torch
 
-    hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
-    origin = hist[:, 0, :2].copy()
-    hist[:, :, :2] -= origin[:, None, :]
+    hist, origin = object_frames(window)
     inputs = [torch.from_numpy(hist)]
     if geometry is not None:
         inputs.append(torch.from_numpy(np.asarray(geometry, np.float32)))

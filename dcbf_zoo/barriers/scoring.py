@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from dcbf_zoo.barriers.frames import FRAME_WIDTH
-from dcbf_zoo.barriers.inference import Barrier, reads_reference
+from dcbf_zoo.barriers.inference import Barrier, object_frames, reads_reference
 from dcbf_zoo.barriers.modeling_onnx import FILES, OnnxBarrier, onnxruntime, require_onnx, session
 from dcbf_zoo.barriers.onnx_graphs import barrier_graph
 from dcbf_zoo.barriers.torch_graphs import step_graphs
@@ -118,9 +118,7 @@ class StepScorer:
     def begin(self, window: np.ndarray, geometry: np.ndarray | None, robot: np.ndarray, ids: np.ndarray | None = None) -> None:
         """Encode the histories `window` (T, M, 4), oldest first, of objects `ids` (M,) (None: keep
         nothing), with their geometry (M, 3) when the barrier reads it, the robot now at `robot` (2,)."""
-        hist = np.ascontiguousarray(window.transpose(1, 0, 2), dtype=np.float32)  # (M, T, 4)
-        origin = hist[:, 0, :2].copy()
-        hist[:, :, :2] -= origin[:, None, :]
+        hist, origin = object_frames(window)  # (M, T, 4), rounded after the frame is subtracted
         self._origin, self._robot = origin, robot
         reference = (robot - origin).astype(np.float32) if self._reference else None
         geometry = None if geometry is None else np.asarray(geometry, np.float32)

@@ -1,13 +1,18 @@
 """The runtime: a published barrier as a safety filter, on our scenes, any MuJoCo model, or Gymnasium."""
 
 from dcbf_zoo.runtime.candidates import candidate_actions, choose
+from dcbf_zoo.runtime.envelope import EnvelopeError, EnvelopeWarning
+from dcbf_zoo.runtime.envelope_watch import InputWarning
 from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter
 from dcbf_zoo.runtime.perception import Perception, PerceptionConfig
 from dcbf_zoo.runtime.wrappers import FilteredController, SafetyFilterWrapper
 
 __all__ = [
+    "EnvelopeError",
+    "EnvelopeWarning",
     "FilterConfig",
     "FilteredController",
+    "InputWarning",
     "Perception",
     "PerceptionConfig",
     "SafetyFilter",

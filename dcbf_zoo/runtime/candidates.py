@@ -65,10 +65,13 @@ def choose(
     ties: str = "grid",
     fallback: str = "safest",
     distance: np.ndarray | None = None,
+    permitted: np.ndarray | None = None,
 ) -> tuple[int, bool]:
     """Index of the safe candidate (b >= margin) nearest u_nom, or of the best fallback; and
     whether it fell back. candidates (C, 2), b (C,) global barrier values; `ties` and
-    `fallback` name the rules (`TIES`, `FALLBACKS`); `distance` (C,) to u_nom, when known."""
+    `fallback` name the rules (`TIES`, `FALLBACKS`); `distance` (C,) to u_nom, when known;
+    `permitted` (C,) the moves a fallback may take (None: all; it must hold the zero move). A safe
+    candidate needs no such mask: every move a rule forbids already scores below the margin."""
     if distance is None:
         distance = np.linalg.norm(candidates - u_nom, axis=1)
     safe = b >= margin
@@ -77,9 +80,12 @@ def choose(
             return int(np.argmin(np.where(safe, distance, np.inf))), False
         nearest = safe & (distance <= np.min(distance[safe]) + NEAR)
         return _best(b, distance, nearest), False
+    everything = np.ones(len(b), bool) if permitted is None else permitted
     if fallback == "safest":
-        return (int(np.argmax(b)) if ties == "grid" else _best(b, distance, np.ones(len(b), bool))), True
-    allowed = distance <= np.linalg.norm(u_nom) + NEAR
+        if ties == "grid":
+            return int(np.argmax(np.where(everything, b, -np.inf))), True
+        return _best(b, distance, everything), True
+    allowed = everything & (distance <= np.linalg.norm(u_nom) + NEAR)
     return _best(b, distance, allowed), True
 
 

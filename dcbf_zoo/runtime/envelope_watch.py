@@ -24,6 +24,11 @@ from dcbf_zoo.runtime.envelope import (
 from dcbf_zoo.runtime.estimate import NoiseLevel
 
 
+class InputWarning(UserWarning):
+    """A step's input was read but could not be acted on (a clock that did not advance, no object
+    seen): the filter gave no move."""
+
+
 class EnvelopeWatch:
     """Checks steps against `envelope`, remembering what it found inside so as not to check it again."""
 
@@ -37,6 +42,13 @@ class EnvelopeWatch:
         self._checked_period, self._checked_step = -1.0, -1.0  # a period and step length found inside
         self._sizes_seen: np.ndarray | None = None
         self._sizes_verdict: str | None = None
+
+    def notice(self, kind: str, text: str) -> None:
+        """Warn of `text` once per episode for each `kind` of input the filter could read but not act
+        on (`InputWarning`); strict or not, the step's zero move is the answer, not an error."""
+        if kind not in self._warned:
+            self._warned.add(kind)
+            warnings.warn(f"dcbf_zoo filter: {text}", InputWarning, stacklevel=4)
 
     def _geometry(self, sizes: np.ndarray) -> str | None:
         """The sizes' verdict, kept while the same sizes come back (they rarely change in an episode)."""

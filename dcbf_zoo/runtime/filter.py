@@ -196,6 +196,11 @@ held in contact), and two calls cost less than four (p99 at 1 kHz on 40 bottles 
 1.58-1.64 ms, the same moves: measured side by side on the same observations)."""
 
 
+APPROACH_SLACK = 1e-12
+"""m: a move that brings the robot no nearer an unknown object than this (float error, in the
+distances of `tracks.approach`) does not approach it."""
+
+
 CARD_RULES = {"ties": "grid", "fallback": "safest"}
 """The choice rules of a card whose `filter_defaults` name none: the zoo's first cards were measured
 under them, and keep behaving as they were measured."""
@@ -389,7 +394,11 @@ class SafetyFilter:
             if known is not None and type(sizes) is np.ndarray:
                 self._geometry_key = (sizes.copy(), push_height, known)
         self._object_geometry = known if self._uses_geometry else None
+        previous = self._objects.last_time
         restarted, period = self._push(self._stamp(time), objects, robot)
+        blind = self._blind(time, previous, restarted, len(objects))
+        if blind is not None:  # no time for a move, or nothing seen to judge one by: no move
+            return np.zeros(2), self._info(untrusted=blind, history_reset=restarted, control_period=period)
         envelope = self._watch.check(period, u_raw, sizes, push_height, self._noise.level)
         # called faster than the barrier's period P: judge P of travel at the commanded speed
         scale = 1.0 if is_close(period, self.envelope.control_period) else max(1.0, self.envelope.control_period / period)
@@ -407,6 +416,24 @@ class SafetyFilter:
         if explain and scale != 1.0 and "candidates" in info:
             info["candidates"] = info["candidates"] / scale  # in the caller's units, as the returned move
         return (u_safe / scale if scale != 1.0 else u_safe), info
+
+    def _blind(self, time: float | None, previous: float | None, restarted: bool, n: int) -> str | None:
+        """Why this step cannot allow any move though its input was read, warned once per episode; or
+        None. A time that did not advance from the last step's (within `MATCH`) leaves no time for a
+        move: each call would move the robot a whole period again, and calls at one instant add up
+        (50 of them moved it 0.47 m). Objects given (N > 0) of which none has ever been seen leave
+        nothing to judge a move by: a perception system that reports nothing is not an empty table
+        (an empty table is N = 0)."""
+        reason = kind = None
+        if time is not None and previous is not None and not restarted and abs(float(time) - previous) <= MATCH:
+            kind = "clock"
+            reason = f"time={float(time)!r} s did not advance from the last step's {previous!r} s; expected a later time (no move: no time passed)"
+        elif n and self._tracks.unseen.all():
+            kind = "unseen"
+            reason = f"none of the {n} objects has been seen since the episode began (every row NaN); expected states of the objects seen, or N = 0 for an empty table (no move: nothing to judge one by)"
+        if reason is not None:
+            self._watch.notice(kind, reason)
+        return reason
 
     def _known_geometry(self, sizes: Any, push_height: Any) -> np.ndarray | None:
         """The (N, 3) geometry of the last step that read it, when these are the same sizes array
@@ -498,7 +525,9 @@ class SafetyFilter:
                 info.update(explanation(self.config, self._history, robot, which, u[None], scores[:, :1], 0, self._why(which)))
             return u, info
         scored = np.flatnonzero(done)  # in the grid's order, as `choose` breaks its ties
-        pick, fallback = choose(candidates[scored], b[scored], u, cfg.margin, cfg.ties, cfg.fallback, distance[scored])
+        # the lost-object rule holds in fallback too: no move nearer an unknown object near the robot
+        away = None if not len(self._lost) else np.all(scores[len(which) - len(self._lost) :, scored] >= cfg.margin - APPROACH_SLACK, axis=0)
+        pick, fallback = choose(candidates[scored], b[scored], u, cfg.margin, cfg.ties, cfg.fallback, distance[scored], away)
         self._fell_back = fallback
         best = int(scored[pick])
         info = self._info(

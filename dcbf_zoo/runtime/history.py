@@ -66,7 +66,7 @@ class ObjectHistory:
         aligned = not restarted and self._window is not None and abs(time - last - self.period) <= MATCH
         self._append(float(time), objects)
         self._forget(time)
-        newest = objects[None].astype(np.float32)
+        newest = np.array(objects[None], dtype=np.float64)  # float64: a float32 at 9 km is off by half a millimetre
         if restarted:  # padded as a training window at an episode's start
             self._window = np.repeat(newest, self.length, axis=0)
         elif aligned:  # one training period on: the window moves by one state, as in training
@@ -98,12 +98,14 @@ class ObjectHistory:
             self._start += min(keep, len(times) - 1)
 
     def window(self) -> np.ndarray:
-        """(T, N, 4) float32, oldest first, at the trained period back from the newest stamp."""
+        """(T, N, 4) float64, oldest first, at the trained period back from the newest stamp (in the
+        world's frame: the barrier's frame is subtracted before anything is rounded to float32, so
+        decisions do not depend on where the world's origin lies)."""
         if self._window is not None:
             return self._window
         times, states = self._times, self._states
         targets = times[-1] - self.period * np.arange(self.length - 1, -1, -1)
-        self._window = self._at(times, states, targets).astype(np.float32)  # the next stamp one period on moves it by one state
+        self._window = self._at(times, states, targets)  # the next stamp one period on moves it by one state
         return self._window
 
     @staticmethod

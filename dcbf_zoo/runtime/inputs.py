@@ -14,10 +14,29 @@ import numpy as np
 
 BOUND = 1e4
 """Inputs beyond this many metres are treated as corrupt (they would also overflow float32)."""
+TILT_RANGE = (-1e-6, math.pi + 1e-6)
+"""rad: a tilt is the angle between an object's up and world z, so it lies in [0, pi] (to float
+error); a negative tilt or one of several turns is a signed angle or a corrupt reading, not a tilt."""
+HEIGHT_RANGE = (-2.0, 3.0)
+"""m: an object's centre more than 2 m below the table's top or 3 m above it is not an object on the
+table (an object knocked to the floor lies about 0.75 m below it); such a height is corrupt."""
+TIME_BOUND = 1e10
+"""s: a time stamp beyond this (three centuries; Unix time is 1.8e9) leaves no precision for a period."""
 
 
 def _plausible(values: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(values)) and np.all(np.abs(values) <= BOUND))
+
+
+def _plausible_objects(table: np.ndarray) -> bool:
+    """Finite, within BOUND, and with heights and tilts an object on a table can have."""
+    return _plausible(table) and (not table.size or _on_a_table(table.reshape(-1, 4)))
+
+
+def _on_a_table(rows: np.ndarray) -> bool:
+    """Whether every row (N >= 1, 4) of finite states has a height and a tilt an object on a table can have."""
+    low, high = rows[:, 2:].min(axis=0), rows[:, 2:].max(axis=0)
+    return bool(HEIGHT_RANGE[0] <= low[0] and high[0] <= HEIGHT_RANGE[1] and TILT_RANGE[0] <= low[1] and high[1] <= TILT_RANGE[1])
 
 
 ROBOT_LAYOUT = "(2,): the end effector's planar x, y in metres"
@@ -53,7 +72,8 @@ INPUTS = {
     "objects": (
         _is_object_table,
         OBJECTS_LAYOUT,
-        f"an object state is not finite or lies beyond {BOUND:g} m (a row all NaN is an object not seen; a row partly NaN is corrupt)",
+        f"an object state is not finite, lies beyond {BOUND:g} m, has a tilt outside [0, pi] rad or a height outside "
+        f"{HEIGHT_RANGE[0]:g}..{HEIGHT_RANGE[1]:g} m of the table (a row all NaN is an object not seen; a row partly NaN is corrupt)",
     ),
     "u_nom": (_is_pair, ACTION_LAYOUT, f"nominal action is not a finite (2,) vector within {BOUND:g} m"),
 }
@@ -64,7 +84,7 @@ def read_input(value: Any, name: str) -> tuple[np.ndarray | None, str | None]:
     """The step input `name` as a float64 array and None, or None and why it cannot be read or trusted."""
     shape_ok, layout, implausible = INPUTS[name]
     array, reason = read_array(value, name, shape_ok, layout)
-    if reason is None and not _plausible(_seen_rows(array) if name == "objects" else array):
+    if reason is None and not (_plausible_objects(_seen_rows(array)) if name == "objects" else _plausible(array)):
         return None, implausible
     return array, reason
 
@@ -85,6 +105,8 @@ def _fast(value: Any, columns: int) -> np.ndarray | None:
     if not (shape == (2,) if columns == 0 else (len(shape) == 2 and shape[1] == columns)):
         return None
     if value.size and not np.max(np.abs(value)) <= BOUND:  # NaN and inf fail the comparison
+        return None
+    if columns == 4 and value.size and not _on_a_table(value):
         return None
     return value
 
@@ -107,9 +129,11 @@ def read_inputs(robot_xy: Any, objects: Any, u_nom: Any) -> tuple[tuple[np.ndarr
 
 def read_extras(time: Any, sizes: Any, push_height: Any, n_objects: int) -> str | None:
     """Why the optional inputs of a step cannot be read, or None."""
-    for name, value in (("time", time), ("push_height", push_height)):
-        if value is not None and not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)):
-            return f"{name}={value!r}; expected a finite number of {'seconds' if name == 'time' else 'metres'}"
+    for name, value, bound in (("time", time, TIME_BOUND), ("push_height", push_height, BOUND)):
+        number = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, (bool, np.bool_))
+        if value is not None and not (number and math.isfinite(value) and abs(value) <= bound):
+            unit = "seconds" if name == "time" else "metres"
+            return f"{name}={value!r}; expected a real number of {unit} (not a bool), |{name}| <= {bound:g}"
     if sizes is not None:
         array, reason = read_array(sizes, "sizes", lambda shape: shape == (n_objects, 2) or (n_objects == 0 and shape == (0,)), f"({n_objects}, 2): radius, height per object")
         if reason is not None:

@@ -78,7 +78,7 @@ def test_at_the_trained_period_the_window_is_the_last_states_exactly():
         state = np.random.default_rng(k).normal(size=(3, 4))
         states.append(state)
         history.push(k * 0.002 * 20, state)  # a clock that adds up timesteps, as MuJoCo's does
-    np.testing.assert_array_equal(history.window(), np.stack(states[-4:]).astype(np.float32))
+    np.testing.assert_array_equal(history.window(), np.stack(states[-4:]))
 
 
 @pytest.mark.parametrize("period, expected", [(0.01, 0.0025), (0.02, 0.005), (0.04, 0.01), (0.06, 0.01)])

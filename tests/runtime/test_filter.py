@@ -39,12 +39,13 @@ def test_keeps_the_nominal_action_when_it_is_safe():
 def test_replaces_an_unsafe_nominal_with_the_nearest_safe_candidate():
     barrier = DiscBarrier(clearance=0.1)
     f = SafetyFilter(barrier)
-    # the object is 10.5 cm ahead: a full step forward ends 9.5 cm from it, inside the clearance
-    u, info = f.step([0, 0], [UPRIGHT(0.105, 0)], [0.01, 0])
+    # the object is 10.49 cm ahead: a full step forward ends 9.49 cm from it, inside the clearance
+    # (not 10.5 cm: the half step would end on the clearance itself, where float rounding decides)
+    u, info = f.step([0, 0], [UPRIGHT(0.1049, 0)], [0.01, 0])
     assert not info["nominal_kept"] and not info["fallback"]
-    assert np.linalg.norm([0.105, 0] - u) >= 0.1 - 1e-9  # safe under the barrier
+    assert np.linalg.norm([0.1049, 0] - u) >= 0.1 - 1e-9  # safe under the barrier
     c = candidate_actions(np.array([0.01, 0]), 16, 4, 0.01)
-    safe = np.linalg.norm(np.array([0.105, 0]) - c, axis=1) >= 0.1
+    safe = np.linalg.norm(np.array([0.1049, 0]) - c, axis=1) >= 0.1
     nearest = c[safe][np.argmin(np.linalg.norm(c[safe] - [0.01, 0], axis=1))]
     np.testing.assert_allclose(u, nearest)
     # scored nearest u first, a batch a call, until the choice was settled: not the whole grid

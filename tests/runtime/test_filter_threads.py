@@ -8,7 +8,7 @@ from toy_barriers import DiscBarrier
 from dcbf_zoo.runtime import FilterConfig, SafetyFilter
 from dcbf_zoo.barriers.inference import encode_window, score_actions, torch_threads
 
-NEAR = [[0.105, 0.0, 0.1, 0.0]]  # a full step forward is rejected: encode and both scorings run
+NEAR = [[0.1049, 0.0, 0.1, 0.0]]  # a full step forward is rejected: encode and both scorings run (no candidate on the clearance)
 
 
 class CountingThreads(DiscBarrier):

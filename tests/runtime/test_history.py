@@ -24,7 +24,7 @@ def plain_window(times: list[float], states: list[np.ndarray], length: int, peri
         else:
             w = (target - times_a[after - 1]) / (times_a[after] - times_a[after - 1])
             out.append((1 - w) * states_a[after - 1] + w * states_a[after])
-    return np.stack(out).astype(np.float32)
+    return np.stack(out)  # float64, as kept: the frame is subtracted before anything is rounded
 
 
 @settings(max_examples=80, deadline=None)
@@ -48,7 +48,7 @@ def test_the_window_is_the_plain_reading_at_any_stamps(gaps, length, seed):
         else:
             times.append(now)
             states.append(state)
-        np.testing.assert_array_equal(history.window(), plain_window(times, states, length, period))
+        np.testing.assert_allclose(history.window(), plain_window(times, states, length, period), rtol=0, atol=1e-12)  # float64: to rounding
     assert history.last_time == times[-1]
 
 
