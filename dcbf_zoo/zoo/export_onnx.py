@@ -4,7 +4,15 @@ The folder gets the three graphs of `barriers.onnx_graphs` (encode, score, and t
 carrying the card's name, the weights' checksum, the config (features, frame), the envelope and the
 filter defaults in its metadata (keys `dcbf.*`); `RUNTIME.md`, the filter's step around the graphs for a
 runtime outside dcbf_zoo, with the barrier's own numbers (`runtime_guide`); and `export.json`, the list
-of graphs with their checksums and the check's result, which a card can point to.
+of every file with its checksum, the barrier's record (name, weights' checksum, config, the card's
+filter settings and envelope), an id of this export (also in every graph's metadata) and the check's
+result, which a card can point to. `modeling_onnx.read_export` checks a folder against it when loading,
+and gives the barrier the card's settings and envelope, so a filter on the folder filters as on the card.
+
+The folder is written whole or not at all: every file is staged in a hidden folder beside `--out`,
+synced, and swapped with `--out` in one rename (`write_folder`), so an export killed at any moment
+leaves the old folder or the new, never graphs of two barriers. `--out` must be absent, empty, or a
+folder an export wrote (its files alone): anything else in it would be replaced, and is refused.
 
 Nothing is written until the graphs answer as torch does: on the stored golden inputs (a checkout's
 `tests/golden/`) and on thousands of recorded dataset windows, every graph's B (the fused one, and
@@ -26,10 +34,16 @@ shipped card names its folder by path.
 
 from __future__ import annotations
 
+import ctypes
+import errno
+import hashlib
 import json
 import os
 import shlex
+import shutil
+import sys
 import time
+import uuid
 from dataclasses import dataclass, field, replace
 from importlib import metadata
 from pathlib import Path
@@ -39,10 +53,10 @@ import numpy as np
 
 from dcbf_zoo._version import __version__
 from dcbf_zoo.barriers.inference import torch_threads
-from dcbf_zoo.barriers.modeling_onnx import FILES, META, onnxruntime, read_metadata, require_onnx, session
+from dcbf_zoo.barriers.modeling_onnx import EXPORT_VERSION, FILES, MANIFEST, META, onnxruntime, read_metadata, require_onnx, session
 from dcbf_zoo.barriers.onnx_graphs import GRAPHS, OPSET, barrier_graph
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
-from dcbf_zoo.files import atomic_write_bytes, atomic_write_text, file_sha256
+from dcbf_zoo.files import crash_point, file_sha256
 from dcbf_zoo.places import CARDS, DATASETS, SHIPPED, checkout_root, find, is_path, shipped_dir
 from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
 from dcbf_zoo.zoo.publish import write_published
@@ -65,6 +79,10 @@ VERSIONS = ("onnx", "onnxruntime", "torch")
 
 class ExportCheckError(ValueError):
     """The graphs do not answer as the torch barrier does: nothing was written."""
+
+
+class ExportFolderError(ValueError):
+    """A `--out` the export may not replace (it holds files no export wrote): nothing was written."""
 
 
 class ExportRecordError(ValueError):
@@ -190,12 +208,13 @@ def check_graphs(barrier, models: dict[str, bytes], inputs: dict[str, dict[str, 
     return report
 
 
-def graph_metadata(record, weights_sha256: str, role: str) -> dict[str, str]:
-    """What a deployer needs to know of a graph without dcbf_zoo: which barrier, which inputs."""
+def graph_metadata(record, weights_sha256: str, role: str, export_id: str = "") -> dict[str, str]:
+    """What a deployer needs to know of a graph without dcbf_zoo: which barrier, which export, which inputs."""
     config = record.config
     values = {
         "name": record.name,
         "weights_sha256": weights_sha256,
+        "export_id": export_id,
         "graph": role,
         "config": json.dumps(config, sort_keys=True),
         "object_features": json.dumps(list(config.get("object_features", ["x", "y", "z", "tilt"]))),
@@ -224,29 +243,36 @@ def export_onnx(
     tolerance: float = TOLERANCE,
     lstm: str = "op",
 ) -> ExportReport:
-    """Write the barrier `reference` (a zoo name or folder) as ONNX graphs into `out`, once checked."""
+    """Write the barrier `reference` (a zoo name or folder) as ONNX graphs into `out`, once checked;
+    the folder replaced whole (`write_folder`)."""
     onnxruntime()
     onnx = require_onnx()
+    out = Path(out)
+    check_destination(out)  # before any work: a refused folder is left as it was
     folder = resolve(reference, cards_dir)
     barrier = load_barrier(reference, cards_dir)
     record = barrier.record
     digest = file_sha256(folder / WEIGHTS)
-    models = {role: barrier_graph(barrier, role, lstm, graph_metadata(record, digest, role)) for role in GRAPHS}
+    export_id = uuid.uuid4().hex
+    models = {role: barrier_graph(barrier, role, lstm, graph_metadata(record, digest, role, export_id)) for role in GRAPHS}
     report = check_graphs(barrier, {r: m.SerializeToString() for r, m in models.items()}, check_inputs(barrier.config, dataset, samples), tolerance)
-    out = Path(out)
     report = replace(report, name=record.name, folder=out, weights_sha256=digest, tolerance=tolerance, versions=export_versions())
-    out.mkdir(parents=True, exist_ok=True)
-    listed = {}
+    contents = {}
     for role, model in models.items():
         onnx.helper.set_model_props(model, {**{p.key: p.value for p in model.metadata_props}, META + "check_max_abs_delta_b": f"{report.largest:.3g}"})
-        path = out / FILES[role]
-        atomic_write_bytes(path, model.SerializeToString())
-        report.files.append(path)
-        listed[FILES[role]] = {"graph": role, "sha256": file_sha256(path)}
+        contents[FILES[role]] = model.SerializeToString()
+    contents[GUIDE] = runtime_guide(barrier).encode()  # the step around the graphs, for a runtime outside dcbf_zoo
     report.exported = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+    listed = {name: {"graph": role, "sha256": sha256_of(contents[name])} for role, name in FILES.items()}
+    listed[GUIDE] = {"sha256": sha256_of(contents[GUIDE])}
     manifest = {
+        "format_version": EXPORT_VERSION,
         "name": record.name,
         "weights_sha256": digest,
+        "export_id": export_id,
+        "config": record.config,
+        "filter_defaults": record.filter_defaults,
+        "envelope": record.envelope,
         "opset": OPSET,
         "lstm": lstm,
         "files": listed,
@@ -255,11 +281,102 @@ def export_onnx(
         "code_version": __version__,
         "guide": GUIDE,
     }
-    atomic_write_text(out / GUIDE, runtime_guide(barrier))  # the step around the graphs, for a runtime outside dcbf_zoo
-    report.files.append(out / GUIDE)
-    atomic_write_text(out / "export.json", json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    report.files.append(out / "export.json")
+    contents[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
+    write_folder(out, contents)
+    report.files = [out / name for name in contents]
     return report
+
+
+def sha256_of(data: bytes) -> str:
+    """"sha256:<hex>" of bytes, as `files.file_sha256` gives a file's."""
+    return "sha256:" + hashlib.sha256(data).hexdigest()
+
+
+# -- the folder, replaced whole ---------------------------------------------------------
+
+WRITTEN = (*FILES.values(), GUIDE, MANIFEST)
+"""The files an export writes: all that a folder it replaces may hold."""
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _staging_names(out: Path) -> list[Path]:
+    """Hidden folders beside `out` that an export of `out` staged (`write_folder`)."""
+    return sorted(out.parent.glob(f".{out.name}.*.staging")) if out.parent.is_dir() else []
+
+
+def check_destination(out: Path) -> None:
+    """`ExportFolderError` unless `out` may be replaced: absent, empty, or holding an export's files alone."""
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise ExportFolderError(f"--out {out}: {'a link' if out.is_symlink() else 'not a folder'}; expected a folder, or a name for a new one")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in WRITTEN and not p.name.endswith(".tmp"))
+        if foreign:
+            raise ExportFolderError(
+                f"--out {out} holds {foreign[:5]}, which no export wrote; expected an empty folder or one `dcbf export onnx` wrote (it is replaced whole)"
+            )
+
+
+def write_folder(out: Path, contents: dict[str, bytes]) -> None:
+    """`out` holding exactly `contents` ({file name: bytes}), or, if killed, as it was: every file is
+    written and synced into a hidden folder beside it, which is then swapped with `out` in one
+    rename (`_swap`), and the old folder removed. A staged folder a killed export left is removed first."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in _staging_names(out):
+        shutil.rmtree(stale, ignore_errors=True)
+    stage = out.parent / f".{out.name}.{uuid.uuid4().hex}.staging"
+    stage.mkdir()
+    try:
+        for name, data in contents.items():
+            with open(stage / name, "wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+            crash_point("onnx-graph-staged")
+        _fsync_folder(stage)
+        crash_point("onnx-export-staged")
+        _swap(stage, out)  # the stage now holds the old folder, or nothing
+        _fsync_folder(out.parent)
+        crash_point("onnx-export-swapped")
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _fsync_folder(path: Path) -> None:
+    handle = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(handle)
+    finally:
+        os.close(handle)
+
+
+def _swap(new: Path, out: Path) -> None:
+    """Put the folder `new` at `out` and whatever was at `out` at `new`, in one step where the system
+    can (Linux's `renameat2(RENAME_EXCHANGE)`); elsewhere in three renames, between the first two of
+    which `out` is briefly absent (the old folder is then beside it, staged)."""
+    if not out.exists():
+        os.rename(new, out)
+    elif not _exchange(new, out):
+        aside = out.parent / f".{out.name}.{uuid.uuid4().hex}.staging"
+        os.rename(out, aside)
+        os.rename(new, out)
+        os.rename(aside, new)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically; False where the system or the file system cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    renameat2 = getattr(ctypes.CDLL(None, use_errno=True), "renameat2", None)
+    if renameat2 is None:
+        return False
+    renameat2.argtypes = (ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint)
+    if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
 
 
 # -- recording an export in the card ----------------------------------------------------

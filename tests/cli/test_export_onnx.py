@@ -36,7 +36,8 @@ def test_the_export_writes_checked_graphs_with_the_cards_metadata(tmp_path, caps
         assert float(meta["check_max_abs_delta_b"]) == pytest.approx(largest, rel=0.01)
     manifest = json.loads((out / "export.json").read_text())
     assert manifest["name"] == "mixed-canonical-refined" and manifest["weights_sha256"] == digest
-    assert {f: v["sha256"] for f, v in manifest["files"].items()} == {f: file_sha256(out / f) for f in FILES.values()}
+    assert {f: v["sha256"] for f, v in manifest["files"].items()} == {f: file_sha256(out / f) for f in [*FILES.values(), "RUNTIME.md"]}
+    assert manifest["filter_defaults"] == barrier.record.filter_defaults and manifest["envelope"] == barrier.record.envelope
 
 
 def test_an_exported_folder_loads_as_a_barrier_kind_and_filters(tmp_path):
