@@ -25,7 +25,7 @@ from dcbf_zoo.places import SHIPPED
 from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.filter import FilterConfig
 from dcbf_zoo.training.checkpoints import barrier_from_checkpoint, module_from_checkpoint, public, read_checkpoint
-from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
+from dcbf_zoo.zoo.load import BarrierLoadError, card_block, load_barrier, resolve, user_cards_dir
 from dcbf_zoo.zoo.names import NAME_RULE, alias_problem, is_name
 from dcbf_zoo.zoo.record import CARD, PENDING_CARD, WEIGHTS, BarrierRecord
 
@@ -229,7 +229,9 @@ def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
     old pair is untouched; killed between the two, the weights on disk are the new ones and
     PENDING_CARD is their card, which the loader reads when the card's checksum is the old one
     (`load.vouching_card`), so the barrier loads, as the new pair, and the same command, rerun,
-    rewrites it whole. Keeping the old weights instead would need a third file and a rule for
+    rewrites it whole. A rewrite of such a folder first renames that pending card into place
+    (`finish_interrupted`): staging its own would otherwise overwrite the one card that vouches
+    for the weights on disk, and a second kill would leave a barrier nothing loads. Keeping the old weights instead would need a third file and a rule for
     which pair wins; rolling forward needs neither.
 
     The card is written from the record as the weights' metadata will give it back (JSON with
@@ -238,6 +240,7 @@ def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
 
     record = BarrierRecord.from_json(record.to_json())
     folder.mkdir(parents=True, exist_ok=True)
+    finish_interrupted(folder)  # staging overwrites PENDING_CARD, which may be all that vouches for the weights
     tensors = {k: v.detach().contiguous().clone() for k, v in barrier.state_dict().items()}
     weights = folder / f".{WEIGHTS}.tmp"
     save_file(tensors, str(weights), metadata=record.metadata())
@@ -249,6 +252,23 @@ def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:
     crash_point("barrier-weights-renamed")
     (folder / PENDING_CARD).replace(folder / CARD)
     return folder
+
+
+def finish_interrupted(folder: Path) -> None:
+    """Finish a rewrite killed between its two renames: when PENDING_CARD vouches for the weights
+    on disk and the card does not, rename it over the card, as that rewrite would have (the
+    state the loader already reads, `load.vouching_card`). Anything else is left as it is."""
+    weights, card, pending = folder / WEIGHTS, folder / CARD, folder / PENDING_CARD
+    if not (weights.is_file() and pending.is_file()):
+        return
+    digest = file_sha256(weights)
+    try:
+        vouches = card_block(pending).get("weights_sha256") == digest
+        stale = not card.is_file() or card_block(card).get("weights_sha256") != digest
+    except BarrierLoadError:  # a pending card that cannot be read vouches for nothing
+        return
+    if vouches and stale:
+        pending.replace(card)
 
 
 def _fsync(path: Path) -> None:

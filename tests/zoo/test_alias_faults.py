@@ -228,3 +228,13 @@ def test_a_rewrite_of_aliases_rerun_after_a_crash_finishes_it(zoo):
     assert assert_one_alias_state(zoo) == {"recommended": [A]}
     assert not [p.name for p in (zoo / B).iterdir() if p.name.startswith(".")]  # no pending card, no staged weights
     assert PENDING_CARD.startswith(".")
+
+
+def test_a_rewrite_killed_again_after_a_rewrite_killed_between_its_renames_keeps_one_loadable_state(zoo):
+    # the first kill leaves the new weights vouched for by the pending card alone; the second
+    # rewrite's staging must not overwrite that card before the first is finished
+    assert rewrite_aliases(zoo, A, ["recommended"], crash_at="barrier-weights-renamed").returncode == 75
+    assert rewrite_aliases(zoo, A, [], crash_at="barrier-pair-staged").returncode == 75
+    assert assert_one_alias_state(zoo) == {"recommended": [A]}  # the first rewrite's state, rolled forward
+    assert rewrite_aliases(zoo, A, [], crash_at=None).returncode == 0  # and a rerun finishes
+    assert assert_one_alias_state(zoo) == {}
