@@ -24,6 +24,7 @@ spawned from one seed, so changing one setting does not change what the others d
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from dataclasses import asdict, dataclass, fields
 from typing import Any
@@ -43,6 +44,23 @@ SPEC_KEYS = {
 }
 """The short keys of a CLI spec ("noise=0.005,tilt=1.5,delay=1") and the fields they set (a
 field's own name is accepted too)."""
+
+
+INTEGER = re.compile(r"[0-9]+")
+DECIMAL = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+"""What a spec's values may be written as: ASCII digits, a point and an exponent, nothing else."""
+RANGES = {
+    "noise_pos": (0.0, 0.5, "m"),
+    "noise_tilt_deg": (0.0, 90.0, "degrees"),
+    "delay_steps": (0, 10_000, "steps"),
+    "dropout": (0.0, 1.0, ""),
+    "dropout_steps": (1, 1_000_000, "steps"),
+    "appear": (0.0, 1.0, ""),
+    "appear_steps": (1, 1_000_000, "steps"),
+}
+"""Each setting's accepted range. A sensor off by half a metre, or by 90 degrees, no longer sees a
+table; a delay of 10,000 steps (400 s at 40 ms) is longer than any episode, and its buffer is held in
+memory; probabilities are probabilities."""
 
 
 @dataclass(frozen=True)
@@ -65,18 +83,13 @@ class PerceptionConfig:
     """Latest step at which an object that appears mid-episode comes into view."""
 
     def __post_init__(self) -> None:
-        for name in ("noise_pos", "noise_tilt_deg"):
+        for name, (least, most, unit) in RANGES.items():
             value = getattr(self, name)
-            if not (_is_number(value) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"PerceptionConfig.{name}={value!r}: expected a non-negative number")
-        for name in ("dropout", "appear"):
-            value = getattr(self, name)
-            if not (_is_number(value) and 0 <= value <= 1):
-                raise ValueError(f"PerceptionConfig.{name}={value!r}: expected a probability in [0, 1]")
-        for name, least in (("delay_steps", 0), ("dropout_steps", 1), ("appear_steps", 1)):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and value >= least):
-                raise ValueError(f"PerceptionConfig.{name}={value!r}: expected an integer >= {least}")
+            whole = name.endswith("_steps")
+            kind = isinstance(value, (int, np.integer)) if whole else _is_number(value)
+            if not (kind and not isinstance(value, bool) and math.isfinite(value) and least <= value <= most):
+                expected = f"{'an integer' if whole else 'a number'} in [{least:g}, {most:g}] {unit}".rstrip()
+                raise ValueError(f"PerceptionConfig.{name}={value!r}: expected {expected}")
 
     @classmethod
     def parse(cls, spec: str) -> PerceptionConfig:
@@ -96,11 +109,11 @@ class PerceptionConfig:
                 raise ValueError(f"perception spec {spec!r}: {item!r} is not key=value with a known key; accepted keys: {accepted}")
             if name in values:
                 raise ValueError(f"perception spec {spec!r}: {key} given twice; accepted keys: {accepted}")
-            try:
-                values[name] = int(text) if name in integers else float(text)
-            except ValueError:
-                kind = "an integer" if name in integers else "a number"
-                raise ValueError(f"perception spec {spec!r}: {key}={text!r} is not {kind}; accepted keys: {accepted}") from None
+            pattern = INTEGER if name in integers else DECIMAL
+            if not pattern.fullmatch(text):  # int() and float() also take '1_000', Arabic digits and 'inf'
+                kind = "a whole number in ASCII digits" if name in integers else "a plain decimal number in ASCII (e.g. 0.005 or 5e-3)"
+                raise ValueError(f"perception spec {spec!r}: {key}={text!r} is not {kind}; accepted keys: {accepted}")
+            values[name] = int(text) if name in integers else float(text)
         try:
             return from_known_fields(cls, values)
         except ValueError as error:

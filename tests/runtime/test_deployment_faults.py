@@ -200,3 +200,44 @@ def test_objects_of_which_none_was_ever_seen_give_no_move_and_a_warning():
     assert info["untrusted"] is None and info["n_unseen"] == 2
     u, info = SafetyFilter(DiscBarrier()).step([0, 0], np.zeros((0, 4)), [0.01, 0])  # an empty table is free
     np.testing.assert_array_equal(u, [0.01, 0])
+
+
+# -- row 12: the perception spec -----------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "spec, said",
+    [
+        ("noise=1e308", "noise_pos=1e+308: expected a number in [0, 0.5] m"),
+        ("noise=\u0663", "is not a plain decimal number"),  # an Arabic-Indic three, which float() reads as 3
+        ("noise=1_000", "is not a plain decimal number"),
+        ("noise=inf", "is not a plain decimal number"),
+        ("tilt=nan", "is not a plain decimal number"),
+        ("tilt=120", "noise_tilt_deg=120.0: expected a number in [0, 90] degrees"),
+        ("delay=99999999999", "delay_steps=99999999999: expected an integer in [0, 10000] steps"),
+        ("delay=+3", "is not a whole number"),
+        ("dropout_steps=0", "expected an integer in [1, 1e+06] steps"),
+    ],
+)
+def test_a_perception_spec_takes_plain_numbers_in_range_only(spec, said):
+    from dcbf_zoo.runtime import PerceptionConfig
+
+    with pytest.raises(ValueError, match="perception spec") as caught:
+        PerceptionConfig.parse(spec)
+    assert said in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_plain_perception_spec_still_reads():
+    from dcbf_zoo.runtime import PerceptionConfig
+
+    config = PerceptionConfig.parse("noise=5e-3,tilt=1.5,delay=2,dropout=.02,dropout_steps=5,appear=0.5,appear_steps=30")
+    assert (config.noise_pos, config.noise_tilt_deg, config.delay_steps, config.dropout) == (0.005, 1.5, 2, 0.02)
+
+
+def test_the_benchmark_refuses_an_absurd_perception_before_any_episode(capsys, tmp_path):
+    from dcbf_zoo.cli import main
+
+    assert main(["benchmark", "--perception", "noise=1e308", "--objects", "4", "--episodes", "1", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "noise_pos=1e+308" in err
+    assert not (tmp_path / "b").exists()
