@@ -111,7 +111,7 @@ class PerceptionConfig:
                 raise ValueError(f"perception spec {spec!r}: {key} given twice; accepted keys: {accepted}")
             pattern = INTEGER if name in integers else DECIMAL
             if not pattern.fullmatch(text):  # int() and float() also take '1_000', Arabic digits and 'inf'
-                kind = "an integer (ASCII digits only)" if name in integers else "a plain decimal number in ASCII (e.g. 0.005 or 5e-3)"
+                kind = "an integer (ASCII digits only)" if name in integers else "a number (plain ASCII decimal, e.g. 0.005 or 5e-3)"
                 raise ValueError(f"perception spec {spec!r}: {key}={text!r} is not {kind}; accepted keys: {accepted}")
             values[name] = int(text) if name in integers else float(text)
         try:

@@ -209,10 +209,10 @@ def test_objects_of_which_none_was_ever_seen_give_no_move_and_a_warning():
     "spec, said",
     [
         ("noise=1e308", "noise_pos=1e+308: expected a number in [0, 0.5] m"),
-        ("noise=\u0663", "is not a plain decimal number"),  # an Arabic-Indic three, which float() reads as 3
-        ("noise=1_000", "is not a plain decimal number"),
-        ("noise=inf", "is not a plain decimal number"),
-        ("tilt=nan", "is not a plain decimal number"),
+        ("noise=\u0663", "is not a number (plain ASCII decimal"),  # an Arabic-Indic three, which float() reads as 3
+        ("noise=1_000", "is not a number (plain ASCII decimal"),
+        ("noise=inf", "is not a number (plain ASCII decimal"),
+        ("tilt=nan", "is not a number (plain ASCII decimal"),
         ("tilt=120", "noise_tilt_deg=120.0: expected a number in [0, 90] degrees"),
         ("delay=99999999999", "delay_steps=99999999999: expected an integer in [0, 10000] steps"),
         ("delay=+3", "is not an integer (ASCII digits only)"),
