@@ -46,9 +46,10 @@ SPEC_KEYS = {
 field's own name is accepted too)."""
 
 
-INTEGER = re.compile(r"[0-9]+")
-DECIMAL = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
-"""What a spec's values may be written as: ASCII digits, a point and an exponent, nothing else."""
+INTEGER = re.compile(r"[-+]?[0-9]+")
+DECIMAL = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+"""What a spec's values may be written as: a sign, ASCII digits, a point and an exponent, nothing else
+(the ranges below then refuse a negative one by name)."""
 RANGES = {
     "noise_pos": (0.0, 0.5, "m"),
     "noise_tilt_deg": (0.0, 90.0, "degrees"),

@@ -215,7 +215,7 @@ def test_objects_of_which_none_was_ever_seen_give_no_move_and_a_warning():
         ("tilt=nan", "is not a number (plain ASCII decimal"),
         ("tilt=120", "noise_tilt_deg=120.0: expected a number in [0, 90] degrees"),
         ("delay=99999999999", "delay_steps=99999999999: expected an integer in [0, 10000] steps"),
-        ("delay=+3", "is not an integer (ASCII digits only)"),
+        ("delay=3.0", "is not an integer (ASCII digits only)"),
         ("dropout_steps=0", "expected an integer in [1, 1e+06] steps"),
     ],
 )
