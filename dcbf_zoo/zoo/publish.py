@@ -214,10 +214,26 @@ def rewrite_record(name: str, cards_dir: str | Path | None = None, **changes: An
     if cards_dir is None and folder.is_relative_to(SHIPPED):
         # an installed wheel's zoo is package data: the changed card goes into the user's own zoo,
         # which comes first, and the wheel stays as it was installed
-        copy = user_cards_dir() / folder.name
-        shutil.copytree(folder, copy, dirs_exist_ok=True)
-        folder = copy
+        folder = copy_into_user_zoo(folder)
     return write_published(barrier, record, folder)
+
+
+def copy_into_user_zoo(folder: Path) -> Path:
+    """A copy of a shipped barrier's folder in the user's own zoo, whole or not at all: copied
+    under `.staging/` first (not a zoo entry: not a name, no weights), then renamed into place, so
+    a copy killed part way leaves no folder of weights without a card to hide the shipped barrier.
+    A folder already there (hidden behind the shipped one, or holding no barrier) is replaced."""
+    copy = user_cards_dir() / folder.name
+    staging, old = (user_cards_dir() / ".staging" / f"{folder.name}{suffix}" for suffix in ("", ".old"))
+    for left in (staging, old):  # what a killed copy left
+        shutil.rmtree(left, ignore_errors=True)
+    shutil.copytree(folder, staging)
+    crash_point("barrier-copy-staged")
+    if copy.exists():
+        copy.replace(old)
+    staging.replace(copy)
+    shutil.rmtree(old, ignore_errors=True)
+    return copy
 
 
 def write_published(barrier, record: BarrierRecord, folder: Path) -> Path:

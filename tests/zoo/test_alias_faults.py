@@ -17,7 +17,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
 from dcbf_zoo.files import CRASH_ENV, file_sha256
-from dcbf_zoo.zoo.load import BarrierLoadError, alias_entries, check_zoo, default_cards_dir, load_barrier
+from dcbf_zoo.zoo.load import BarrierLoadError, alias_entries, check_zoo, default_cards_dir, load_barrier, zoo_entries
 from dcbf_zoo.zoo.publish import PublishError, publish, rewrite_record
 from dcbf_zoo.zoo.record import CARD, METADATA_KEY, PENDING_CARD, WEIGHTS
 
@@ -156,11 +156,21 @@ def test_a_card_that_drops_its_records_alias_is_refused_and_the_record_still_dec
 
 # -- 9: a rewrite killed at any of its crash points ------------------------------------
 
-CRASH_POINTS = re.findall(r'crash_point\("([^"]+)"\)', inspect.getsource(importlib.import_module("dcbf_zoo.zoo.publish")))
+PUBLISH = importlib.import_module("dcbf_zoo.zoo.publish")
+
+
+def crash_points(code) -> list[str]:
+    return re.findall(r'crash_point\("([^"]+)"\)', inspect.getsource(code))
+
+
+CRASH_POINTS = crash_points(PUBLISH.write_published)
+"""Where a rewrite of the pair can be killed; a rewrite of a shipped card copies it first (`COPY_POINTS`)."""
+COPY_POINTS = crash_points(PUBLISH.copy_into_user_zoo)
 
 
 def test_the_rewrite_has_the_crash_points_this_file_kills_it_at():
-    assert CRASH_POINTS == ["barrier-pair-staged", "barrier-weights-renamed"]
+    assert CRASH_POINTS == ["barrier-pair-staged", "barrier-weights-renamed"] and COPY_POINTS == ["barrier-copy-staged"]
+    assert sorted(crash_points(PUBLISH)) == sorted(COPY_POINTS + CRASH_POINTS)  # no other in the module
 
 
 def rewrite_aliases(zoo, name: str, aliases: list[str], crash_at: str | None) -> subprocess.CompletedProcess:
@@ -175,9 +185,9 @@ def rewrite_aliases(zoo, name: str, aliases: list[str], crash_at: str | None) ->
 def claims_by_name(zoo) -> dict[str, list[str]]:
     """Who claims `recommended`, as the barriers loaded by their names say."""
     claims: dict[str, list[str]] = {}
-    for folder in sorted(p for p in zoo.iterdir() if p.is_dir()):
-        for alias in load_barrier(folder.name, zoo).record.aliases:
-            claims.setdefault(alias, []).append(folder.name)
+    for name in zoo_entries(zoo):
+        for alias in load_barrier(name, zoo).record.aliases:
+            claims.setdefault(alias, []).append(name)
     return claims
 
 
@@ -238,3 +248,22 @@ def test_a_rewrite_killed_again_after_a_rewrite_killed_between_its_renames_keeps
     assert assert_one_alias_state(zoo) == {"recommended": [A]}  # the first rewrite's state, rolled forward
     assert rewrite_aliases(zoo, A, [], crash_at=None).returncode == 0  # and a rerun finishes
     assert assert_one_alias_state(zoo) == {}
+
+
+@pytest.mark.parametrize("point", COPY_POINTS + CRASH_POINTS)
+def test_a_rewrite_of_an_installed_wheels_card_killed_at_a_crash_point_leaves_the_users_zoo_whole(tmp_path, point):
+    wheel = tmp_path / "site-packages" / "dcbf_zoo" / "_shipped"  # an installed wheel's zoo, which a rewrite copies
+    shutil.copytree(default_cards_dir() / A, wheel / "cards" / A)
+    own = tmp_path / "xdg" / "dcbf_zoo" / "cards"
+    env = {k: v for k, v in os.environ.items() if k != CRASH_ENV}
+    env.update(DCBF_ZOO_CARDS=str(wheel / "cards"), XDG_DATA_HOME=str(tmp_path / "xdg"))
+    code = f"import importlib, pathlib; p = importlib.import_module('dcbf_zoo.zoo.publish'); p.SHIPPED = pathlib.Path({str(wheel)!r}); p.rewrite_record({A!r}, aliases=['recommended'])"
+    run = lambda crash_at: subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**env, **({CRASH_ENV: crash_at} if crash_at else {})}, timeout=300)
+
+    killed = run(point)
+    assert killed.returncode == 75, killed.stderr[-2000:]
+    entries = zoo_entries(own)
+    assert list(entries) == ([] if point in COPY_POINTS else [A])  # the copy is whole, or not in the zoo
+    assert assert_one_alias_state(own) in ({}, {"recommended": [A]})
+    assert run(None).returncode == 0
+    assert assert_one_alias_state(own) == {"recommended": [A]}
