@@ -302,7 +302,8 @@ _AT_FDCWD = -100
 
 def _staging_names(out: Path) -> list[Path]:
     """Hidden folders beside `out` that an export of `out` staged (`write_folder`)."""
-    return sorted(out.parent.glob(f".{out.name}.*.staging")) if out.parent.is_dir() else []
+    prefix = f".{out.name}."
+    return sorted(p for p in out.parent.iterdir() if p.name.startswith(prefix) and p.name.endswith(".staging")) if out.parent.is_dir() else []
 
 
 def check_destination(out: Path) -> None:
@@ -321,6 +322,7 @@ def write_folder(out: Path, contents: dict[str, bytes]) -> None:
     """`out` holding exactly `contents` ({file name: bytes}), or, if killed, as it was: every file is
     written and synced into a hidden folder beside it, which is then swapped with `out` in one
     rename (`_swap`), and the old folder removed. A staged folder a killed export left is removed first."""
+    out = Path(os.path.abspath(out))  # "." has no name to stage beside
     out.parent.mkdir(parents=True, exist_ok=True)
     for stale in _staging_names(out):
         shutil.rmtree(stale, ignore_errors=True)

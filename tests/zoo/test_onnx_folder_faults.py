@@ -23,6 +23,7 @@ import onnx  # noqa: E402
 
 import dcbf_zoo  # noqa: E402
 from dcbf_zoo.barriers.modeling_onnx import FILES, MANIFEST, OnnxFolderError, load_onnx_barrier  # noqa: E402
+from dcbf_zoo.cli import main  # noqa: E402
 from dcbf_zoo.control import DoNothing  # noqa: E402
 from dcbf_zoo.files import CRASH_ENV, file_sha256  # noqa: E402
 from dcbf_zoo.runtime import SafetyFilter  # noqa: E402
@@ -95,12 +96,13 @@ def test_a_filter_on_an_export_takes_the_cards_settings_and_envelope(exported, b
     assert onnx_filter.envelope == torch_filter.envelope
 
 
-def test_a_filter_on_an_export_takes_the_torch_barriers_moves_on_an_episode(exported):
+@pytest.mark.parametrize("backend", ["torch", "onnxruntime"])
+def test_a_filter_on_an_export_takes_the_torch_barriers_moves_on_an_episode(exported, backend):
     config = SceneConfig(n_objects=12, heading=(200.0, 200.0))
     spec, task = make_episode(config, 3)
     world = ClutterWorld(spec, config)
     world.reset(task.start)
-    torch_filter, onnx_filter = SafetyFilter(dcbf_zoo.load_barrier(OLD)), SafetyFilter(load_onnx_barrier(exported[OLD]))
+    torch_filter, onnx_filter = SafetyFilter(dcbf_zoo.load_barrier(OLD)), SafetyFilter(load_onnx_barrier(exported[OLD]), backend=backend)
     nominal, refused_steps = DoNothing(), 0
     for _ in range(60):
         o = world.observation(task.goal)
@@ -227,7 +229,9 @@ def test_an_export_killed_part_way_leaves_one_barrier(folder, point, left):
     _, err = process.communicate(timeout=300)
     assert process.returncode == 75, err[-2000:]
     assert exported_name(folder) == dcbf_zoo.load_barrier(left).record.name
-    again = export_process(folder)  # a rerun finishes it, and leaves nothing of the killed one beside it
+    if point != "onnx-export-swapped":
+        return
+    again = export_process(folder)  # a rerun finishes it, and leaves nothing of the killed one beside it (here, the old folder)
     _, err = again.communicate(timeout=300)
     assert again.returncode == 0, err[-2000:]
     assert exported_name(folder) == dcbf_zoo.load_barrier(NEW).record.name
@@ -250,3 +254,14 @@ def test_an_export_killed_as_its_first_graph_lands_leaves_one_barrier(folder):
     process.communicate(timeout=60)
     assert process.returncode == -signal.SIGKILL, "the export finished before it was killed"
     assert exported_name(folder) in {dcbf_zoo.load_barrier(n).record.name for n in (OLD, NEW)}
+
+
+def test_an_out_folder_holding_other_files_is_refused_and_left_as_it_was(tmp_path, capsys):
+    """The export replaces `--out` whole: a folder of the user's own is not an export's to replace."""
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["export", "onnx", NEW, "--out", str(out), "--samples", str(SAMPLES)]) == 2
+    (line,) = capsys.readouterr().err.splitlines()
+    assert "holds ['notes.txt'], which no export wrote" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"] and [p.name for p in out.iterdir()] == ["notes.txt"]

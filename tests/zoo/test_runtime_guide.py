@@ -104,7 +104,9 @@ def test_the_guide_followed_outside_the_package_takes_the_filters_moves(tmp_path
     barrier = dcbf_zoo.load_barrier(name)
     exporting.export_onnx(name, tmp_path, samples=200)
     guide = (tmp_path / "RUNTIME.md").read_text()
-    assert json.loads((tmp_path / "export.json").read_text())["guide"] == "RUNTIME.md"
+    manifest = json.loads((tmp_path / "export.json").read_text())
+    assert manifest["guide"] == "RUNTIME.md" and "## Before loading the graphs" in guide
+    assert manifest["filter_defaults"] == barrier.record.filter_defaults and manifest["envelope"] == barrier.record.envelope  # what the guide says it carries
     follower = GuideStep(tmp_path, settings_of(guide, barrier))
     config = SceneConfig(n_objects=12, heading=(heading, heading))
     spec, task = make_episode(config, 3)
