@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from toy_barriers import DiscBarrier
 
-from dcbf_zoo.runtime import Perception, PerceptionConfig, SafetyFilterWrapper
+from dcbf_zoo.runtime import InputWarning, Perception, PerceptionConfig, SafetyFilterWrapper
 from dcbf_zoo.runtime.mujoco_filter import MujocoSafetyFilter
 
 
@@ -172,12 +172,16 @@ def test_a_mujoco_filter_sees_the_objects_through_its_perception():
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     mf = MujocoSafetyFilter(DiscBarrier(), model, data, end_effector="hand", objects="bottle_", perception=Perception(dropout=1.0, dropout_steps=5, seed=0))
-    for _ in range(3):
-        _, info = mf.filter(np.array([0.01, 0.0]))
+    with pytest.warns(InputWarning) as caught:  # called again at the same moment, too: no time for a move
+        for _ in range(3):
+            u, info = mf.filter(np.array([0.01, 0.0]))
+    assert "none of the 2 objects has been seen" in str(caught[0].message)
     assert info["n_unseen"] == 2  # neither bottle has been seen through this camera
+    np.testing.assert_array_equal(u, [0, 0])  # and with nothing seen, no move is judged safe
     assert not np.isnan(mf.observation()["objects"]).any()  # the world itself is as it is
     mf.reset()
-    _, info = mf.filter(np.array([0.01, 0.0]))
+    with pytest.warns(InputWarning):  # a new episode warns again
+        _, info = mf.filter(np.array([0.01, 0.0]))
     assert info["n_unseen"] == 2
 
 
@@ -185,8 +189,9 @@ def test_the_gymnasium_wrapper_filters_on_what_its_perception_sees():
     env = SafetyFilterWrapper(gym.make("dcbf/Clutter-v0", n_objects=4), DiscBarrier(), perception=Perception(appear=1.0, appear_steps=3, seed=0))
     obs, _ = env.reset(seed=2)
     unseen = []
-    for _ in range(5):
-        obs, _, _, _, info = env.step(np.zeros(2))
-        unseen.append(info["filter"]["n_unseen"])
-        assert not np.isnan(obs["objects"]).any()  # the agent gets the env's own observation
+    with pytest.warns(InputWarning, match="none of the 4 objects"):  # the first call sees none of them
+        for _ in range(5):
+            obs, _, _, _, info = env.step(np.zeros(2))
+            unseen.append(info["filter"]["n_unseen"])
+            assert not np.isnan(obs["objects"]).any()  # the agent gets the env's own observation
     assert unseen[0] > 0 and unseen[-1] == 0  # every object comes into view by the third call
