@@ -154,6 +154,14 @@ def test_a_folder_without_export_json_is_refused(folder):
     refused(folder, MANIFEST)
 
 
+def test_an_export_of_an_older_format_is_refused_with_what_to_do(folder):
+    values = manifest(folder)
+    del values["format_version"]  # as an export before its folder carried the card's settings
+    write_manifest(folder, values)
+    line = refused(folder, MANIFEST, "format_version None")
+    assert line.endswith("export the barrier again")
+
+
 def test_a_symlinked_graph_is_refused_even_with_the_right_bytes(folder, tmp_path):
     elsewhere = tmp_path / "elsewhere.onnx"
     shutil.move(folder / "score.onnx", elsewhere)
