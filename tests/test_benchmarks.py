@@ -68,6 +68,10 @@ TINY = {
     ),
 }
 """Each script's tiny arguments and a piece of what it must print."""
+TIMEOUT = {"ray_throughput.py": 900}
+"""Seconds a script may take here where the default 300 is too few: ray_throughput's six runs each
+start a process (and three a Ray instance); with both cores busy under the suite, on a slower CPU,
+it has run past 300 s (2 min on an idle Xeon)."""
 NEEDS_ONNXRUNTIME = {"inference_overheads.py"}
 """Scripts that time the onnxruntime backend and nothing else without it."""
 
@@ -86,6 +90,6 @@ def test_the_script_runs_with_tiny_arguments(script, tmp_path, dataset):
     shutil.copytree(dataset, twin)
     arguments, expected = TINY[script]
     args = [a.format(tmp=tmp_path, dataset=dataset, twin=twin) for a in arguments]
-    done = subprocess.run([sys.executable, f"benchmarks/{script}", *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    done = subprocess.run([sys.executable, f"benchmarks/{script}", *args], cwd=ROOT, capture_output=True, text=True, timeout=TIMEOUT.get(script, 300))
     assert done.returncode == 0, done.stderr[-3000:]
     assert expected in done.stdout, done.stdout[-2000:]

@@ -35,7 +35,7 @@ import numpy as np
 
 from dcbf_zoo.barriers.frames import FRAME_WIDTH
 from dcbf_zoo.barriers.inference import Barrier, object_frames, reads_reference
-from dcbf_zoo.barriers.modeling_onnx import FILES, OnnxBarrier, onnxruntime, require_onnx, session
+from dcbf_zoo.barriers.modeling_onnx import OnnxBarrier, onnxruntime, require_onnx, session
 from dcbf_zoo.barriers.onnx_graphs import barrier_graph
 from dcbf_zoo.barriers.torch_graphs import step_graphs
 
@@ -246,7 +246,7 @@ def onnx_sessions(barrier: Barrier, threads: int = 1):
     (`onnx_graphs`). The fused one is None for an export whose graph does not give the encoding too
     (written before it did): its steps take one call more."""
     if isinstance(barrier, OnnxBarrier):
-        encode, score, fused = (session(barrier.folder / FILES[g], threads) for g in ("encode", "score", "barrier"))
+        encode, score, fused = (session(barrier.graphs[g], threads) for g in ("encode", "score", "barrier"))  # the bytes its loader checked
         return encode, score, fused if len(fused.get_outputs()) > 1 else None
     if not hasattr(barrier, "history_encoder"):
         raise ValueError(f"barrier kind {barrier.config.type!r} has no ONNX graph; the onnxruntime backend runs dcbf-lstm and dcbf-onnx barriers")
