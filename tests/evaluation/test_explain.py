@@ -119,10 +119,10 @@ def test_a_stored_dataset_episode_is_replayed_with_its_policys_moves(dataset):
 
 
 def test_the_episode_is_written_as_a_rerun_recording_that_reads_back(frozen, tmp_path):
-    rerun = pytest.importorskip("rerun", reason='rerun-sdk is the optional viewer extra: pip install "dcbf_zoo[viewer]"')
+    pytest.importorskip("rerun", reason='rerun-sdk is the optional viewer extra: pip install "dcbf_zoo[viewer]"')
     from rerun.chunk import RrdReader
 
-    from dcbf_zoo.evaluation.rerun_view import write_recording
+    from dcbf_zoo.evaluation.rerun_view import APPLICATION, write_recording
 
     summary = summarise(frozen)
     size = write_recording(summary, tmp_path / "episode.rrd")
@@ -135,7 +135,14 @@ def test_the_episode_is_written_as_a_rerun_recording_that_reads_back(frozen, tmp
     values = np.array([row[0] for row in chosen.column("Scalars:scalars").to_pylist()])
     b = frozen.column("b_global")
     np.testing.assert_allclose(values, np.where(np.isfinite(b), b, np.nan), rtol=1e-6)  # no object evaluated: a gap in the curve
-    assert rerun.__version__
+    # what the module promises of the file as a whole: the viewer opens it under the story's name,
+    # on the episode's two timelines alone (when it was written says nothing of the episode)
+    (entry,) = RrdReader(tmp_path / "episode.rrd").recordings()
+    assert (entry.application_id, entry.recording_id) == (APPLICATION, frozen.title)
+    timelines = set().union(*(c.timeline_names for c in chunks if not c.is_static))
+    assert timelines == {"step", "time"}
+    (events,) = [c for c in chunks if c.entity_path == "/events"]
+    assert events.num_rows == len(summary.spells) + len(summary.fallbacks) + len(summary.tips)
 
 
 def test_the_video_draws_the_candidate_fan_and_outlines_the_binding_object(frozen):
