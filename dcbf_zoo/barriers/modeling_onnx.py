@@ -7,7 +7,7 @@ Two ways in:
   filter, the value map) can ask it; it takes and returns torch tensors like the torch kinds.
 - `FusedSession`: the fused `barrier` graph, one call for every (object, candidate) pair asked,
   into buffers allocated once and reused (IO binding), on one thread, sequential (`fused_session`):
-  for a caller of its own. `FilterConfig.backend = "onnxruntime"` runs these graphs through
+  for a caller of its own. `Deployment.backend = "onnxruntime"` runs these graphs through
   `barriers.scoring.StepScorer` (the fused graph for a step's first moves, then `score`).
 
 A folder is trusted only as far as its `export.json` vouches for it (`read_export`): every file it

@@ -1,9 +1,11 @@
-"""The filter's candidate actions (paper Sec. V-A): the grid scored when u_nom is rejected, and the choice among them."""
+"""The filter's candidate actions (paper Sec. V-A): the grid scored when u_nom is rejected, the order
+they are scored in (nearest u first, in batches), and the choice among them, a function of their scores."""
 
 from __future__ import annotations
 
 import math
 from functools import lru_cache
+from typing import Callable
 
 import numpy as np
 
@@ -55,6 +57,34 @@ than stopping would: the filter may stop a robot, it never makes it run."""
 NEAR = 1e-9
 """m: candidates whose distances to u_nom differ by less than this are equally near (the grid's
 mirror pairs differ by float error only)."""
+APPROACH_SLACK = 1e-12
+"""m: a move that brings the robot no nearer an unknown object than this (float error, in the
+distances of `tracks.approach`) does not approach it."""
+
+
+def decide(
+    candidates: np.ndarray,
+    b: np.ndarray,
+    scored: np.ndarray,
+    distance: np.ndarray,
+    b_nominal: float,
+    lost: np.ndarray | None,
+    margin: float,
+    ties: str,
+    fallback: str,
+) -> tuple[int, bool, bool]:
+    """The choice of a step (paper Sec. V-A), from its scores alone: the index of the move in
+    `candidates`, whether it is u kept, and whether the step fell back. candidates (C, 2), u first
+    (index 0); b (C,) B_global of each move scored; scored (S,) the indices of those moves, in the
+    grid's order; distance (C,) to u; b_nominal u's B_global; lost (L, S) the unknown objects' rows
+    (`tracks.approach`) for the scored moves, or None. u is kept when b_nominal >= margin; else
+    `choose` takes the nearest safe candidate (`ties`), or the best fallback (`fallback`) among
+    the moves that approach no unknown object: the lost-object rule holds in fallback too."""
+    if b_nominal >= margin:
+        return 0, True, False
+    permitted = None if lost is None else np.all(lost >= margin - APPROACH_SLACK, axis=0)
+    pick, fell_back = choose(candidates[scored], b[scored], candidates[0], margin, ties, fallback, distance[scored], permitted)
+    return int(scored[pick]), False, fell_back
 
 
 def choose(
@@ -94,3 +124,53 @@ def _best(b: np.ndarray, distance: np.ndarray, among: np.ndarray) -> int:
     top = np.max(b[among])
     best = among & (b >= top)
     return int(np.argmin(np.where(best, distance, np.inf)))
+
+
+BATCHES = (9, 16, 32)
+"""Moves scored per call when a step is decided, nearest u first: u and the 8 candidates nearest
+it, then 16 more, 32, and the rest. A refused move is often settled by a candidate near it (the
+latency benchmark's refused 40-bottle step scores 9 moves; a recorded 40-bottle episode's refused
+steps, 25 of 66 at the median); only a fallback needs them all. The choice is the one scoring every
+candidate gives, since every candidate as near u as the chosen one is scored (`score_nearest_first`).
+After a step that fell back, the first batch is followed by the rest in one call: fallbacks come in
+runs (a robot held in contact), and two calls cost less than four (p99 at 1 kHz on 40 bottles
+1.49-1.51 against 1.58-1.64 ms, the same moves: measured side by side on the same observations)."""
+
+
+def score_nearest_first(
+    score: Callable[[np.ndarray], np.ndarray], candidates: np.ndarray, distance: np.ndarray, plan: tuple[int, ...], margin: float, every: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float] | None:
+    """Score (C, 2) `candidates` (u first) nearest u first, `plan` moves a call and then the rest,
+    until the choice is settled: u safe (B_global >= margin), or a safe candidate and every
+    candidate as near u as it scored; every one when none is safe. `every`: u alone, then every
+    candidate (u among them) in one call. `score` (C', 2) -> (M, C') B; distance (C,) to u.
+    (scores (M, C), b (C,) B_global (-inf: not scored), scored (C,) mask, u's B_global), or None
+    when the barrier returned a non-finite value."""
+    n = len(candidates)
+    order = np.argsort(distance, kind="stable")  # u itself (index 0, distance 0) first
+    done, b = np.zeros(n, bool), np.full(n, -np.inf)
+    batches, start, b_nominal, scores = iter(plan), 0, None, None
+    while True:
+        stop = min(n, start + next(batches, n))
+        batch = order[start:stop]
+        part = score(candidates[batch])
+        if not np.isfinite(part).all():
+            return None
+        scores = np.empty((len(part), n)) if scores is None else scores
+        least = part.min(axis=0)
+        scores[:, batch], done[batch], b[batch], start = part, True, least, stop
+        if b_nominal is None:  # the first batch holds u, first
+            b_nominal = float(least[0])
+            if b_nominal >= margin:
+                break
+            if every:  # the step as it was before issue 26: every candidate, u among them, in one call
+                part = score(candidates)
+                if not np.isfinite(part).all():
+                    return None
+                scores[:], done[:], b[:], start = part, True, part.min(axis=0), n
+        if start == n:
+            break
+        safe = b >= margin  # moves not scored yet are -inf
+        if safe.any() and distance[order[start]] > distance[safe].min() + NEAR:
+            break
+    return scores, b, done, b_nominal

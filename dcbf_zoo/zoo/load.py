@@ -31,7 +31,7 @@ from dcbf_zoo.barriers import build_barrier
 from dcbf_zoo.files import file_sha256, read_yaml
 from dcbf_zoo.places import CARDS, describe_search, search_path, shipped_dir, user_dir
 from dcbf_zoo.places import is_path as places_is_path
-from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.runtime.settings import Deployment, FilterConfig
 from dcbf_zoo.zoo.names import NAME_RULE, is_name
 from dcbf_zoo.zoo.record import CARD, METADATA_KEY, PENDING_CARD, WEIGHTS, BarrierRecord
 
@@ -175,11 +175,12 @@ def read_record(folder: Path) -> BarrierRecord:
         raise BarrierLoadError(f"{path}: its {METADATA_KEY} cannot be read ({_first_line(error)})") from error
 
 
-def _filter_config(folder: Path, whose: str, defaults: Any) -> FilterConfig:
+def _filter_defaults(folder: Path, whose: str, defaults: Any) -> dict[str, Any]:
+    """`filter_defaults` as the filter reads them (a field left out: its default), checked."""
     if not isinstance(defaults, dict):
         raise BarrierLoadError(f"{folder}: {whose} filter_defaults is a {type(defaults).__name__}; expected a mapping")
     try:
-        return FilterConfig.from_card(defaults)
+        return FilterConfig.from_card(defaults).to_card(Deployment.from_card(defaults))
     except ValueError as error:
         raise BarrierLoadError(f"{folder}: {whose} filter_defaults are invalid ({error})") from error
 
@@ -208,7 +209,7 @@ def check_agreement(folder: Path, card: dict[str, Any], record: BarrierRecord) -
         "aliases": (card.get("aliases", []), record.aliases),  # a card's text claims no alias its record does not
         # compared as the filter will read them: a field left out means its default on both sides
         "filter_defaults": tuple(
-            _filter_config(folder, whose, value).to_card()
+            _filter_defaults(folder, whose, value)
             for whose, value in (("the card's", card.get("filter_defaults", {})), ("the weights'", record.filter_defaults))
         ),
     }

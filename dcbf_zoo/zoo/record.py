@@ -14,7 +14,7 @@ import yaml
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo.barriers import BarrierSpec, barrier_config
 from dcbf_zoo.runtime.envelope import Envelope, describe
-from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.runtime.settings import Deployment, FilterConfig
 from dcbf_zoo.zoo.names import NAME_RULE, alias_problem, is_name
 
 RECORD_FORMAT = 1
@@ -107,6 +107,11 @@ class BarrierRecord:
     @property
     def filter_config(self) -> FilterConfig:
         return FilterConfig.from_card(self.filter_defaults)
+
+    @property
+    def deployment(self) -> Deployment:
+        """The deployment a filter of this card takes unless told otherwise (the card's `threads`)."""
+        return Deployment.from_card(self.filter_defaults)
 
     def to_json(self) -> str:
         values = asdict(self)

@@ -84,9 +84,9 @@ def test_scoring_all_is_the_inference_modules_arithmetic_float_for_float(episode
         if info["nominal_kept"] or info["untrusted"]:
             continue
         which = safety._evaluated(np.asarray(robot, float))
-        geometry = safety._object_geometry[which]
+        geometry = safety.observed.geometry[which]
         with torch.inference_mode():
-            encoding, origin = encode_window(barrier, safety._read(which), 1, geometry, np.asarray(robot, float))
+            encoding, origin = encode_window(barrier, safety.observed.read(which), 1, geometry, np.asarray(robot, float))
             clipped = np.asarray(u_nom, float) * min(1.0, 0.01 / max(np.linalg.norm(u_nom), 1e-12))
             b = score_actions(barrier, encoding, origin, np.asarray(robot, float), candidate_actions(clipped, 16, 4, 0.01), 1).min(axis=0)
         candidates = candidate_actions(clipped, 16, 4, 0.01)

@@ -84,7 +84,7 @@ def _lost_approaches(safety, config, seed, perception, run_episode, filtered_nom
 
     def watched(robot, objects, u_nom, **kw):
         u, info = step(robot, objects, u_nom, **kw)
-        lost = safety._tracks.last[safety._lost, :2]
+        lost = safety.observed.lost_positions()
         if info["fallback"] and len(lost):
             now, after = np.hypot(*(lost - robot).T), np.hypot(*(lost - robot - u).T)
             assert np.all(after >= now - 1e-9), (seed, now - after)

@@ -183,7 +183,7 @@ def test_an_unreadable_action_keeps_the_object_histories():
     u, info = safety.step([0.0, 0.0], [[0.53, 0.0, 0.1, 0.0]], [float("nan"), 0.0], time=0.12)
     assert not u.any() and info["untrusted"] and not info["history_reset"]
     assert "control_period" in info and info["envelope"] == []
-    np.testing.assert_allclose(safety._history[:, 0, 0], [0.50, 0.51, 0.52, 0.53], atol=1e-6)
+    np.testing.assert_allclose(safety.observed.history[:, 0, 0], [0.50, 0.51, 0.52, 0.53], atol=1e-6)
 
 
 def test_objects_that_appear_mid_episode_keep_the_measured_period():

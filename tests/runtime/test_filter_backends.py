@@ -10,7 +10,7 @@ from safetensors.numpy import load_file
 
 import dcbf_zoo
 from dcbf_zoo.control import DoNothing
-from dcbf_zoo.runtime import FilterConfig, SafetyFilter
+from dcbf_zoo.runtime import Deployment, FilterConfig, SafetyFilter
 from dcbf_zoo.sim import ClutterWorld, SceneConfig, make_episode
 from zoo.test_golden import GOLDEN, near_tie
 
@@ -113,6 +113,6 @@ def test_without_onnxruntime_the_backend_is_refused_in_one_line(monkeypatch):
 
 
 def test_an_unknown_backend_is_refused_naming_the_choices():
-    with pytest.raises(ValueError, match=r"FilterConfig.backend='tensorrt': expected one of \('torch', 'onnxruntime'\)"):
-        FilterConfig(backend="tensorrt")
-    assert "backend" not in FilterConfig(backend="torch").to_card()  # a deployment choice, not the card's
+    with pytest.raises(ValueError, match=r"Deployment.backend='tensorrt': expected one of \('torch', 'onnxruntime'\)"):
+        Deployment(backend="tensorrt")
+    assert "backend" not in FilterConfig().to_card(Deployment(backend="onnxruntime"))  # a deployment choice, not the card's

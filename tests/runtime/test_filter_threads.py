@@ -5,7 +5,7 @@ import pytest
 import torch
 from toy_barriers import DiscBarrier
 
-from dcbf_zoo.runtime import FilterConfig, SafetyFilter
+from dcbf_zoo.runtime import Deployment, FilterConfig, SafetyFilter
 from dcbf_zoo.barriers.inference import encode_window, score_actions, torch_threads
 
 NEAR = [[0.1049, 0.0, 0.1, 0.0]]  # a full step forward is rejected: encode and both scorings run (no candidate on the clearance)
@@ -69,11 +69,14 @@ def test_encode_window_and_score_actions_run_on_their_thread_count(caller_thread
 
 @pytest.mark.parametrize("threads", [0, -1, 1.5, True, "1", None])
 def test_a_thread_count_that_is_not_a_positive_integer_is_refused_by_name(threads):
-    with pytest.raises(ValueError, match=r"FilterConfig.threads=.*expected an integer >= 1"):
-        FilterConfig(threads=threads)
+    with pytest.raises(ValueError, match=r"Deployment.threads=.*expected an integer >= 1"):
+        Deployment(threads=threads)
+    with pytest.raises(ValueError, match=r"Deployment.threads=.*expected an integer >= 1"):
+        SafetyFilter(DiscBarrier(clearance=0.01), threads=threads)
 
 
 def test_cards_written_before_the_setting_existed_load_with_one_thread():
     old_card = {"radius": 0.3, "motion_tolerance": 0.002, "candidates": 64, "margin": 0.08}
-    assert FilterConfig.from_card(old_card).threads == 1
-    assert FilterConfig().to_card()["threads"] == 1  # new cards carry it
+    assert Deployment.from_card(old_card).threads == 1
+    assert FilterConfig().to_card()["threads"] == 1  # new cards carry it, as the deployment's default
+    assert FilterConfig().to_card(Deployment(threads=2))["threads"] == 2

@@ -90,7 +90,7 @@ def test_a_card_that_disagrees_with_the_weights_record_is_refused_naming_both_va
 def test_a_card_that_leaves_out_a_filter_default_agrees_when_the_record_holds_the_default(published):
     folder, _ = published
     rewrite_card(folder, lambda f: f["dcbf"]["filter_defaults"].pop("threads"))  # as cards written before the field
-    assert load_barrier(folder).record.filter_config.threads == 1
+    assert load_barrier(folder).record.deployment.threads == 1
 
 
 # -- every failure is a BarrierLoadError -------------------------------------------------
