@@ -1,5 +1,5 @@
 """The wheel carries its zoo: built from the source tree, installed into a fresh virtual environment
-outside the repository, `dcbf zoo list`, `load_barrier(NAME)`, `open_dataset("bottles-4")` and a
+outside the repository, `dcbf zoo`, `load_barrier(NAME)`, `open_dataset("bottles-4")` and a
 rendered `dcbf demo` work with nothing of the checkout in reach.
 
 The fresh environment gets the wheel only (`--no-deps --no-index`); its dependencies are this
@@ -69,7 +69,7 @@ def test_the_wheel_holds_the_zoo_and_the_sample_dataset(installed):
 
 def test_zoo_list_loads_every_shipped_barrier_from_the_installed_package(installed):
     python, dcbf, environment, elsewhere, _ = installed
-    out = run([dcbf, "zoo", "list"], cwd=elsewhere, env=environment).stdout
+    out = run([dcbf, "zoo"], cwd=elsewhere, env=environment).stdout
     assert out.count("| bottles4-") == 6 and f"| {NAME} | bottles-4@r009 |" in out
     shipped = Path(python).parents[1]
     assert "_shipped/cards" in out and str(shipped) in out and str(ROOT) not in out

@@ -16,12 +16,15 @@ import shlex
 import sys
 import tempfile
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo._version import stack_versions
-from dcbf_zoo.cli.options import add_fields, default_of, from_args, positive_number, whole_number
+from dcbf_zoo.cli.options import add_fields, default_of, from_args, option, positive_number, whole_number
+from dcbf_zoo.cli.vocabulary import (
+    COUNT, RECOMMENDED, Barrier, Dataset, Episode, Fan, Margin, Progress, Robot, Task, Workers, Zoo, counted,
+)
 from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.data.collect import CollectRequest, collect
 from dcbf_zoo.data.export import export_hf
@@ -38,7 +41,7 @@ from dcbf_zoo.evaluation import video as video_module
 from dcbf_zoo.evaluation.calibrate import CalibrationConfig, calibrate, write_calibration
 from dcbf_zoo.evaluation.closed_loop import make_perception, published_barrier, scene_for
 from dcbf_zoo.evaluation.rerun_view import rerun_sdk, write_recording
-from dcbf_zoo.evaluation.demo import DEFAULT_BARRIER, DEMO_CONTROLLERS, format_table, plot_demo, run_demo
+from dcbf_zoo.evaluation.demo import DEMO_CONTROLLERS, format_table, plot_demo, run_demo
 from dcbf_zoo.evaluation import explain as explaining
 from dcbf_zoo.evaluation.explain_plot import picture_file, plot_step_map, plot_story
 from dcbf_zoo.evaluation.recorded_steps import RecordedSteps, read_recorded
@@ -58,22 +61,26 @@ from dcbf_zoo.zoo.publish import publish
 from dcbf_zoo.zoo.record import CARD
 
 Subparsers = argparse._SubParsersAction
-COUNT = whole_number(1)
-"""How many of something (objects, episodes, workers): at least one."""
 
 
-def _quiet(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+def _command(commands: Subparsers, name: str, run, *options: type, **parser_keywords) -> argparse.ArgumentParser:
+    """A subcommand whose options are the fields of `options` (dataclasses), run by `run`."""
+    parser = commands.add_parser(name, **parser_keywords)
+    for cls in options:
+        add_fields(parser, cls)
+    parser.set_defaults(run=run)
+    return parser
 
 
 def _workers(parser: argparse.ArgumentParser, function) -> None:
-    """--workers, and where they run: --executor local|ray, --address, --retries (one `Executor`)."""
-    default = default_of(function, "workers")
-    parser.add_argument("--workers", type=COUNT, default=default, help=f"worker processes; with Ray, jobs at once (default {default})")
+    """--workers (`function`'s default), and where they run: --executor local|ray, --address,
+    --retries (one `Executor`), and --quiet."""
+    add_fields(parser, Workers, defaults={"workers": default_of(function, "workers")})
     add_fields(
         parser, Executor, flags={"kind": "--executor"}, choices={"kind": EXECUTORS},
         parsers={"retries": whole_number(0), "connect_timeout": positive_number},
     )
+    add_fields(parser, Progress)
 
 
 def _executor(args: argparse.Namespace) -> Executor:
@@ -124,615 +131,7 @@ def _print_table(rows: list[dict]) -> None:
         print("| " + " | ".join(str(row[k]) for k in keys) + " |")
 
 
-# -- demo ------------------------------------------------------------------------------
-
-
-def add_demo(commands: Subparsers) -> None:
-    demo = commands.add_parser("demo", help="run the controllers on one seeded clutter task; print a table, draw a PNG")
-    demo.add_argument("--objects", type=COUNT, default=40, help="number of bottles (default 40)")
-    demo.add_argument("--seed", type=int, default=3, help="task seed (default 3)")
-    demo.add_argument("--out", default="demo.png", help="where to write the picture (default demo.png)")
-    demo.add_argument(
-        "--controllers", nargs="+", default=list(DEMO_CONTROLLERS), choices=DEMO_CONTROLLERS,
-        help="which controllers to run (dcbf: Do Nothing through the learned filter)",
-    )
-    demo.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier for the dcbf filter (default {DEFAULT_BARRIER})")
-    demo.add_argument("--video", default=None, help="also write an MP4 of Do Nothing beside Do Nothing behind the filter, e.g. demo.mp4")
-    _fan_option(demo, "in the --video")
-    demo.add_argument(
-        "--robot", default="sphere", choices=tuple(ROBOTS),
-        help="what pushes: sphere (the kinematic ball of the zoo's data) or panda (a Franka Panda's tool tip) (default sphere)",
-    )
-    demo.set_defaults(run=run_demo_command)
-
-
-def run_demo_command(args: argparse.Namespace) -> int:
-    config = SceneConfig(n_objects=args.objects)
-    out = _picture_out(args.out)
-    print(f"dcbf demo: {args.objects} bottles, seed {args.seed}, robot {args.robot}", flush=True)
-    video = _video_out(args.video) if args.video else None
-    rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier, robot=args.robot)
-    print(format_table(rows))
-    print(f"picture: {plot_demo(rows, config, out)}")
-    if video:
-        written = video_module.write_video(video_module.task_tracks(config, args.seed, args.barrier, robot=args.robot, fan=args.fan), video)
-        print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
-    return 0
-
-
-# -- render ----------------------------------------------------------------------------
-
-
-def _video_out(path: str, option: str = "--video") -> Path:
-    out = _picture_out(path, option)
-    if out.suffix.lower() != ".mp4":
-        raise ValueError(f"{option} {path}: expected an .mp4 file name")
-    return out
-
-
-def add_render(commands: Subparsers) -> None:
-    parser = commands.add_parser(
-        "render", help="an MP4 (and GIF) of a seeded task, Do Nothing beside the filter, or of a stored dataset episode replayed"
-    )
-    parser.add_argument("--objects", type=COUNT, default=40, help="number of bottles of the task (default 40)")
-    parser.add_argument("--seed", type=int, default=3, help="task seed (default 3, the demo's)")
-    parser.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier behind Do Nothing (default {DEFAULT_BARRIER})")
-    parser.add_argument("--margin", type=float, default=None, help="the filter's margin (default: the card's)")
-    parser.add_argument("--dataset", default=None, help="instead of a task: a dataset (folder or name, e.g. bottles-4) whose episode to replay")
-    parser.add_argument("--version", default=None, help="the dataset version (default: newest)")
-    parser.add_argument("--part", default="base", help="the dataset part holding the episode (default base)")
-    parser.add_argument("--episode", type=whole_number(0), default=0, help="episode index within the part (default 0)")
-    parser.add_argument("--out", default="render.mp4", help="the MP4 to write (default render.mp4)")
-    parser.add_argument("--gif", default=None, help="also write a GIF (every other frame), e.g. for a README")
-    parser.add_argument("--still", default=None, help="also write one frame as a PNG (shortly after the first bottle tips)")
-    parser.add_argument("--width", type=whole_number(16), default=320, help="pixels per panel (default 320)")
-    parser.add_argument("--height", type=whole_number(16), default=240, help="pixels per panel (default 240)")
-    parser.add_argument("--fps", type=positive_number, default=None, help="frames per second (default: real time, one frame per control step)")
-    parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="what pushes in a task (default sphere)")
-    _fan_option(parser, "(a dataset episode: replayed through --barrier, which is asked at each step)")
-    parser.set_defaults(run=run_render)
-
-
-def _fan_option(parser: argparse.ArgumentParser, where: str) -> None:
-    parser.add_argument(
-        "--fan", action="store_true",
-        help=f"draw the filter's candidate fan, coloured by B (red below its margin, green above), and outline the object that bound its choice {where}",
-    )
-
-
-def run_render(args: argparse.Namespace) -> int:
-    out = _video_out(args.out, "--out")
-    gif = _picture_out(args.gif, "--gif") if args.gif else None
-    still = _picture_out(args.still, "--still") if args.still else None
-    video_module.check_size(args.width, args.height)  # before any episode runs
-    if args.dataset and args.fan:
-        story = explaining.story_of_dataset(published_barrier(args.barrier), args.dataset, args.episode, args.part, args.version, args.margin)
-        tracks = [video_module.story_track(story)]
-    elif args.dataset:
-        tracks = [video_module.dataset_track(args.dataset, args.episode, part=args.part, version=args.version)]
-    else:
-        config = SceneConfig(n_objects=args.objects)
-        tracks = video_module.task_tracks(config, args.seed, args.barrier, margin=args.margin, robot=args.robot, fan=args.fan)
-    for track in tracks:
-        print(f"{track.title}: {track.n_frames - 1} steps, {track.outcome}" + (f", {track.n_rejected} moves rejected" if track.rejected is not None else ""))
-    written = video_module.write_video(tracks, out, gif=gif, still=still, width=args.width, height=args.height, fps=args.fps)
-    print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
-    for path in (written.gif, written.still):
-        if path:
-            print(f"wrote {path}")
-    return 0
-
-
-# -- explain ---------------------------------------------------------------------------
-
-EXPLAIN_DIR = Path("runs") / "explain"
-"""Where `dcbf explain` draws unless told."""
-
-
-def add_explain(commands: Subparsers) -> None:
-    parser = commands.add_parser(
-        "explain",
-        help="why the filter decided: frozen spells, fallbacks and tips of one episode, a plot of B against the margin (and a value map, a Rerun recording)",
-        description="Runs a benchmark task behind the filter (default), or replays a stored dataset episode (--dataset) or your recorded "
-        "states (--steps) through it, every step explained; prints what it found and draws B over time.",
-    )
-    parser.add_argument("--barrier", default=DEFAULT_BARRIER, help=f"published barrier name or folder (default {DEFAULT_BARRIER})")
-    parser.add_argument("--margin", type=float, default=None, help="the filter's margin (default: the card's)")
-    parser.add_argument("--objects", type=COUNT, default=40, help="a task: number of objects (default 40)")
-    parser.add_argument("--seed", type=int, default=3, help="a task: its seed (default 3)")
-    parser.add_argument("--family", choices=tuple(FAMILIES), default="bottles", help="a task: the scene family (default bottles)")
-    parser.add_argument("--robot", default="sphere", choices=tuple(ROBOTS), help="a task: what pushes (default sphere)")
-    parser.add_argument(
-        "--heading", type=_heading, default=0.0,
-        help=f"a task: degrees the whole task is turned by, or {RANDOM} (drawn from the seed), as in dcbf benchmark (default 0)",
-    )
-    parser.add_argument("--dataset", default=None, help="instead of a task: a dataset (folder or name) whose episode to replay")
-    parser.add_argument("--version", default=None, help="with --dataset: the version (default: newest)")
-    parser.add_argument("--part", default="base", help="with --dataset: the part holding the episode (default base)")
-    parser.add_argument("--episode", type=whole_number(0), default=0, help="with --dataset or a steps table: the episode (default 0)")
-    parser.add_argument(
-        "--steps", default=None,
-        help="instead of a task: your recorded states, a .npz or .csv (columns in dcbf_zoo.evaluation.recorded_steps) or a Parquet steps table",
-    )
-    add_fields(parser, explaining.ExplainConfig, parsers={"min_frozen_steps": COUNT, "steps_before_tip": whole_number(0), "most_listed": COUNT})
-    parser.add_argument(
-        "--out", default=None,
-        help="the plot of B over time: a .png, .jpg, .svg or .pdf, any other name gets .png added (default: runs/explain/, named by the settings)",
-    )
-    parser.add_argument("--value-map", type=whole_number(0), default=None, metavar="STEP", help="also draw B_global around the robot at this step")
-    parser.add_argument("--rerun", default=None, metavar="FILE.rrd", help='also write the episode as a Rerun recording (needs pip install "dcbf_zoo[viewer]")')
-    parser.add_argument("--video", default=None, help="also write an MP4 with the candidate fan (a task or a dataset episode of ours)")
-    parser.set_defaults(run=run_explain)
-
-
-def _explain_name(args: argparse.Namespace) -> str:
-    barrier = Path(args.barrier).name + ("" if args.margin is None else f"_margin{args.margin:g}")
-    if args.dataset:
-        return f"{barrier}_{Path(args.dataset).name}_{args.part}_episode{args.episode}"
-    if args.steps:
-        return f"{barrier}_{Path(args.steps).stem}_episode{args.episode}"
-    family = "" if args.family == "bottles" else f"{args.family}-"
-    heading = "" if args.heading == 0 else f"_heading-{_turned(args.heading).rstrip('°')}"
-    return f"{barrier}_{args.objects}-{family}objects_seed{args.seed}_{args.robot}{heading}"
-
-
-def _turned(heading: float | str) -> str:
-    return heading if heading == RANDOM else f"{heading:g}°"
-
-
-def _story(args: argparse.Namespace, barrier, steps: RecordedSteps | None) -> explaining.Story:
-    if args.dataset:
-        return explaining.story_of_dataset(barrier, args.dataset, args.episode, args.part, args.version, args.margin)
-    if steps is not None:
-        return explaining.story_of_recording(barrier, steps, f"{Path(args.steps).name} (filtered by {args.barrier})", args.margin)
-    config = replace(scene_for(args.objects, family_name=args.family), heading=setting_range(args.heading))
-    heading = "" if args.heading == 0 else f", heading {_turned(args.heading)}"
-    title = f"{args.barrier} on {args.objects} {args.family}, seed {args.seed}, {args.robot}{heading}"
-    return explaining.story_of_task(barrier, config, args.seed, robot=args.robot, margin=args.margin, title=title)
-
-
-def _writable(out: Path, option: str, given: str) -> None:
-    """Refuse, before any step runs, an output that could not be written: the folder that would
-    hold it (or the nearest one that exists, when its folders are still to be made) must take a
-    new file, which is tried with one and removed; an existing file must open for writing."""
-    folder = next(p for p in (out, *out.parents) if p.exists()) if not out.exists() else out
-    try:
-        if folder == out:
-            with open(out, "ab"):  # appends nothing: the file is left as it was
-                pass
-        else:
-            handle, probe = tempfile.mkstemp(prefix=".dcbf-probe-", dir=folder)
-            os.close(handle)
-            os.unlink(probe)
-    except OSError as error:
-        raise ValueError(f"{option} {given}: cannot be written ({folder}: {error.strerror or error}); expected a path in a folder you can write to") from None
-
-
-def run_explain(args: argparse.Namespace) -> int:
-    if args.dataset and args.steps:
-        raise ValueError("--dataset and --steps: expected one source of states (or neither, for a task)")
-    if args.video and args.steps:
-        raise ValueError("--video with --steps: recorded states carry no MuJoCo scene to draw; a video needs a task or a dataset episode")
-    name = _explain_name(args)
-    out = picture_file(_picture_out(args.out)) if args.out else EXPLAIN_DIR / f"{name}.png"
-    _writable(out, "--out", args.out or str(out))  # the value map goes beside it
-    recording = _picture_out(args.rerun, "--rerun") if args.rerun else None
-    if recording is not None and recording.suffix != ".rrd":
-        raise ValueError(f"--rerun {args.rerun}: expected a file name ending in .rrd")
-    if recording is not None:
-        rerun_sdk()  # before the episode: say now that the SDK is missing
-        _writable(recording, "--rerun", args.rerun)
-    video = _video_out(args.video) if args.video else None
-    config = from_args(explaining.ExplainConfig, args)
-    steps = read_recorded(args.steps, episode=args.episode) if args.steps else None  # a refused file says so before the barrier loads
-    barrier = published_barrier(args.barrier)
-    story = _story(args, barrier, steps)
-    summary = explaining.summarise(story, config)
-    print(explaining.format_summary(summary))
-    print(f"picture: {plot_story(summary, out)}")
-    if args.value_map is not None:
-        print(f"value map: {plot_step_map(story, barrier, args.value_map, out.with_name(f'{out.stem}_step{args.value_map}.png'))}")
-    if recording is not None:
-        size = write_recording(summary, recording)
-        print(f"recording: {recording} ({size / 1e3:.0f} kB, {size / 1e3 / max(story.steps * story.period, 1e-9):.0f} kB per second of episode); open it with: rerun {recording}")
-    if video is not None:
-        written = video_module.write_video([video_module.story_track(story)], video)
-        print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
-    return 0
-
-
-# -- collect ---------------------------------------------------------------------------
-
-
-def add_collect(commands: Subparsers) -> None:
-    parser = commands.add_parser("collect", help="collect episodes into a dataset (its base, or a new delta)")
-    parser.add_argument("--out", required=True, help="dataset folder, e.g. datasets/bottles-4")
-    add_fields(
-        parser, SceneConfig, only=("n_objects", "area", "heading", "friction_cone"), flags={"n_objects": "--objects"},
-        parsers={"n_objects": COUNT, "heading": _degrees}, choices={"friction_cone": FRICTION_CONES},
-    )
-    parser.add_argument(
-        "--family", choices=tuple(FAMILIES), nargs="+", default=["bottles"],
-        help="the scene family: its object kinds (sizes, masses), layout and push height (dcbf_zoo.sim.families; default bottles, "
-        "the paper's); several make one part each, in order, the k-th collected with seed + k",
-    )
-    add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
-    _workers(parser, collect)
-    parser.add_argument("--resume", action="store_true", help="continue an interrupted run with the same settings")
-    parser.add_argument(
-        "--regenerate", default=None,
-        help="the command(s) that grow the full dataset, for the card of a sample (default: this command at 1,200 episodes)",
-    )
-    _quiet(parser)
-    parser.set_defaults(run=run_collect)
-
-
-def run_collect(args: argparse.Namespace) -> int:
-    families = list(dict.fromkeys(args.family))
-    requests = [
-        from_args(CollectRequest, args, scene=from_args(SceneConfig, args, **FAMILIES[name]).to_dict(), seed=args.seed + k)
-        for k, name in enumerate(families)
-    ]
-    config, request = requests[0].config, requests[0]
-    family = f"--family {' '.join(families)} " if families != ["bottles"] else ""
-    turned = f"--heading {config.heading[0]:g} {config.heading[1]:g} " if config.heading != NO_TURN else ""
-    cone = f"--friction-cone {config.friction_cone} " if config.friction_cone != "pyramidal" else ""
-    made_with = (
-        f"dcbf collect --out {args.out} {family}--objects {config.n_objects} --area {config.area[0]:g} {config.area[1]:g} {turned}{cone}"
-        f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
-    )
-    paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
-        f"--episodes {request.episodes} ", "--episodes 1200 "
-    )
-    info = {"regenerate": args.regenerate or (paper_scale if request.episodes < 1200 else made_with)}
-    if args.regenerate:
-        info["regenerate_label"] = "This is a sample; the full dataset comes from:"
-    staged = _folder_out(args.out) / STAGING_DIR
-    _on_interrupt(args, f"finished episodes stay staged in {staged}: rerun with --resume to finish")
-    executor = _executor(args)
-    for name, request in zip(families, requests):
-        entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info, executor=executor)
-        if _already_written(args.out, entry):
-            continue
-        c = entry["counts"]
-        of = f" of family {name}" if family else ""
-        print(
-            f"{args.out}: wrote part {entry['id']} ({entry['kind']}){of}: {c['episodes']} episodes, {c['steps']} steps, "
-            f"{c['transitions']} transitions, {c['unsafe']} unsafe"
-        )
-    return 0
-
-
-# -- dataset info / validate / export-hf ---------------------------------------------------
-
-
-def add_dataset(commands: Subparsers) -> None:
-    dataset = commands.add_parser("dataset", help="inspect, check and export datasets")
-    sub = dataset.add_subparsers(dest="dataset_command", required=True)
-    info = sub.add_parser("info", help="versions, counts and safe/unsafe balance")
-    info.add_argument("path")
-    info.set_defaults(run=lambda args: print(format_info(args.path)) or 0)
-    validate = sub.add_parser("validate", help="check a dataset; one line per problem, non-zero exit if any")
-    validate.add_argument("path", help="a dataset folder, or a name from the search path (as `info` takes it)")
-    validate.set_defaults(run=run_validate)
-    export = sub.add_parser("export-hf", help="write transitions as a Hugging Face dataset")
-    export.add_argument("path")
-    export.add_argument("--out", required=True)
-    export.add_argument("--version", default=None, help="dataset version (default: newest)")
-    add_fields(export, TransitionConfig, only=("history", "free_space_keep"))
-    export.add_argument("--parquet", action="store_true", help="write transitions.parquet (with --steps: steps.parquet) instead")
-    export.add_argument("--steps", action="store_true", help="write the steps table (one row per step, what `dcbf dataset import` reads) instead of transitions")
-    export.set_defaults(run=run_export)
-    imports = sub.add_parser(
-        "import",
-        help="make a dataset (or, with --append, deltas) from a steps table recorded outside dcbf_zoo",
-        description="Columns: " + "; ".join(f"{k} ({what}, {need})" for k, (what, need) in STEPS_COLUMNS.items()) + ". See the README.",
-    )
-    imports.add_argument("src", help="the steps table: a .parquet file, a folder of them, or a Hugging Face datasets folder (save_to_disk)")
-    imports.add_argument("--out", required=True, help="the dataset folder to write (new, or existing with --append)")
-    imports.add_argument("--name", default=None, help="the new dataset's name (default: the folder's name)")
-    imports.add_argument("--license", required=True, help="licence of the steps, e.g. cc-by-4.0")
-    imports.add_argument("--source", required=True, help="where the steps came from: simulator or robot, lab, paper")
-    imports.add_argument("--append", action="store_true", help="add the steps to an existing dataset as new parts (deltas)")
-    imports.set_defaults(run=run_import)
-
-
-def run_validate(args: argparse.Namespace) -> int:
-    # the folder named, or else a dataset of that name as `info` and `open_dataset` find it
-    by_name = not is_path(args.path) and not Path(args.path).is_dir()
-    root = dataset_folder(args.path) if by_name else Path(args.path)
-    label = f"{args.path} ({root})" if by_name else args.path
-    problems = validate_dataset(root)
-    for line in problems:
-        print(f"{label}: {line}")
-    if problems:
-        print(f"dcbf dataset validate: {label}: {len(problems)} problem(s) found", file=sys.stderr)
-        return 1
-    for orphan in orphans(root):
-        print(f"{label}: note: {orphan} is not in the manifest (left by an interrupted writer; ignored)")
-    print(f"{label}: valid")
-    return 0
-
-
-def run_export(args: argparse.Namespace) -> int:
-    _folder_out(args.out)
-    if args.steps:
-        written, rows = write_steps(open_dataset(args.path, args.version), args.out, parquet=args.parquet)
-        print(f"{written}: {rows} steps ({'parquet' if args.parquet else 'datasets.load_from_disk'}); `dcbf dataset import {written} ...` reads it back")
-        return 0
-    dataset = export_hf(args.path, args.out, version=args.version, config=from_args(TransitionConfig, args), parquet=args.parquet)
-    print(f"{args.out}: {len(dataset)} transitions ({'parquet' if args.parquet else 'datasets.load_from_disk'})")
-    return 0
-
-
-def run_import(args: argparse.Namespace) -> int:
-    out = _folder_out(args.out)
-    command = f"dcbf dataset import {args.src} --out {args.out} --license {args.license} --source {shlex.quote(args.source)}"
-    command += (f" --name {args.name}" if args.name else "") + (" --append" if args.append else "")
-    started = time.perf_counter()
-    table = read_steps(args.src)
-    print(f"{args.src}: {len(table.step)} steps in {len(table.starts)} episodes checked")
-    _on_interrupt(args, f"{args.out} holds the parts committed before the interruption, each complete")
-    entries = import_steps(
-        args.src, out, license=args.license, source=args.source, name=args.name, append=args.append, command=command, table=table
-    )
-    for entry in entries:
-        if _already_written(args.out, entry):
-            continue
-        c = entry["counts"]
-        print(
-            f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "
-            f"{entry['n_objects']} objects each, {c['transitions']} transitions, {c['unsafe']} unsafe by tilt, "
-            f"{c['overrides']} labels from the table's own column"
-        )
-    print(f"{args.out}: {HOLD_LABELS_NOTE}")
-    print(f"{args.out}: imported in {time.perf_counter() - started:.1f} s; check it with `dcbf dataset validate {args.out}`")
-    return 0
-
-
-# -- publish / zoo list ----------------------------------------------------------------
-
-
-def add_publish(commands: Subparsers) -> None:
-    parser = commands.add_parser("publish", help="publish a trained checkpoint into your zoo as NAME (safetensors + model card)")
-    parser.add_argument("checkpoint", help="a Lightning checkpoint written by recipes/train.py")
-    parser.add_argument("--name", required=True, help="barrier name, e.g. bottles4-initial")
-    parser.add_argument(
-        "--cards-dir", default=None,
-        help=f"the zoo folder to write into (default: your own, {user_cards_dir()}, looked in before the shipped zoo)",
-    )
-    # not dest "command": that one names the subcommand (`dcbf publish`) in every message
-    parser.add_argument("--command", dest="training_command", default=None, help="the exact training command, recorded in the card")
-    parser.add_argument("--summary", default="", help="one paragraph on what the barrier is")
-    parser.add_argument("--limitation", action="append", default=[], help="a known limitation (repeatable)")
-    margin = default_of(publish, "margin")
-    parser.add_argument("--margin", type=float, default=margin, help=f"the filter's acceptance margin written into the card (default {margin}: B >= 0)")
-    parser.add_argument("--alias", action="append", default=[], help="a short name the zoo also resolves to it, e.g. recommended (repeatable)")
-    parser.set_defaults(run=run_publish)
-
-
-def run_publish(args: argparse.Namespace) -> int:
-    if not Path(args.checkpoint).is_file():
-        raise ValueError(f"checkpoint {args.checkpoint} is not a file; expected a .ckpt written by recipes/train.py")
-    folder = publish(
-        args.checkpoint, args.name, cards_dir=args.cards_dir, command=args.training_command, summary=args.summary,
-        limitations=args.limitation, margin=args.margin, aliases=args.alias,
-    )
-    print(f"published {args.name}: {folder}/model.safetensors and {folder}/README.md")
-    return 0
-
-
-def add_zoo(commands: Subparsers) -> None:
-    zoo = commands.add_parser("zoo", help="the published barriers")
-    sub = zoo.add_subparsers(dest="zoo_command", required=True)
-    listing = sub.add_parser("list", help="published barriers with their dataset and headline metrics; exit 1 if any does not load")
-    listing.add_argument(
-        "--cards-dir", default=None,
-        help="list only this folder (default: the search path, first wins: $DCBF_ZOO_CARDS, your own zoo, the shipped zoo)",
-    )
-    listing.set_defaults(run=run_zoo_list)
-
-
-def run_zoo_list(args: argparse.Namespace) -> int:
-    records, problems = check_zoo(args.cards_dir)
-    _print_zoo(records, zoo_entries(args.cards_dir), zoo_search_path(args.cards_dir))
-    # entries that do not load are left out of the table; say why, so a broken card is not just missing
-    for name, why in problems.items():
-        print(f"dcbf zoo list: {name} not listed: {why}", file=sys.stderr)
-    return 1 if problems else 0
-
-
-def _print_zoo(records: list, folders: dict, search: list[Path]) -> None:
-    if not records:
-        print(f"no published barriers in {', '.join(map(str, search))}")
-        return
-    print("| name | dataset | parameters | sigma | margin | control period | val acc safe | val acc unsafe | zoo |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for record in records:
-        e = record.registry_entry()
-        period = f"{e['control_period'] * 1e3:g} ms" if e["control_period"] else "not recorded"
-        zoo = search.index(folders[e["name"]].parent) + 1
-        name = e["name"] + "".join(f" (**{alias}**)" for alias in record.aliases)
-        print(
-            f"| {name} | {e['dataset']} | {e['parameters']} | {e['sigma']} | {e['margin']:g} | {period} | "
-            f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} | {zoo} |"
-        )
-    print("zoo: " + "; ".join(f"{i} = {folder}" for i, folder in enumerate(search, 1)) + " (a name is taken from the first that holds it)")
-
-
-# -- export ----------------------------------------------------------------------------
-
-
-def add_export(commands: Subparsers) -> None:
-    export = commands.add_parser("export", help="a published barrier for other runtimes")
-    sub = export.add_subparsers(dest="export_command", required=True)
-    onnx = sub.add_parser(
-        "onnx", help="write a barrier's graphs as ONNX (encode, score, and both fused), checked against torch before anything is written"
-    )
-    onnx.add_argument("name", help="a zoo name (or alias, e.g. recommended) or a published folder's path")
-    onnx.add_argument("--out", required=True, help="folder for encode.onnx, score.onnx, barrier.onnx, RUNTIME.md (the step around them, for other runtimes) and export.json")
-    onnx.add_argument("--cards-dir", default=None, help="look the name up only in this folder")
-    onnx.add_argument("--dataset", default=None, help=f"recorded windows to check on (default: the first found of {', '.join(export_onnx.DATASETS_CHECKED)})")
-    onnx.add_argument("--samples", type=COUNT, default=4096, help="recorded windows checked, each at 17 robot positions (default 4096)")
-    onnx.add_argument("--tolerance", type=positive_number, default=export_onnx.TOLERANCE, help=f"largest |ΔB| accepted (default {export_onnx.TOLERANCE:g})")
-    onnx.add_argument(
-        "--record", action="store_true",
-        help="once checked, list the files in the barrier's card (replacing an entry of the same --out): "
-        "a card in your own zoo, in --cards-dir or given by path, not the shipped zoo",
-    )
-    onnx.set_defaults(run=run_export_onnx)
-
-
-def run_export_onnx(args: argparse.Namespace) -> int:
-    out = _folder_out(args.out)
-    if args.record:  # refused before the graphs are built and checked, so a refusal writes nothing
-        export_onnx.recordable_folder(args.name, args.cards_dir)
-    report = export_onnx.export_onnx(args.name, out, args.cards_dir, args.dataset, args.samples, args.tolerance)
-    print(f"{report.name}: ONNX graphs checked against torch (one thread)")
-    print("| inputs | B values compared | largest abs(ΔB) |")
-    print("|---|---|---|")
-    for source, delta in report.max_abs_delta.items():
-        print(f"| {source} | {report.samples[source]} | {delta:.2e} |")
-    print(f"largest |ΔB| = {report.largest:.2e} (tolerance {args.tolerance:g})")
-    for path in report.files:
-        print(f"wrote {path}")
-    if args.record:
-        print(f"recorded the export in {export_onnx.record_export(args.name, report, args.cards_dir) / CARD}")
-    return 0
-
-
-# -- refine / relabel ------------------------------------------------------------------
-
-
-def add_refine(commands: Subparsers) -> None:
-    parser = commands.add_parser("refine", help="one refinement round: re-simulate near-boundary states, write a delta")
-    parser.add_argument("--dataset", required=True, help="dataset folder")
-    parser.add_argument("--version", default=None, help="version to refine (default: newest)")
-    parser.add_argument("--barrier", required=True, help="published barrier name or folder, or a training .ckpt")
-    add_fields(parser, RefineConfig, choices={"mode": MODES})
-    _workers(parser, refine)
-    _quiet(parser)
-    parser.set_defaults(run=run_refine)
-
-
-def run_refine(args: argparse.Namespace) -> int:
-    staged = Path(args.dataset) / STAGING_DIR
-    _on_interrupt(args, f"finished re-simulations stay staged in {staged}: rerun the same command to finish the round")
-    config, executor = from_args(RefineConfig, args), _executor(args)
-    entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet, executor=executor)
-    if _already_written(args.dataset, entry):
-        if args.version is None:  # "newest" meant the version this round refined, not its own delta
-            print(f"{args.dataset}: that round refined {entry['producer']['source_version']}; to refine {entry['id']} as well, add --version {entry['id']}")
-        return 0
-    c = entry["counts"]
-    print(
-        f"{args.dataset}: wrote delta {entry['id']}: {entry['producer']['selected']} states re-simulated, {c['steps']} steps, "
-        f"{c['transitions']} transitions, {c['unsafe']} unsafe"
-    )
-    return 0
-
-
-def add_relabel(commands: Subparsers) -> None:
-    parser = commands.add_parser("relabel", help="label every transition by a stand-still look-ahead; write the changes as a labels delta")
-    parser.add_argument("--dataset", required=True, help="dataset folder (its newest version is relabelled)")
-    add_fields(parser, HoldLabelConfig)
-    _workers(parser, relabel)
-    _quiet(parser)
-    parser.set_defaults(run=run_relabel)
-
-
-def run_relabel(args: argparse.Namespace) -> int:
-    config = from_args(HoldLabelConfig, args)
-    command = f"dcbf relabel --dataset {args.dataset} --hold {config.hold} --workers {args.workers}"
-    _on_interrupt(args, f"nothing written: {args.dataset} is as it was")
-    entry = relabel(args.dataset, config, workers=args.workers, progress=not args.quiet, command=command, executor=_executor(args))
-    if entry is None:
-        print(f"{args.dataset}: every label already agrees with the {config.hold}-step hold rule; nothing written")
-        return 0
-    if _already_written(args.dataset, entry):
-        return 0
-    p = entry["producer"]
-    print(
-        f"{args.dataset}: wrote labels delta {entry['id']}: {p['to_unsafe']} samples now unsafe, {p['to_safe']} now safe; "
-        f"{p['hold_unsafe']} of {p['labelled']} transitions unsafe by the hold rule"
-    )
-    return 0
-
-
-# -- plot value-map --------------------------------------------------------------------
-
-
-def add_plot(commands: Subparsers) -> None:
-    plot = commands.add_parser("plot", help="pictures")
-    sub = plot.add_subparsers(dest="plot_command", required=True)
-    value_map = sub.add_parser("value-map", help="B_global over end-effector positions for one scene")
-    value_map.add_argument("--barrier", action="append", required=True, help="barrier name or folder (repeat to compare)")
-    value_map.add_argument("--objects", type=COUNT, default=40, help="number of bottles (default 40)")
-    value_map.add_argument("--seed", type=int, default=0, help="task seed (default 0)")
-    push = default_of(plot_value_maps, "push_steps")
-    value_map.add_argument("--push-steps", type=whole_number(0), default=push, help=f"Do Nothing steps first, so bottles are in contact (default {push})")
-    value_map.add_argument("--out", default=None, help="where to write the picture (default: runs/value-map/, named by the settings)")
-    value_map.set_defaults(run=run_value_map)
-
-
-def run_value_map(args: argparse.Namespace) -> int:
-    out = _picture_out(args.out) if args.out else default_out(args.barrier, args.objects, args.seed, args.push_steps)
-    out = plot_value_maps(args.barrier, n_objects=args.objects, seed=args.seed, out=out, push_steps=args.push_steps)
-    print(f"picture: {out}")
-    return 0
-
-
-# -- calibrate / benchmark -------------------------------------------------------------
-
-
-def add_calibrate(commands: Subparsers) -> None:
-    parser = commands.add_parser("calibrate", help="choose a published barrier's filter margin on validation tasks (--write: into its card)")
-    parser.add_argument("barrier", help="published barrier name or folder")
-    add_fields(parser, CalibrationConfig, flags={"counts": "--objects"}, parsers={"counts": COUNT, "episodes": COUNT})
-    parser.add_argument("--write", action="store_true", help="write the chosen margin and the sweep into the card (default: only print them)")
-    parser.add_argument("--cards-dir", default=None, help="the zoo folder holding the barrier (default: the search path; --write into an installed wheel's zoo goes to your own)")
-    _workers(parser, calibrate)
-    _quiet(parser)
-    parser.set_defaults(run=run_calibrate)
-
-
-def run_calibrate(args: argparse.Namespace) -> int:
-    config = from_args(CalibrationConfig, args)
-    _on_interrupt(args, "nothing written")
-    result = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet, executor=_executor(args))
-    _print_table(result.rows)
-    if not args.write:
-        print(f"{args.barrier}: best filter margin {result.margin}; card unchanged (--write records it)")
-        return 0
-    folder = write_calibration(args.barrier, result, cards_dir=args.cards_dir)
-    print(f"{args.barrier}: filter margin {result.margin} and its sweep written into {folder}")
-    return 0
-
-
-def add_benchmark(commands: Subparsers) -> None:
-    parser = commands.add_parser("benchmark", help="the paper's evaluation: methods x object counts x seeded episodes")
-    add_fields(
-        parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
-        parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0), "heading": _heading, "perception": _perception},
-        choices={"family": tuple(FAMILIES), "robot": tuple(ROBOTS), "friction_cone": FRICTION_CONES},
-    )
-    _workers(parser, bench.run_benchmark)
-    parser.add_argument(
-        "--out", default=None,
-        help="results.jsonl (resumable: rerun with the same --out), tables and plots go here "
-        "(default: a new runs/benchmark/<UTC time>/; the shipped results are --out docs/benchmark)",
-    )
-    parser.add_argument(
-        "--update-cards", action="store_true",
-        help="write each barrier's cells into its card (sphere benchmarks only: the cards report the zoo's own robot)",
-    )
-    parser.add_argument(
-        "--suite", choices=tuple(SUITES), default=None,
-        help="run a suite of scene families and counts instead (--family and --objects are then the suite's); "
-        "default methods: Do Nothing, the published paper-scene and mixed barriers, the oracle",
-    )
-    _quiet(parser)
-    parser.set_defaults(run=run_benchmark)
+# -- checks made while parsing ------------------------------------------------------
 
 
 def _degrees(text: str) -> float:
@@ -769,6 +168,650 @@ def _method(text: str) -> str:
         return text
     known = ", ".join((*bench.BASELINES, bench.INITIAL, bench.ORACLE))
     raise argparse.ArgumentTypeError(f"got {text!r}; expected one of {known} or ours:<published barrier>")
+
+
+# -- demo ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoOptions(Fan, Robot, Task, Barrier):
+    out: str = "demo.png"
+    """Where to write the picture."""
+    controllers: tuple[str, ...] = option(DEMO_CONTROLLERS, choices=DEMO_CONTROLLERS)
+    """Which controllers to run (dcbf: Do Nothing behind the learned filter)."""
+    video: str | None = None
+    """Also write an MP4 of Do Nothing beside Do Nothing behind the filter, e.g. demo.mp4."""
+
+
+def add_demo(commands: Subparsers) -> None:
+    help_text = "run the controllers on one seeded clutter task; print a table, draw a PNG"
+    _command(commands, "demo", run_demo_command, DemoOptions, help=help_text)
+
+
+def run_demo_command(args: argparse.Namespace) -> int:
+    configs = [SceneConfig(n_objects=n) for n in args.objects]  # every count checked before any task runs
+    out = _picture_out(args.out)
+    video = _video_out(args.video) if args.video else None
+    for n, config in zip(args.objects, configs):
+        print(f"dcbf demo: {n} bottles, seed {args.seed}, robot {args.robot}", flush=True)
+        rows = run_demo(config, args.seed, tuple(args.controllers), barrier=args.barrier, robot=args.robot)
+        print(format_table(rows))
+        print(f"picture: {plot_demo(rows, config, counted(out, n, args.objects))}")
+        if video:
+            tracks = video_module.task_tracks(config, args.seed, args.barrier, robot=args.robot, fan=args.fan)
+            written = video_module.write_video(tracks, counted(video, n, args.objects))
+            print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
+    return 0
+
+
+# -- render ----------------------------------------------------------------------------
+
+
+def _video_out(path: str, option: str = "--video") -> Path:
+    out = _picture_out(path, option)
+    if out.suffix.lower() != ".mp4":
+        raise ValueError(f"{option} {path}: expected an .mp4 file name")
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class RenderOptions(Fan, Robot, Episode, Task, Margin, Barrier):
+    out: str = "render.mp4"
+    """The MP4 to write."""
+    gif: str | None = None
+    """Also write a GIF (every other frame), e.g. for a README."""
+    still: str | None = None
+    """Also write one frame as a PNG (shortly after the first bottle tips)."""
+    width: int = option(320, parse=whole_number(16))
+    """Pixels per panel."""
+    height: int = option(240, parse=whole_number(16))
+    """Pixels per panel."""
+    fps: float | None = option(None, parse=positive_number)
+    """Frames per second (default: real time, one frame per control step)."""
+
+
+def add_render(commands: Subparsers) -> None:
+    help_text = "an MP4 (and GIF) of a seeded task, Do Nothing beside the filter, or of a stored dataset episode replayed"
+    _command(commands, "render", run_render, RenderOptions, help=help_text)
+
+
+def run_render(args: argparse.Namespace) -> int:
+    configs = [SceneConfig(n_objects=n) for n in args.objects]  # every count checked before any task runs
+    out = _video_out(args.out, "--out")
+    gif = _picture_out(args.gif, "--gif") if args.gif else None
+    still = _picture_out(args.still, "--still") if args.still else None
+    video_module.check_size(args.width, args.height)  # before any episode runs
+    if args.dataset:  # one episode: the counts are a task's
+        configs, counts = [None], (0,)
+    else:
+        counts = args.objects
+    for n, config in zip(counts, configs):
+        tracks = _render_tracks(args, config)
+        for track in tracks:
+            print(f"{track.title}: {track.n_frames - 1} steps, {track.outcome}" + (f", {track.n_rejected} moves rejected" if track.rejected is not None else ""))
+        files = [counted(path, n, counts) if path else None for path in (out, gif, still)]
+        written = video_module.write_video(tracks, files[0], gif=files[1], still=files[2], width=args.width, height=args.height, fps=args.fps)
+        print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
+        for path in (written.gif, written.still):
+            if path:
+                print(f"wrote {path}")
+    return 0
+
+
+def _render_tracks(args: argparse.Namespace, config: SceneConfig | None) -> list:
+    """The panels of one video: a dataset episode (replayed through the filter with --fan), or a task."""
+    if args.dataset and args.fan:
+        story = explaining.story_of_dataset(published_barrier(args.barrier), args.dataset, args.episode, args.part, args.version, args.margin)
+        return [video_module.story_track(story)]
+    if args.dataset:
+        return [video_module.dataset_track(args.dataset, args.episode, part=args.part, version=args.version)]
+    return video_module.task_tracks(config, args.seed, args.barrier, margin=args.margin, robot=args.robot, fan=args.fan)
+
+
+# -- explain ---------------------------------------------------------------------------
+
+EXPLAIN_DIR = Path("runs") / "explain"
+"""Where `dcbf explain` draws unless told."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExplainOptions(Robot, Episode, Task, Margin, Barrier):
+    family: str = option("bottles", choices=tuple(FAMILIES))
+    """A task: the scene family."""
+    heading: float | str = option(0.0, parse=_heading)
+    """A task: degrees the whole task is turned by, or random (drawn from the seed), as in dcbf benchmark."""
+    steps: str | None = None
+    """Instead of a task: your recorded states, a .npz or .csv (columns in dcbf_zoo.evaluation.recorded_steps) or a Parquet steps table."""
+    out: str | None = None
+    """The plot of B over time: a .png, .jpg, .svg or .pdf, any other name gets .png added (default: runs/explain/, named by the settings)."""
+    value_map: int | None = option(None, parse=whole_number(0), metavar="STEP")
+    """Also draw B_global around the robot at this step."""
+    rerun: str | None = option(None, metavar="FILE.rrd")
+    """Also write the episode as a Rerun recording (needs pip install "dcbf_zoo[viewer]")."""
+    video: str | None = None
+    """Also write an MP4 with the candidate fan (a task or a dataset episode of ours)."""
+
+
+def add_explain(commands: Subparsers) -> None:
+    parser = _command(
+        commands, "explain", run_explain, ExplainOptions,
+        help="why the filter decided: frozen spells, fallbacks and tips of one episode, a plot of B against the margin (and a value map, a Rerun recording)",
+        description="Runs a benchmark task behind the filter (default), or replays a stored dataset episode (--dataset) or your recorded "
+        "states (--steps) through it, every step explained; prints what it found and draws B over time.",
+    )
+    add_fields(parser, explaining.ExplainConfig, parsers={"min_frozen_steps": COUNT, "steps_before_tip": whole_number(0), "most_listed": COUNT})
+
+
+def _explain_name(args: argparse.Namespace, n: int) -> str:
+    barrier = Path(args.barrier).name + ("" if args.margin is None else f"_margin{args.margin:g}")
+    if args.dataset:
+        return f"{barrier}_{Path(args.dataset).name}_{args.part}_episode{args.episode}"
+    if args.steps:
+        return f"{barrier}_{Path(args.steps).stem}_episode{args.episode}"
+    family = "" if args.family == "bottles" else f"{args.family}-"
+    heading = "" if args.heading == 0 else f"_heading-{_turned(args.heading).rstrip('°')}"
+    return f"{barrier}_{n}-{family}objects_seed{args.seed}_{args.robot}{heading}"
+
+
+def _turned(heading: float | str) -> str:
+    return heading if heading == RANDOM else f"{heading:g}°"
+
+
+def _story(args: argparse.Namespace, barrier, steps: RecordedSteps | None, n: int) -> explaining.Story:
+    if args.dataset:
+        return explaining.story_of_dataset(barrier, args.dataset, args.episode, args.part, args.version, args.margin)
+    if steps is not None:
+        return explaining.story_of_recording(barrier, steps, f"{Path(args.steps).name} (filtered by {args.barrier})", args.margin)
+    config = replace(scene_for(n, family_name=args.family), heading=setting_range(args.heading))
+    heading = "" if args.heading == 0 else f", heading {_turned(args.heading)}"
+    title = f"{args.barrier} on {n} {args.family}, seed {args.seed}, {args.robot}{heading}"
+    return explaining.story_of_task(barrier, config, args.seed, robot=args.robot, margin=args.margin, title=title)
+
+
+def _writable(out: Path, option: str, given: str) -> None:
+    """Refuse, before any step runs, an output that could not be written: the folder that would
+    hold it (or the nearest one that exists, when its folders are still to be made) must take a
+    new file, which is tried with one and removed; an existing file must open for writing."""
+    folder = next(p for p in (out, *out.parents) if p.exists()) if not out.exists() else out
+    try:
+        if folder == out:
+            with open(out, "ab"):  # appends nothing: the file is left as it was
+                pass
+        else:
+            handle, probe = tempfile.mkstemp(prefix=".dcbf-probe-", dir=folder)
+            os.close(handle)
+            os.unlink(probe)
+    except OSError as error:
+        raise ValueError(f"{option} {given}: cannot be written ({folder}: {error.strerror or error}); expected a path in a folder you can write to") from None
+
+
+def run_explain(args: argparse.Namespace) -> int:
+    if args.dataset and args.steps:
+        raise ValueError("--dataset and --steps: expected one source of states (or neither, for a task)")
+    if args.video and args.steps:
+        raise ValueError("--video with --steps: recorded states carry no MuJoCo scene to draw; a video needs a task or a dataset episode")
+    counts = (0,) if args.dataset or args.steps else tuple(args.objects)  # one episode, or a task per count
+    outs = [_explain_out(args, n, counts) for n in counts]
+    recording = _recording_out(args)
+    video = _video_out(args.video) if args.video else None
+    config = from_args(explaining.ExplainConfig, args)
+    steps = read_recorded(args.steps, episode=args.episode) if args.steps else None  # a refused file says so before the barrier loads
+    barrier = published_barrier(args.barrier)
+    for n, out in zip(counts, outs):
+        story = _story(args, barrier, steps, n)
+        summary = explaining.summarise(story, config)
+        print(explaining.format_summary(summary))
+        print(f"picture: {plot_story(summary, out)}")
+        if args.value_map is not None:
+            print(f"value map: {plot_step_map(story, barrier, args.value_map, out.with_name(f'{out.stem}_step{args.value_map}.png'))}")
+        if recording is not None:
+            _write_recording(summary, story, counted(recording, n, counts))
+        if video is not None:
+            written = video_module.write_video([video_module.story_track(story)], counted(video, n, counts))
+            print(f"video: {written.mp4} ({written.frames} frames at {written.fps:g} frames/s)")
+    return 0
+
+
+def _explain_out(args: argparse.Namespace, n: int, counts: tuple[int, ...]) -> Path:
+    """The plot of the run at `n` objects, refused now if it could not be written (the value map goes beside it)."""
+    out = counted(picture_file(_picture_out(args.out)), n, counts) if args.out else EXPLAIN_DIR / f"{_explain_name(args, n)}.png"
+    _writable(out, "--out", args.out or str(out))
+    return out
+
+
+def _recording_out(args: argparse.Namespace) -> Path | None:
+    """--rerun's file, refused now if it is not an .rrd, cannot be written, or the SDK is missing."""
+    if not args.rerun:
+        return None
+    recording = _picture_out(args.rerun, "--rerun")
+    if recording.suffix != ".rrd":
+        raise ValueError(f"--rerun {args.rerun}: expected a file name ending in .rrd")
+    rerun_sdk()  # before the episode: say now that the SDK is missing
+    _writable(recording, "--rerun", args.rerun)
+    return recording
+
+
+def _write_recording(summary, story: explaining.Story, recording: Path) -> None:
+    size = write_recording(summary, recording)
+    per_second = size / 1e3 / max(story.steps * story.period, 1e-9)
+    print(f"recording: {recording} ({size / 1e3:.0f} kB, {per_second:.0f} kB per second of episode); open it with: rerun {recording}")
+
+
+# -- collect ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class CollectOptions:
+    out: str
+    """The dataset folder to write (new, or one to add parts to), e.g. datasets/bottles-4."""
+    objects: tuple[int, ...] = option((SceneConfig.n_objects,), parse=COUNT)
+    """Objects per scene; several make one part each, in order (for each --family)."""
+    family: tuple[str, ...] = option(("bottles",), choices=tuple(FAMILIES))
+    """The scene family: its object kinds (sizes, masses), layout and push height (dcbf_zoo.sim.families;
+    bottles is the paper's); several make one part each, in order, the k-th part collected with seed + k."""
+    resume: bool = False
+    """Continue an interrupted run with the same settings."""
+    regenerate: str | None = None
+    """The command(s) that grow the full dataset, for the card of a sample (default: this command at 1,200 episodes)."""
+
+
+def add_collect(commands: Subparsers) -> None:
+    parser = _command(commands, "collect", run_collect, CollectOptions, help="collect episodes into a dataset (its base, or a new delta)")
+    add_fields(
+        parser, SceneConfig, only=("area", "heading", "friction_cone"),
+        parsers={"heading": _degrees}, choices={"friction_cone": FRICTION_CONES},
+    )
+    add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
+    _workers(parser, collect)
+
+
+def run_collect(args: argparse.Namespace) -> int:
+    families, counts = list(dict.fromkeys(args.family)), list(dict.fromkeys(args.objects))
+    parts = [(name, n) for name in families for n in counts]  # the k-th part is collected with seed + k
+    requests = [
+        from_args(CollectRequest, args, scene=from_args(SceneConfig, args, n_objects=n, **FAMILIES[name]).to_dict(), seed=args.seed + k)
+        for k, (name, n) in enumerate(parts)
+    ]
+    config, request = requests[0].config, requests[0]
+    family = f"--family {' '.join(families)} " if families != ["bottles"] else ""
+    turned = f"--heading {config.heading[0]:g} {config.heading[1]:g} " if config.heading != NO_TURN else ""
+    cone = f"--friction-cone {config.friction_cone} " if config.friction_cone != "pyramidal" else ""
+    made_with = (
+        f"dcbf collect --out {args.out} {family}--objects {' '.join(map(str, counts))} --area {config.area[0]:g} {config.area[1]:g} {turned}{cone}"
+        f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
+    )
+    paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(
+        f"--episodes {request.episodes} ", "--episodes 1200 "
+    )
+    info = {"regenerate": args.regenerate or (paper_scale if request.episodes < 1200 else made_with)}
+    if args.regenerate:
+        info["regenerate_label"] = "This is a sample; the full dataset comes from:"
+    staged = _folder_out(args.out) / STAGING_DIR
+    _on_interrupt(args, f"finished episodes stay staged in {staged}: rerun with --resume to finish")
+    executor = _executor(args)
+    for (name, n), request in zip(parts, requests):
+        entry = collect(args.out, request, workers=args.workers, resume=args.resume, progress=not args.quiet, command=made_with, info=info, executor=executor)
+        if _already_written(args.out, entry):
+            continue
+        c = entry["counts"]
+        of = (f" of family {name}" if family else "") + (f" at {n} objects" if len(counts) > 1 else "")
+        print(
+            f"{args.out}: wrote part {entry['id']} ({entry['kind']}){of}: {c['episodes']} episodes, {c['steps']} steps, "
+            f"{c['transitions']} transitions, {c['unsafe']} unsafe"
+        )
+    return 0
+
+
+# -- dataset info / validate / export-hf ---------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportHfOptions(Dataset):
+    out: str
+    """The folder to write."""
+    table: str = option("transitions", choices=("transitions", "steps"))
+    """What to write: transitions, or the steps table (one row per step, what `dcbf dataset import` reads)."""
+    parquet: bool = False
+    """Write transitions.parquet (with --table steps: steps.parquet) instead of a Hugging Face datasets folder."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImportOptions:
+    steps: str
+    """The steps table: a .parquet file, a folder of them, or a Hugging Face datasets folder (save_to_disk)."""
+    out: str
+    """The dataset folder to write (new, or existing with --append)."""
+    name: str | None = None
+    """The new dataset's name (default: the folder's name)."""
+    license: str
+    """Licence of the steps, e.g. cc-by-4.0."""
+    source: str
+    """Where the steps came from: simulator or robot, lab, paper."""
+    append: bool = False
+    """Add the steps to an existing dataset as new parts (deltas)."""
+
+
+def add_dataset(commands: Subparsers) -> None:
+    dataset = commands.add_parser("dataset", help="inspect, check, export and import datasets")
+    sub = dataset.add_subparsers(dest="dataset_command", required=True)
+    info = sub.add_parser("info", help="versions, counts and safe/unsafe balance")
+    add_fields(info, Dataset, skip=("version",))
+    info.set_defaults(run=lambda args: print(format_info(args.dataset)) or 0)
+    validate = sub.add_parser("validate", help="check a dataset; one line per problem, non-zero exit if any")
+    add_fields(validate, Dataset, skip=("version",))
+    validate.set_defaults(run=run_validate)
+    export = _command(sub, "export-hf", run_export, ExportHfOptions, help="write transitions (or the steps table) as a Hugging Face dataset")
+    add_fields(export, TransitionConfig, only=("history", "free_space_keep"))
+    columns = "; ".join(f"{k} ({what}, {need})" for k, (what, need) in STEPS_COLUMNS.items())
+    _command(
+        sub, "import", run_import, ImportOptions, description=f"Columns: {columns}. See the README.",
+        help="make a dataset (or, with --append, deltas) from a steps table recorded outside dcbf_zoo",
+    )
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    # the folder named, or else a dataset of that name as `info` and `open_dataset` find it
+    by_name = not is_path(args.dataset) and not Path(args.dataset).is_dir()
+    root = dataset_folder(args.dataset) if by_name else Path(args.dataset)
+    label = f"{args.dataset} ({root})" if by_name else args.dataset
+    problems = validate_dataset(root)
+    for line in problems:
+        print(f"{label}: {line}")
+    if problems:
+        print(f"dcbf dataset validate: {label}: {len(problems)} problem(s) found", file=sys.stderr)
+        return 1
+    for orphan in orphans(root):
+        print(f"{label}: note: {orphan} is not in the manifest (left by an interrupted writer; ignored)")
+    print(f"{label}: valid")
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    _folder_out(args.out)
+    if args.table == "steps":
+        written, rows = write_steps(open_dataset(args.dataset, args.version), args.out, parquet=args.parquet)
+        print(f"{written}: {rows} steps ({'parquet' if args.parquet else 'datasets.load_from_disk'}); `dcbf dataset import --steps {written} ...` reads it back")
+        return 0
+    dataset = export_hf(args.dataset, args.out, version=args.version, config=from_args(TransitionConfig, args), parquet=args.parquet)
+    print(f"{args.out}: {len(dataset)} transitions ({'parquet' if args.parquet else 'datasets.load_from_disk'})")
+    return 0
+
+
+def run_import(args: argparse.Namespace) -> int:
+    out = _folder_out(args.out)
+    command = f"dcbf dataset import --steps {args.steps} --out {args.out} --license {args.license} --source {shlex.quote(args.source)}"
+    command += (f" --name {args.name}" if args.name else "") + (" --append" if args.append else "")
+    started = time.perf_counter()
+    table = read_steps(args.steps)
+    print(f"{args.steps}: {len(table.step)} steps in {len(table.starts)} episodes checked")
+    _on_interrupt(args, f"{args.out} holds the parts committed before the interruption, each complete")
+    entries = import_steps(
+        args.steps, out, license=args.license, source=args.source, name=args.name, append=args.append, command=command, table=table
+    )
+    for entry in entries:
+        if _already_written(args.out, entry):
+            continue
+        c = entry["counts"]
+        print(
+            f"{args.out}: wrote part {entry['id']} ({entry['kind']}): {c['episodes']} episodes, {c['steps']} steps, "
+            f"{entry['n_objects']} objects each, {c['transitions']} transitions, {c['unsafe']} unsafe by tilt, "
+            f"{c['overrides']} labels from the table's own column"
+        )
+    print(f"{args.out}: {HOLD_LABELS_NOTE}")
+    print(f"{args.out}: imported in {time.perf_counter() - started:.1f} s; check it with `dcbf dataset validate --dataset {args.out}`")
+    return 0
+
+
+# -- publish / zoo list ----------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class PublishOptions(Zoo):
+    checkpoint: str
+    """A Lightning checkpoint written by recipes/train.py."""
+    barrier: str
+    """The name to publish the barrier under, e.g. bottles4-mine: the name every other command's --barrier then takes."""
+    # not dest "command": that one names the subcommand (`dcbf publish`) in every message
+    training_command: str | None = option(None, flag="--command")
+    """The exact training command, recorded in the card."""
+    summary: str = ""
+    """One paragraph on what the barrier is."""
+    limitation: tuple[str, ...] = ()
+    """Known limitations (repeatable)."""
+    margin: float = default_of(publish, "margin")
+    """The filter's acceptance margin written into the card (B >= margin accepts a move)."""
+    alias: tuple[str, ...] = ()
+    """Short names the zoo also resolves to it, e.g. recommended (repeatable)."""
+
+
+def add_publish(commands: Subparsers) -> None:
+    help_text = "publish a trained checkpoint into your zoo as --barrier NAME (safetensors + model card)"
+    _command(commands, "publish", run_publish, PublishOptions, help=help_text)
+
+
+def run_publish(args: argparse.Namespace) -> int:
+    if not Path(args.checkpoint).is_file():
+        raise ValueError(f"--checkpoint {args.checkpoint} is not a file; expected a .ckpt written by recipes/train.py")
+    folder = publish(
+        args.checkpoint, args.barrier, cards_dir=args.cards_dir, command=args.training_command, summary=args.summary,
+        limitations=list(args.limitation), margin=args.margin, aliases=list(args.alias),
+    )
+    print(f"published {args.barrier}: {folder}/model.safetensors and {folder}/README.md")
+    return 0
+
+
+def add_zoo(commands: Subparsers) -> None:
+    help_text = "the published barriers with their dataset and headline metrics; exit 1 if any does not load"
+    _command(commands, "zoo", run_zoo_list, Zoo, help=help_text)
+
+
+def run_zoo_list(args: argparse.Namespace) -> int:
+    records, problems = check_zoo(args.cards_dir)
+    _print_zoo(records, zoo_entries(args.cards_dir), zoo_search_path(args.cards_dir))
+    # entries that do not load are left out of the table; say why, so a broken card is not just missing
+    for name, why in problems.items():
+        print(f"dcbf zoo: {name} not listed: {why}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+def _print_zoo(records: list, folders: dict, search: list[Path]) -> None:
+    if not records:
+        print(f"no published barriers in {', '.join(map(str, search))}")
+        return
+    print("| name | dataset | parameters | sigma | margin | control period | val acc safe | val acc unsafe | zoo |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for record in records:
+        e = record.registry_entry()
+        period = f"{e['control_period'] * 1e3:g} ms" if e["control_period"] else "not recorded"
+        zoo = search.index(folders[e["name"]].parent) + 1
+        name = e["name"] + "".join(f" (**{alias}**)" for alias in record.aliases)
+        print(
+            f"| {name} | {e['dataset']} | {e['parameters']} | {e['sigma']} | {e['margin']:g} | {period} | "
+            f"{e.get('acc_safe', float('nan')):.3f} | {e.get('acc_unsafe', float('nan')):.3f} | {zoo} |"
+        )
+    print("zoo: " + "; ".join(f"{i} = {folder}" for i, folder in enumerate(search, 1)) + " (a name is taken from the first that holds it)")
+
+
+# -- export ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportOnnxOptions(Zoo, Barrier):
+    out: str
+    """Folder for encode.onnx, score.onnx, barrier.onnx, RUNTIME.md (the step around them, for other runtimes) and export.json."""
+    dataset: str | None = None
+    """Recorded windows to check on (default: the first of dcbf_zoo.zoo.export_onnx.DATASETS_CHECKED that the dataset search path holds)."""
+    samples: int = option(4096, parse=COUNT)
+    """Recorded windows checked, each at 17 robot positions."""
+    tolerance: float = option(export_onnx.TOLERANCE, parse=positive_number)
+    """Largest |ΔB| accepted."""
+    record: bool = False
+    """Once checked, list the files in the barrier's card (replacing an entry of the same --out): a card in
+    your own zoo, in --cards-dir or given by path, not the shipped zoo."""
+
+
+def add_export(commands: Subparsers) -> None:
+    help_text = "write a barrier's graphs as ONNX (encode, score, and both fused), checked against torch before anything is written"
+    _command(commands, "export-onnx", run_export_onnx, ExportOnnxOptions, help=help_text)
+
+
+def run_export_onnx(args: argparse.Namespace) -> int:
+    out = _folder_out(args.out)
+    if args.record:  # refused before the graphs are built and checked, so a refusal writes nothing
+        export_onnx.recordable_folder(args.barrier, args.cards_dir)
+    report = export_onnx.export_onnx(args.barrier, out, args.cards_dir, args.dataset, args.samples, args.tolerance)
+    print(f"{report.name}: ONNX graphs checked against torch (one thread)")
+    print("| inputs | B values compared | largest abs(ΔB) |")
+    print("|---|---|---|")
+    for source, delta in report.max_abs_delta.items():
+        print(f"| {source} | {report.samples[source]} | {delta:.2e} |")
+    print(f"largest |ΔB| = {report.largest:.2e} (tolerance {args.tolerance:g})")
+    for path in report.files:
+        print(f"wrote {path}")
+    if args.record:
+        print(f"recorded the export in {export_onnx.record_export(args.barrier, report, args.cards_dir) / CARD}")
+    return 0
+
+
+# -- refine / relabel ------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class RefineOptions(Dataset):
+    barrier: str = RECOMMENDED
+    """The barrier whose boundary is re-simulated: as --barrier anywhere (a name, an alias, a published folder), or a training .ckpt."""
+
+
+def add_refine(commands: Subparsers) -> None:
+    help_text = "one refinement round: re-simulate near-boundary states, write a delta"
+    parser = _command(commands, "refine", run_refine, RefineOptions, help=help_text)
+    add_fields(parser, RefineConfig, choices={"mode": MODES})
+    _workers(parser, refine)
+
+
+def run_refine(args: argparse.Namespace) -> int:
+    staged = Path(args.dataset) / STAGING_DIR
+    _on_interrupt(args, f"finished re-simulations stay staged in {staged}: rerun the same command to finish the round")
+    config, executor = from_args(RefineConfig, args), _executor(args)
+    entry = refine(args.dataset, args.barrier, config, version=args.version, workers=args.workers, progress=not args.quiet, executor=executor)
+    if _already_written(args.dataset, entry):
+        if args.version is None:  # "newest" meant the version this round refined, not its own delta
+            print(f"{args.dataset}: that round refined {entry['producer']['source_version']}; to refine {entry['id']} as well, add --version {entry['id']}")
+        return 0
+    c = entry["counts"]
+    print(
+        f"{args.dataset}: wrote delta {entry['id']}: {entry['producer']['selected']} states re-simulated, {c['steps']} steps, "
+        f"{c['transitions']} transitions, {c['unsafe']} unsafe"
+    )
+    return 0
+
+
+def add_relabel(commands: Subparsers) -> None:
+    help_text = "label every transition by a stand-still look-ahead; write the changes to the newest version as a labels delta"
+    parser = commands.add_parser("relabel", help=help_text)
+    add_fields(parser, Dataset, skip=("version",))
+    add_fields(parser, HoldLabelConfig)
+    _workers(parser, relabel)
+    parser.set_defaults(run=run_relabel)
+
+
+def run_relabel(args: argparse.Namespace) -> int:
+    config = from_args(HoldLabelConfig, args)
+    command = f"dcbf relabel --dataset {args.dataset} --hold {config.hold} --workers {args.workers}"
+    _on_interrupt(args, f"nothing written: {args.dataset} is as it was")
+    entry = relabel(args.dataset, config, workers=args.workers, progress=not args.quiet, command=command, executor=_executor(args))
+    if entry is None:
+        print(f"{args.dataset}: every label already agrees with the {config.hold}-step hold rule; nothing written")
+        return 0
+    if _already_written(args.dataset, entry):
+        return 0
+    p = entry["producer"]
+    print(
+        f"{args.dataset}: wrote labels delta {entry['id']}: {p['to_unsafe']} samples now unsafe, {p['to_safe']} now safe; "
+        f"{p['hold_unsafe']} of {p['labelled']} transitions unsafe by the hold rule"
+    )
+    return 0
+
+
+# -- value-map --------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class ValueMapOptions(Task):
+    barrier: tuple[str, ...] = (RECOMMENDED,)
+    """Published barriers, one panel each (as --barrier anywhere)."""
+    push_steps: int = option(default_of(plot_value_maps, "push_steps"), parse=whole_number(0))
+    """Do Nothing steps first, so bottles are in contact."""
+    out: str | None = None
+    """Where to write the picture (default: runs/value-map/, named by the settings)."""
+
+
+def add_value_map(commands: Subparsers) -> None:
+    help_text = "a picture of B_global over end-effector positions for one scene"
+    _command(commands, "value-map", run_value_map, ValueMapOptions, help=help_text)
+
+
+def run_value_map(args: argparse.Namespace) -> int:
+    barriers = list(args.barrier)
+    for n in args.objects:
+        out = counted(_picture_out(args.out), n, args.objects) if args.out else default_out(barriers, n, args.seed, args.push_steps)
+        out = plot_value_maps(barriers, n_objects=n, seed=args.seed, out=out, push_steps=args.push_steps)
+        print(f"picture: {out}")
+    return 0
+
+
+# -- calibrate / benchmark -------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class CalibrateOptions(Zoo, Barrier):
+    write: bool = False
+    """Write the chosen margin and the sweep into the card (default: only print them; into an installed wheel's zoo goes to your own)."""
+
+
+def add_calibrate(commands: Subparsers) -> None:
+    help_text = "choose a published barrier's filter margin on validation tasks (--write: into its card)"
+    parser = _command(commands, "calibrate", run_calibrate, CalibrateOptions, help=help_text)
+    add_fields(parser, CalibrationConfig, flags={"counts": "--objects"}, parsers={"counts": COUNT, "episodes": COUNT})
+    _workers(parser, calibrate)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    config = from_args(CalibrationConfig, args)
+    _on_interrupt(args, "nothing written")
+    result = calibrate(args.barrier, config, cards_dir=args.cards_dir, workers=args.workers, progress=not args.quiet, executor=_executor(args))
+    _print_table(result.rows)
+    if not args.write:
+        print(f"{args.barrier}: best filter margin {result.margin}; card unchanged (--write records it)")
+        return 0
+    folder = write_calibration(args.barrier, result, cards_dir=args.cards_dir)
+    print(f"{args.barrier}: filter margin {result.margin} and its sweep written into {folder}")
+    return 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class BenchmarkOptions:
+    out: str | None = None
+    """results.jsonl (resumable: rerun with the same --out), tables and plots go here (default: a new
+    runs/benchmark/<UTC time>/; the shipped results are --out docs/benchmark)."""
+    update_cards: bool = False
+    """Write each barrier's cells into its card (sphere benchmarks only: the cards report the zoo's own robot)."""
+    suite: str | None = option(None, choices=tuple(SUITES))
+    """Run a suite of scene families and counts instead (--family and --objects are then the suite's);
+    default methods: Do Nothing, the published paper-scene and mixed barriers, the oracle."""
+
+
+def add_benchmark(commands: Subparsers) -> None:
+    help_text = "the paper's evaluation: methods x object counts x seeded episodes"
+    parser = commands.add_parser("benchmark", help=help_text)
+    add_fields(
+        parser, bench.BenchmarkConfig, flags={"counts": "--objects"}, defaults={"methods": None},
+        parsers={"methods": _method, "counts": COUNT, "episodes": COUNT, "oracle_episodes": whole_number(0), "heading": _heading, "perception": _perception},
+        choices={"family": tuple(FAMILIES), "robot": tuple(ROBOTS), "friction_cone": FRICTION_CONES},
+    )
+    _workers(parser, bench.run_benchmark)
+    add_fields(parser, BenchmarkOptions)
+    parser.set_defaults(run=run_benchmark)
 
 
 def run_benchmark(args: argparse.Namespace) -> int:
@@ -852,4 +895,4 @@ def _update_cards(cells: list[dict], config) -> None:
             print(f"updated {bench.attach_to_card(name, mine, card_notes(m, cells))}")
 
 
-COMMANDS = (add_demo, add_render, add_explain, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_plot, add_calibrate, add_benchmark, add_zoo, add_export)
+COMMANDS = (add_demo, add_render, add_explain, add_collect, add_dataset, add_publish, add_refine, add_relabel, add_value_map, add_calibrate, add_benchmark, add_zoo, add_export)

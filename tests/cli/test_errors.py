@@ -17,19 +17,19 @@ CASES = [
     ("benchmark-out-is-a-file", ["benchmark", "--out", "{file}", "--methods", "do_nothing", "--objects", "4", "--episodes", "1", *QUICK], 2, ["{file}"]),
     ("demo-out-below-a-file", ["demo", "--objects", "4", "--out", "{file}/demo.png", "--controllers", "do_nothing"], 2, ["{file}"]),
     ("demo-out-is-a-folder", ["demo", "--objects", "4", "--out", "{tmp}", "--controllers", "do_nothing"], 2, ["{tmp}"]),
-    ("export-out-is-a-file", ["dataset", "export-hf", "{dataset}", "--out", "{file}"], 2, ["{file}"]),
-    ("publish-missing-checkpoint", ["publish", "{tmp}/missing.ckpt", "--name", "tiny-barrier", "--cards-dir", "{tmp}"], 2, ["missing.ckpt"]),
+    ("export-out-is-a-file", ["dataset", "export-hf", "--dataset", "{dataset}", "--out", "{file}"], 2, ["{file}"]),
+    ("publish-missing-checkpoint", ["publish", "--checkpoint", "{tmp}/missing.ckpt", "--barrier", "tiny-barrier", "--cards-dir", "{tmp}"], 2, ["missing.ckpt"]),
     ("benchmark-ours-without-a-barrier", ["benchmark", "--methods", "ours", "--out", "{tmp}/bench"], 2, ["'ours'", "ours:<published barrier>"]),
-    ("info-broken-part", ["dataset", "info", "{broken}"], 2, ["base.zarr"]),
-    ("validate-broken-part", ["dataset", "validate", "{broken}"], 1, ["{broken}", "problem"]),
-    ("export-broken-part", ["dataset", "export-hf", "{broken}", "--out", "{tmp}/hf"], 2, ["base.zarr"]),
+    ("info-broken-part", ["dataset", "info", "--dataset", "{broken}"], 2, ["base.zarr"]),
+    ("validate-broken-part", ["dataset", "validate", "--dataset", "{broken}"], 1, ["{broken}", "problem"]),
+    ("export-broken-part", ["dataset", "export-hf", "--dataset", "{broken}", "--out", "{tmp}/hf"], 2, ["base.zarr"]),
     ("negative-objects", ["collect", "--out", "{tmp}/d", "--objects", "-3", "--episodes", "1"], 2, ["--objects", "-3", ">= 1"]),
     ("zero-workers", ["collect", "--out", "{tmp}/d", "--objects", "4", "--episodes", "1", "--workers", "0"], 2, ["--workers", "0", ">= 1"]),
     ("negative-workers", ["collect", "--out", "{tmp}/d", "--objects", "4", "--episodes", "1", "--workers", "-1"], 2, ["--workers", "-1"]),
     ("negative-episodes", ["collect", "--out", "{tmp}/d", "--objects", "4", "--episodes", "-1"], 2, ["--episodes", "-1"]),
     ("benchmark-negative-episodes", ["benchmark", "--episodes", "-1"], 2, ["--episodes", "-1"]),
     ("benchmark-zero-objects", ["benchmark", "--objects", "4", "0"], 2, ["--objects", "got 0"]),
-    ("value-map-negative-objects", ["plot", "value-map", "--barrier", "bottles4-initial", "--objects", "-3"], 2, ["--objects", "-3"]),
+    ("value-map-negative-objects", ["value-map", "--barrier", "bottles4-initial", "--objects", "-3"], 2, ["--objects", "-3"]),
     ("not-a-number", ["demo", "--objects", "many"], 2, ["'many'"]),
 ]
 
@@ -67,7 +67,7 @@ def test_a_bad_input_is_one_line_naming_it(argv, code, named, places, capsys):
 
 def test_debug_lets_the_error_through_with_its_traceback(tmp_path):
     with pytest.raises(ValueError, match="missing.ckpt"):
-        main(["--debug", "publish", str(tmp_path / "missing.ckpt"), "--name", "tiny-barrier"])
+        main(["--debug", "publish", "--checkpoint", str(tmp_path / "missing.ckpt"), "--barrier", "tiny-barrier"])
 
 
 def test_an_unexpected_error_is_still_one_line_and_says_what_it_is():

@@ -16,7 +16,7 @@ ROLLOUT_COMMANDS = {
     "collect": (["collect", "--out", "{tmp}/ds", "--episodes", "2", "--quiet"], (commands, "collect")),
     "relabel": (["relabel", "--dataset", "{tmp}/ds", "--quiet"], (commands, "relabel")),
     "refine": (["refine", "--dataset", "{tmp}/ds", "--barrier", "bottles4-initial", "--quiet"], (commands, "refine")),
-    "calibrate": (["calibrate", "bottles4-initial", "--quiet"], (commands, "calibrate")),
+    "calibrate": (["calibrate", "--barrier", "bottles4-initial", "--quiet"], (commands, "calibrate")),
     "benchmark": (["benchmark", "--methods", "do_nothing", "--out", "{tmp}/bench", "--quiet"], (benchmark, "run_benchmark")),
 }
 

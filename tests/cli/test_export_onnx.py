@@ -1,4 +1,4 @@
-"""`dcbf export onnx NAME --out DIR`: checked graphs with the card's metadata, or nothing written."""
+"""`dcbf export-onnx NAME --out DIR`: checked graphs with the card's metadata, or nothing written."""
 
 import json
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-pytest.importorskip("onnx", reason='`dcbf export onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
-pytest.importorskip("onnxruntime", reason='`dcbf export onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
+pytest.importorskip("onnx", reason='`dcbf export-onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
+pytest.importorskip("onnxruntime", reason='`dcbf export-onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
 
 import dcbf_zoo  # noqa: E402
 from dcbf_zoo.barriers.modeling_onnx import FILES, load_onnx_barrier  # noqa: E402
@@ -20,7 +20,7 @@ from dcbf_zoo.zoo.load import resolve  # noqa: E402
 
 def test_the_export_writes_checked_graphs_with_the_cards_metadata(tmp_path, capsys):
     out = tmp_path / "onnx"
-    assert main(["export", "onnx", "recommended", "--out", str(out), "--samples", "300"]) == 0
+    assert main(["export-onnx", "--barrier", "recommended", "--out", str(out), "--samples", "300"]) == 0
     printed = capsys.readouterr().out
     assert "| golden | 4352 |" in printed and "| mixed-6-sample | 5100 |" in printed
     largest = float(printed.split("largest |ΔB| = ")[1].split()[0])
@@ -67,12 +67,12 @@ def test_graphs_that_differ_from_torch_are_refused_and_nothing_is_written(tmp_pa
 
     monkeypatch.setattr(exporting, "barrier_graph", perturbed)
     out = tmp_path / "onnx"
-    assert main(["export", "onnx", "bottles4-initial", "--out", str(out), "--samples", "100"]) == 2
+    assert main(["export-onnx", "--barrier", "bottles4-initial", "--out", str(out), "--samples", "100"]) == 2
     (line,) = capsys.readouterr().err.splitlines()
-    assert line.startswith("dcbf export onnx: error: the ONNX graphs differ from torch by |ΔB| = ") and line.endswith("nothing written")
+    assert line.startswith("dcbf export-onnx: error: the ONNX graphs differ from torch by |ΔB| = ") and line.endswith("nothing written")
     assert not out.exists() or not any(out.iterdir())
 
 
 def test_a_tighter_tolerance_than_float_error_is_refused(tmp_path, capsys):
-    assert main(["export", "onnx", "bottles4-initial", "--out", str(tmp_path / "x"), "--samples", "50", "--tolerance", "1e-12"]) == 2
+    assert main(["export-onnx", "--barrier", "bottles4-initial", "--out", str(tmp_path / "x"), "--samples", "50", "--tolerance", "1e-12"]) == 2
     assert "above the tolerance 1e-12; nothing written" in capsys.readouterr().err

@@ -53,6 +53,6 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
 
     finished = subprocess.run([*argv, "--resume", "--quiet"], capture_output=True, text=True, timeout=120)
     assert finished.returncode == 0, finished.stderr
-    assert main(["dataset", "validate", str(out)]) == 0
+    assert main(["dataset", "validate", "--dataset", str(out)]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["parts"][0]["counts"]["episodes"] == 200 and not list((out / ".staging").glob("*/episode_*.npz"))

@@ -51,7 +51,7 @@ def commands():
 )
 def test_each_command_defaults_are_its_config_dataclass_defaults(command, config, flags):
     sub = commands()[command]
-    required = {"refine": ["--dataset", "d", "--barrier", "b"], "calibrate": ["b"], "benchmark": []}[command]
+    required = {"refine": ["--dataset", "d", "--barrier", "b"], "calibrate": ["--barrier", "b"], "benchmark": []}[command]
     args = sub.parse_args(required)
     default = config.__dataclass_fields__
     for name, f in default.items():

@@ -12,7 +12,7 @@ def test_info_shows_the_labels_training_reads_and_names_the_ground_truth_the_car
     truth, labelled = version.counts(), version.labelled_counts()
     # r007's hold labels turn safe samples unsafe: the two counts differ, by the overrides alone
     assert labelled["unsafe"] > truth["unsafe"] and labelled["safe"] + labelled["unsafe"] == truth["safe"] + truth["unsafe"]
-    assert main(["dataset", "info", "bottles-4"]) == 0
+    assert main(["dataset", "info", "--dataset", "bottles-4"]) == 0
     out = capsys.readouterr().out
     newest = next(line for line in out.splitlines() if line.startswith(f"| {version.version} |"))
     assert f"| {labelled['safe']} | {labelled['unsafe']} |" in newest

@@ -25,13 +25,13 @@ def test_export_round_trips_through_load_from_disk(dataset, tmp_path):
 
 
 def test_export_as_parquet_and_the_cli(dataset, tmp_path, capsys):
-    assert main(["dataset", "export-hf", str(dataset), "--out", str(tmp_path / "pq"), "--parquet", "--version", "base"]) == 0
+    assert main(["dataset", "export-hf", "--dataset", str(dataset), "--out", str(tmp_path / "pq"), "--parquet", "--version", "base"]) == 0
     frame = pd.read_parquet(tmp_path / "pq" / "transitions.parquet")
     assert {"robot", "history", "label", "has_next"} <= set(frame.columns)
     assert f"{len(frame)} transitions" in capsys.readouterr().out
 
 
 def test_info_lists_versions_counts_and_balance(dataset, capsys):
-    assert main(["dataset", "info", str(dataset)]) == 0
+    assert main(["dataset", "info", "--dataset", str(dataset)]) == 0
     out = capsys.readouterr().out
     assert "| base | base | backstep policy, seed 0 | 4 | 8 |" in out and "unsafe share" in out

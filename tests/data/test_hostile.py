@@ -27,7 +27,7 @@ from readers import assert_every_reader_refuses
 
 def validate_says(root, capsys, text):
     """`dcbf dataset validate` lists the problem and exits 1, never a crash (2)."""
-    assert main(["dataset", "validate", str(root)]) == 1
+    assert main(["dataset", "validate", "--dataset", str(root)]) == 1
     out = capsys.readouterr().out
     assert text in out, out
     return out
@@ -218,7 +218,7 @@ def steps_file(dataset, tmp_path):
 
 
 def dcbf_import(capsys, src, out, *extra, license="cc-by-4.0"):
-    code = main(["dataset", "import", str(src), "--out", str(out), "--license", license, "--source", "a test table", *extra])
+    code = main(["dataset", "import", "--steps", str(src), "--out", str(out), "--license", license, "--source", "a test table", *extra])
     return code, capsys.readouterr().err
 
 

@@ -1,4 +1,4 @@
-"""Steps tables in and out: `dcbf dataset import`, `export-hf --steps`, and parts without states."""
+"""Steps tables in and out: `dcbf dataset import`, `export-hf --table steps`, and parts without states."""
 
 from __future__ import annotations
 
@@ -200,15 +200,15 @@ def test_validate_checks_an_imported_part_as_strictly_as_ours(tmp_path):
 def test_the_import_and_export_commands(tmp_path):
     src = write_table(tmp_path / "steps.parquet", rows())
     run = lambda *args: subprocess.run([sys.executable, "-m", "dcbf_zoo.cli", *args], capture_output=True, text=True, cwd=tmp_path)  # noqa: E731
-    result = run("dataset", "import", "steps.parquet", "--out", "ds", "--license", "cc-by-4.0", "--source", "hand-made table")
+    result = run("dataset", "import", "--steps", "steps.parquet", "--out", "ds", "--license", "cc-by-4.0", "--source", "hand-made table")
     assert result.returncode == 0, result.stderr
     assert "wrote part base (base): 2 episodes, 9 steps, 2 objects each" in result.stdout
     assert "hold labels not computed" in result.stdout
-    assert "valid" in run("dataset", "validate", "ds").stdout
-    result = run("dataset", "export-hf", "./ds", "--steps", "--out", "again")
+    assert "valid" in run("dataset", "validate", "--dataset", "ds").stdout
+    result = run("dataset", "export-hf", "--dataset", "./ds", "--table", "steps", "--out", "again")
     assert result.returncode == 0 and "15 steps (datasets.load_from_disk)" in result.stdout, result.stderr
     bad = mutated(set_cell("robot", 4, [0.0]))
     write_table(tmp_path / "bad.parquet", bad)
-    result = run("dataset", "import", "bad.parquet", "--out", "ds2", "--license", "cc-by-4.0", "--source", "x")
+    result = run("dataset", "import", "--steps", "bad.parquet", "--out", "ds2", "--license", "cc-by-4.0", "--source", "x")
     assert result.returncode == 2 and "row 4, column robot: 1 values, expected 2" in result.stderr
     assert not (tmp_path / "ds2").exists() and src.exists()

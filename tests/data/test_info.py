@@ -32,6 +32,6 @@ def test_a_checkpoint_whose_source_is_unknown_is_named_as_a_checkpoint():
 
 
 def test_info_gives_a_labels_delta_the_object_counts_of_its_version(capsys):
-    assert main(["dataset", "info", "bottles-4"]) == 0
+    assert main(["dataset", "info", "--dataset", "bottles-4"]) == 0
     rows = {line.split(" | ")[0].strip("| "): line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| r0")}
     assert rows["r007"][2] == "relabelled by the 10-step hold rule" and rows["r007"][3] == "4"

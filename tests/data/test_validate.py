@@ -17,7 +17,7 @@ def problems_of(path) -> str:
 
 def test_a_fresh_dataset_is_valid(dataset, capsys):
     assert validate_dataset(dataset) == []
-    assert main(["dataset", "validate", str(dataset)]) == 0
+    assert main(["dataset", "validate", "--dataset", str(dataset)]) == 0
     assert "valid" in capsys.readouterr().out
 
 
@@ -29,7 +29,7 @@ def test_a_flipped_byte_in_a_chunk(dataset, capsys):
     found = problems_of(dataset)
     assert "part base: content checksum sha256:" in found and "disagrees with the manifest's sha256:" in found
     assert "part base, array steps/objects: cannot be read" in found
-    assert main(["dataset", "validate", str(dataset)]) == 1
+    assert main(["dataset", "validate", "--dataset", str(dataset)]) == 1
     assert "part base, array steps/objects" in capsys.readouterr().out
 
 

@@ -19,11 +19,11 @@ def test_calibrate_prints_the_sweep_and_changes_the_card_only_with_write(tmp_pat
     shutil.copytree(default_cards_dir() / "bottles4-initial", tmp_path / "bottles4-initial")
     folder = tmp_path / "bottles4-initial"
     shipped = _card_files(folder)
-    assert main(["calibrate", "bottles4-initial", "--cards-dir", str(tmp_path), *SWEEP]) == 0
+    assert main(["calibrate", "--barrier", "bottles4-initial", "--cards-dir", str(tmp_path), *SWEEP]) == 0
     printed = capsys.readouterr().out
     assert "| margin | safe & reach @4 | total |" in printed and "card unchanged (--write records it)" in printed
     assert _card_files(folder) == shipped  # not a byte rewritten
-    assert main(["calibrate", "bottles4-initial", "--cards-dir", str(tmp_path), *SWEEP, "--write"]) == 0
+    assert main(["calibrate", "--barrier", "bottles4-initial", "--cards-dir", str(tmp_path), *SWEEP, "--write"]) == 0
     assert f"written into {folder}" in capsys.readouterr().out
     barrier = load_barrier("bottles4-initial", cards_dir=tmp_path)  # card and metadata still agree
     cal = barrier.record.calibration

@@ -109,7 +109,7 @@ def test_refine_and_value_map_commands(dataset, tmp_path, capsys):
                  "--samples", "3", "--quiet"]) == 0
     assert "wrote delta r001: 3 states re-simulated" in capsys.readouterr().out
     out = tmp_path / "vm.png"
-    assert main(["plot", "value-map", "--barrier", "bottles4-initial", "--barrier", "bottles4-initial", "--objects", "10",
+    assert main(["value-map", "--barrier", "bottles4-initial", "bottles4-initial", "--objects", "10",
                  "--seed", "2", "--push-steps", "5", "--out", str(out)]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG" and out.stat().st_size > 20_000
     assert main(["refine", "--dataset", str(dataset), "--barrier", "nope", "--quiet"]) == 2

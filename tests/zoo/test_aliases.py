@@ -47,6 +47,6 @@ def test_the_shipped_zoo_recommends_one_general_barrier():
 
 def test_zoo_list_marks_the_recommended_barrier(zoo):
     rewrite_record("bottles4-initial", zoo, aliases=["recommended"])
-    out = subprocess.run([sys.executable, "-m", "dcbf_zoo.cli", "zoo", "list", "--cards-dir", str(zoo)], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-m", "dcbf_zoo.cli", "zoo", "--cards-dir", str(zoo)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert "| bottles4-initial (**recommended**) |" in out.stdout

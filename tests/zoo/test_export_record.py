@@ -1,4 +1,4 @@
-"""`dcbf export onnx NAME --out DIR --record`: a checked export listed in the barrier's card, one
+"""`dcbf export-onnx NAME --out DIR --record`: a checked export listed in the barrier's card, one
 entry per folder, read back with the record; refused, with the card as it was, where it may not go."""
 
 import json
@@ -7,8 +7,8 @@ import subprocess
 
 import pytest
 
-pytest.importorskip("onnx", reason='`dcbf export onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
-pytest.importorskip("onnxruntime", reason='`dcbf export onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
+pytest.importorskip("onnx", reason='`dcbf export-onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
+pytest.importorskip("onnxruntime", reason='`dcbf export-onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
 
 from dcbf_zoo import load_barrier  # noqa: E402
 from dcbf_zoo.barriers.modeling_onnx import FILES  # noqa: E402
@@ -38,7 +38,7 @@ def mine(trained, own_zoo):
 
 
 def export(reference, out, dataset, *options) -> int:
-    return main(["export", "onnx", str(reference), "--out", str(out), "--dataset", str(dataset), "--samples", str(SAMPLES), *options])
+    return main(["export-onnx", "--barrier", str(reference), "--out", str(out), "--dataset", str(dataset), "--samples", str(SAMPLES), *options])
 
 
 def on_disk(out) -> dict:
@@ -89,7 +89,7 @@ def test_the_shipped_zoo_is_refused_before_anything_is_written(own_zoo, template
     before = contents(shipped)
     assert export("bottles4-initial", tmp_path / "x", template_dataset, "--record") == 2
     (line,) = capsys.readouterr().err.splitlines()
-    assert line.startswith("dcbf export onnx: error: cannot record the export in the card of 'bottles4-initial': ")
+    assert line.startswith("dcbf export-onnx: error: cannot record the export in the card of 'bottles4-initial': ")
     assert "in the zoo shipped with dcbf_zoo; copy it into your own zoo first" in line
     assert contents(shipped) == before and not (tmp_path / "x").exists()
     command = line.split("`")[1]  # the command the line gives does what it says

@@ -1,4 +1,4 @@
-"""An exported ONNX folder (`dcbf export onnx`) as a user, an attacker or a crash leaves it (issue 35,
+"""An exported ONNX folder (`dcbf export-onnx`) as a user, an attacker or a crash leaves it (issue 35,
 rows 1-3 and 14): a filter made on it takes the card's settings and envelope and the torch barrier's
 moves; the loader refuses, in one `OnnxFolderError` line naming the file, any graph `export.json`
 does not vouch for; and an export killed part way leaves the old folder or the new one, never a mix.
@@ -17,8 +17,8 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("onnx", reason='`dcbf export onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
-pytest.importorskip("onnxruntime", reason='`dcbf export onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
+pytest.importorskip("onnx", reason='`dcbf export-onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
+pytest.importorskip("onnxruntime", reason='`dcbf export-onnx` needs the onnx extra: pip install "dcbf_zoo[onnx]"')
 import onnx  # noqa: E402
 
 import dcbf_zoo  # noqa: E402
@@ -223,11 +223,11 @@ def test_a_graph_with_other_inputs_is_refused(folder, exported):
 
 
 def export_process(out, crash_at: str | None = None) -> subprocess.Popen:
-    """`dcbf export onnx NEW --out out` in a process of its own, killed at `crash_at` when given."""
+    """`dcbf export-onnx NEW --out out` in a process of its own, killed at `crash_at` when given."""
     env = {k: v for k, v in os.environ.items() if k != CRASH_ENV}
     if crash_at:
         env[CRASH_ENV] = crash_at
-    code = f"from dcbf_zoo.cli import main; raise SystemExit(main(['export', 'onnx', {NEW!r}, '--out', {str(out)!r}, '--samples', '{SAMPLES}']))"
+    code = f"from dcbf_zoo.cli import main; raise SystemExit(main(['export-onnx', '--barrier', {NEW!r}, '--out', {str(out)!r}, '--samples', '{SAMPLES}']))"
     return subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -269,7 +269,7 @@ def test_an_out_folder_holding_other_files_is_refused_and_left_as_it_was(tmp_pat
     out = tmp_path / "mine"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    assert main(["export", "onnx", NEW, "--out", str(out), "--samples", str(SAMPLES)]) == 2
+    assert main(["export-onnx", "--barrier", NEW, "--out", str(out), "--samples", str(SAMPLES)]) == 2
     (line,) = capsys.readouterr().err.splitlines()
     assert "holds ['notes.txt'], which no export wrote" in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["mine"] and [p.name for p in out.iterdir()] == ["notes.txt"]

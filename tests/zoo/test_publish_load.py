@@ -23,7 +23,7 @@ def test_load_by_name_from_a_cards_folder_and_zoo_list(published, capsys):
     folder, _ = published
     assert load_barrier("test-tiny", cards_dir=folder.parent).record.parameters > 0
     assert [r.name for r in list_barriers(folder.parent)] == ["test-tiny"]
-    assert main(["zoo", "list", "--cards-dir", str(folder.parent)]) == 0
+    assert main(["zoo", "--cards-dir", str(folder.parent)]) == 0
     out = capsys.readouterr().out
     assert "| test-tiny | tiny@base |" in out
     with pytest.raises(BarrierLoadError, match="no published barrier 'nope'"):
@@ -76,7 +76,7 @@ def test_a_published_margin_travels_in_the_card_and_the_filter_takes_it(trained,
     from dcbf_zoo.runtime import SafetyFilter
 
     checkpoint, _ = trained
-    assert main(["publish", str(checkpoint), "--name", "test-margin", "--cards-dir", str(tmp_path), "--margin", "0.02"]) == 0
+    assert main(["publish", "--checkpoint", str(checkpoint), "--barrier", "test-margin", "--cards-dir", str(tmp_path), "--margin", "0.02"]) == 0
     barrier = load_barrier("test-margin", cards_dir=tmp_path)
     assert barrier.record.filter_defaults["margin"] == 0.02
     assert SafetyFilter(barrier).config.margin == 0.02

@@ -41,7 +41,7 @@ def test_a_name_comes_from_the_first_folder_that_holds_it(own_zoo, tmp_path, mon
 
 def test_zoo_list_shows_every_folder_and_which_one_each_barrier_came_from(own_zoo, capsys):
     shutil.copytree(default_cards_dir() / NAME, own_zoo / NAME)
-    assert main(["zoo", "list"]) == 0
+    assert main(["zoo"]) == 0
     out = capsys.readouterr().out
     assert f"| {NAME} | bottles-4@base |" in out and out.split(f"| {NAME} |")[1].split("\n")[0].endswith("| 1 |")
     assert "| bottles4-hold10-refined-s0.01 |" in out and f"1 = {own_zoo}; 2 = {default_cards_dir()}" in out
