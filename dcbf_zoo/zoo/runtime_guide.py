@@ -37,18 +37,17 @@ _FALLBACKS = {
 
 def runtime_guide(barrier) -> str:
     """The guide (Markdown) for a loaded barrier: its config, envelope and filter defaults."""
-    record = barrier.record
-    config = barrier.config
+    record, config = barrier.record, barrier.config
     settings = FilterConfig.from_card(record.filter_defaults)
     period = Envelope.from_dict(record.envelope).control_period
-    t, canonical, geometry = config.history, config.canonical, config.uses_geometry
-    directions = settings.candidates // settings.lengths
-    inputs = ["history"] + (["geometry"] if geometry else []) + (["reference"] if canonical else [])
-    judged = "r + u" if settings.lead == 0 else f"r + {1 + settings.lead:g} u"
-    fallback = _FALLBACKS.get(settings.fallback) or _FALLBACKS[(settings.fallback, settings.ties)]
-    fallback, choice = fallback.format(near=NEAR), _CHOICE[settings.ties].format(near=NEAR)
-    lines = [
-        f"# {record.name}: running the exported graphs outside dcbf_zoo",
+    lines = _before(record.name) + _states(settings, period, config.history) + _inputs(settings, config) + _move(settings) + _left(settings)
+    return "\n".join(lines)
+
+
+def _before(name: str) -> list[str]:
+    """What the graphs are, and what to check before loading them."""
+    return [
+        f"# {name}: running the exported graphs outside dcbf_zoo",
         "",
         f"`encode.onnx`, `score.onnx` and `barrier.onnx` (ONNX opset {OPSET}, float32 in and out) answer the barrier B for",
         "object histories and robot positions: B >= 0 is safe. What follows is the rest of a filter step, as",
@@ -64,6 +63,12 @@ def runtime_guide(barrier) -> str:
         "with external data, or one with operators outside the standard domain: `load_onnx_barrier` in",
         "`dcbf_zoo.barriers.modeling_onnx` does, and a `SafetyFilter` made on what it loads takes these settings and envelope.",
         "",
+    ]
+
+
+def _states(settings: FilterConfig, period: float, t: int) -> list[str]:
+    """Each step's states and which objects are asked about."""
+    return [
         "## Each step's states",
         "",
         f"- Call the filter every {1e3 * period:g} ms (the barrier's control period P). Each call gives the robot's",
@@ -78,6 +83,15 @@ def runtime_guide(barrier) -> str:
         f"state of its window lies farther than {settings.motion_tolerance:g} m (planar) from the window's oldest, or",
         f"its tilt differs from the oldest's by more than {settings.tilt_tolerance_deg:g} deg. None evaluated: the move is u (below).",
         "",
+    ]
+
+
+def _inputs(settings: FilterConfig, config) -> list[str]:
+    """The graphs' inputs, per evaluated object, and their outputs."""
+    canonical, geometry = config.canonical, config.uses_geometry
+    judged = "r + u" if settings.lead == 0 else f"r + {1 + settings.lead:g} u"
+    inputs = ["history"] + (["geometry"] if geometry else []) + (["reference"] if canonical else [])
+    lines = [
         "## The graphs' inputs, per evaluated object (M of them)",
         "",
         "With (x0, y0) the object's oldest planar position in its window (float32; the other inputs computed in float64",
@@ -96,6 +110,16 @@ def runtime_guide(barrier) -> str:
         f"(M, {encoding_width(config)}); `score.onnx` takes that `encoding` and another `robot` (M, C', 2) and gives `b` (M, C'), for",
         f"more moves at the same step; `encode.onnx` gives the encoding alone. B_global(u) is the minimum of `b` over the M objects.",
         "",
+    ]
+    return lines
+
+
+def _move(settings: FilterConfig) -> list[str]:
+    """The move: u kept, the candidates, the choice and the fallback."""
+    directions = settings.candidates // settings.lengths
+    fallback = _FALLBACKS.get(settings.fallback) or _FALLBACKS[(settings.fallback, settings.ties)]
+    fallback, choice = fallback.format(near=NEAR), _CHOICE[settings.ties].format(near=NEAR)
+    return [
         "## The move",
         "",
         f"1. u = u_nom, scaled down to {settings.max_step:g} m when longer.",
@@ -107,6 +131,12 @@ def runtime_guide(barrier) -> str:
         f"5. No safe candidate: the step falls back to {fallback}.",
         "6. An input that is not finite, or a B that is not, gives the zero move.",
         "",
+    ]
+
+
+def _left(settings: FilterConfig) -> list[str]:
+    """What dcbf_zoo's Python filter does beyond the guide."""
+    return [
         "## Left to dcbf_zoo's Python filter",
         "",
         "Calls at another period than P (the filter keeps its windows at P from time-stamped states and judges",
@@ -119,4 +149,3 @@ def runtime_guide(barrier) -> str:
         "`score.onnx` only when u is refused.",
         "",
     ]
-    return "\n".join(lines)
