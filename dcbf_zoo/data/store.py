@@ -392,6 +392,7 @@ def commit_part(
     info: dict[str, Any] | None = None,
     imported: dict[str, Any] | None = None,
     name: str | None = None,
+    manifest: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Write `part` as the dataset's next part and publish it. The caller holds `writer_lock`
     (a producer uses `transaction`, which does).
@@ -404,26 +405,12 @@ def commit_part(
     The part is complete on disk and hashed before the manifest names it; a crash before the
     final `os.replace` of the manifest leaves the previous version as it was. `info` updates
     the dataset-level facts the card shows (license, description, how to regenerate it).
-    Returns the manifest entry of the new part.
+    `manifest` is the dataset's as already read under the lock (a `Transaction`'s), updated in
+    place; by default it is read from `root`. Returns the manifest entry of the new part.
     """
     root = Path(root)
-    manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name or root.name)
-    return _commit(root, manifest, part, kind=kind, producer=producer, config=config, part_id=part_id, info=info, imported=imported)
-
-
-def _commit(
-    root: Path,
-    manifest: dict[str, Any],
-    part: PartArrays,
-    *,
-    kind: str,
-    producer: dict[str, Any],
-    config: SceneConfig | None,
-    part_id: str | None = None,
-    info: dict[str, Any] | None = None,
-    imported: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """`commit_part` onto `manifest` (the dataset's, read under the lock), which it updates."""
+    if manifest is None:
+        manifest = read_manifest(root) if (root / MANIFEST).exists() else new_manifest(name or root.name)
     part_id = _check_next(root, manifest, part_id, kind, config, imported)
     parent = manifest["parts"][-1]["id"] if manifest["parts"] else None
     if "steps/push_height" not in part.arrays:
@@ -575,23 +562,14 @@ class Transaction:
         `pattern`; named by the run, so that another writer's commit never takes its place."""
         return Staging(self.staging_folder, settings, pattern, what=what)
 
-    def commit(
-        self,
-        part: PartArrays,
-        *,
-        kind: str,
-        producer: dict[str, Any],
-        config: SceneConfig | None,
-        command: str | None = None,
-        info: dict[str, Any] | None = None,
-        imported: dict[str, Any] | None = None,
-    ) -> dict[str, Any]:
-        """Commit `part` as the dataset's next part (`commit_part`), its producer stamped with the
-        run and the `command` that asked for it; then drop the run's staging. Its manifest entry."""
+    def commit(self, part: PartArrays, *, producer: dict[str, Any], command: str | None = None, **facts: Any) -> dict[str, Any]:
+        """Commit `part` as the dataset's next part (`commit_part`, whose keywords `facts` are:
+        kind, config, info, imported), its producer stamped with the run and the `command` that
+        asked for it; then drop the run's staging. Its manifest entry."""
         if self.committed is not None or self._written:
             raise DatasetError(f"{self.root}: run {self.run} has committed its part already; a run commits one part")
         producer = {**producer, "run": self.run, **({"command": command} if command else {})}
-        entry = _commit(self.root, self.manifest, part, kind=kind, producer=producer, config=config, info=info, imported=imported)
+        entry = commit_part(self.root, part, producer=producer, manifest=self.manifest, **facts)
         self._written = True
         if self.staging_folder.exists():
             shutil.rmtree(self.staging_folder)
