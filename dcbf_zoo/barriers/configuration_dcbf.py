@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from dcbf_zoo.barriers._registry import DEFAULT_TYPE
-from dcbf_zoo.barriers.features import LEGACY, check_features, uses_geometry
+from dcbf_zoo.barriers.features import LEGACY, ObjectInputs, check_features
 from dcbf_zoo.barriers.frames import check_frame
 from dcbf_zoo.configs import from_known_fields
 
@@ -16,7 +16,7 @@ ROBOT_FEATURES = ("x", "y")
 
 
 @dataclass(frozen=True)
-class BarrierConfig:
+class BarrierConfig(ObjectInputs):
     """B(r_i^{t+1}, O_i^t): an LSTM over the object's history, an MLP over the robot position,
     fused by an MLP into one scalar (paper Sec. V-B). Positions are object-centric."""
 
@@ -62,16 +62,6 @@ class BarrierConfig:
             value = getattr(self, name)
             if not value or any(v < 1 or v > 4096 for v in value):
                 raise ValueError(f"BarrierConfig.{name}={value!r}: expected one or more widths in [1, 4096]")
-
-    @property
-    def uses_geometry(self) -> bool:
-        """Whether the barrier needs each object's radius, height and the push height."""
-        return uses_geometry(self.object_features)
-
-    @property
-    def canonical(self) -> bool:
-        """Whether the barrier reads its objects in the canonical frame (and so needs the robot's position now)."""
-        return self.frame == "canonical"
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as plain types; without `type` and `frame` at their defaults, which a dict

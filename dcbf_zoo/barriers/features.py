@@ -24,6 +24,24 @@ def uses_geometry(names: tuple[str, ...]) -> bool:
     return bool(USES_GEOMETRY & set(names))
 
 
+class ObjectInputs:
+    """What a barrier config's `object_features` and `frame` say the barrier needs at run time:
+    one reading for every kind of config (the torch barrier's and the ONNX one's)."""
+
+    object_features: tuple[str, ...]
+    frame: str
+
+    @property
+    def uses_geometry(self) -> bool:
+        """Whether the barrier needs each object's radius, height and the push height."""
+        return uses_geometry(self.object_features)
+
+    @property
+    def canonical(self) -> bool:
+        """Whether the barrier reads its objects in the canonical frame (and so needs the robot's position now)."""
+        return self.frame == "canonical"
+
+
 def check_features(names: tuple[str, ...]) -> None:
     """Refuse unknown, repeated or frame-less feature lists, naming what is wrong."""
     unknown = [n for n in names if n not in KNOWN]
