@@ -13,16 +13,18 @@ from dcbf_zoo.sim import ClutterWorld
 
 
 def test_restoring_a_recorded_step_and_replaying_its_action_gives_the_recorded_next_step(dataset):
+    """What every re-simulation stands on: a stored state and action give the stored next state
+    and object states to the bit, at the start, inside and at the end of an episode."""
     part = open_dataset(dataset).part("base")
     actions, objects = part.read("steps/action"), part.read("steps/objects")
-    for episode in (0, 5):
-        rows = part.episode_rows(episode)
-        world = ClutterWorld(part.scene_spec(episode), part.scene_config)
-        for t in (rows.start, rows.start + 7, rows.stop - 2):
-            world.set_state(part.sim_state(t))
-            world.step(actions[t])
-            np.testing.assert_array_equal(world.get_state(), part.sim_state(t + 1))
-            np.testing.assert_array_equal(world.object_states(), objects[t + 1])
+    starts = {episode: part.episode_rows(episode) for episode in (0, 5)}
+    steps = [(e, t) for e, rows in starts.items() for t in (rows.start, rows.start + 7, rows.stop - 2)]
+    for episode, t in steps:
+        world = ClutterWorld(part.scene_spec(episode), part.scene_config)  # a fresh world: nothing carried over
+        world.set_state(part.sim_state(t))
+        world.step(actions[t])
+        assert np.array_equal(world.get_state(), part.sim_state(t + 1)), (episode, t)
+        assert np.array_equal(world.object_states(), objects[t + 1]), (episode, t)
 
 
 def test_the_safest_control_is_the_argmax_of_the_global_barrier_over_the_candidates(dataset):
