@@ -31,7 +31,7 @@ test: setup
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 bench: setup
-	$(BIN)/python benchmarks/sim_throughput.py
+	$(BIN)/python benchmarks/throughput.py sim
 
 # After an upgrade on purpose: write what is installed as the new constraints (then rerun the
 # benchmark and the cards' measurements, whose recorded versions the tests compare with).

@@ -32,7 +32,7 @@ from dcbf_zoo.sim import SceneConfig
 pytestmark = pytest.mark.xdist_group("ray")
 """`make test` runs the suite on two workers (pytest-xdist, --dist loadgroup): these tests, which
 start Ray instances and kill its workers, run one after another on one worker (and first:
-tests/conftest.py), beside at most one other Ray instance (benchmarks/ray_throughput.py's)."""
+tests/conftest.py), beside at most one other Ray instance (`benchmarks/throughput.py ray`'s)."""
 
 REPO = Path(__file__).resolve().parents[1]
 HAS_RAY = importlib.util.find_spec("ray") is not None

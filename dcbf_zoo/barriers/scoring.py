@@ -43,7 +43,7 @@ SCORING_BACKENDS = ("torch", "onnxruntime")
 KEEP_FROM = 32
 """Objects evaluated in a step from which still objects' encodings are kept: below it, one call of the
 encoder costs about the same for one object as for all of them (its cost is the call's, not the
-arithmetic's), and finding the still ones costs more than it saves (`benchmarks/inference_overheads.py`)."""
+arithmetic's), and finding the still ones costs more than it saves (`benchmarks/latency.py inference`)."""
 STILL = 1e-6
 """m and rad: an object whose planar positions all lie within this of its oldest one is at rest, and
 its kept encoding stands while its height and tilt stay within this of those it was encoded with."""

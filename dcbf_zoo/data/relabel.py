@@ -4,7 +4,7 @@ The paper's label of a sample (t, i) looks one control step ahead: unsafe iff ob
 at t + 1 reaches 15 deg. At a 0.04 s control period that step barely depends on the robot's
 move: a bottle pushed past its tipping point keeps falling for several steps after the push
 stops, so the last one-step-safe sample of a fall is already lost whatever the robot does
-(`benchmarks/label_sensitivity.py` measures it). A barrier fitted to one-step labels learns
+(`benchmarks/physics.py labels` measures it). A barrier fitted to one-step labels learns
 the bottle's own tilt and little of the robot's position, and vetoes too late.
 
 A hold label looks further: it restores the full MuJoCo state saved at step t + 1 (after the

@@ -10,7 +10,7 @@ a diagonal drags with 1/sqrt(2) of its friction. A turn by a multiple of 90 deg 
 onto itself and changes only contacts' float order; any other turn is another world (at 45 deg
 the package's own push slides a bottle it tips along +x, and going straight tips something in
 20 of 30 ten-bottle tasks against 13 at 0 deg). `SceneConfig.friction_cone="elliptic"` is the
-same at every heading (24 of 30 at each); `benchmarks/heading_physics.py` measures both.
+same at every heading (24 of 30 at each); `benchmarks/physics.py headings` measures both.
 
 The heading of episode `seed` is drawn from its own random stream (`HEADING_STREAM`), never
 from the scene's, and only when the config's range is not (0, 0): a heading-0 config samples

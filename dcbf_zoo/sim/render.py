@@ -11,7 +11,7 @@ On a machine without a display MuJoCo needs EGL (or OSMesa), chosen by `$MUJOCO_
 is first imported; `import dcbf_zoo` sets `MUJOCO_GL=egl` there unless it is set already.
 Shadows and multisampling are off by default: with the software rasteriser of a GPU-less machine
 they cost most of the frame (40 bottles at 320x240 on one core: ~9 frames/s with both, ~150
-without; `benchmarks/render_speed.py`).
+without; `benchmarks/throughput.py render`).
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ SHIPPED = Path(__file__).resolve().parents[2] / "docs" / "benchmark"
 
 def test_every_committed_rate_at_4_and_10_bottles_holds_in_a_rerun(tmp_path):
     # every committed method but the oracle, 15 of the 100 tasks per cell (~25 s); the full check
-    # over 4-40 bottles is `python benchmarks/committed_rates.py`
+    # over 4-40 bottles is `python benchmarks/rates.py committed`
     checks = check_rates(SHIPPED, tmp_path, counts=(4, 10), episodes=15, workers=1)
     assert {c.method for c in checks} >= {"do_nothing", "backstep", "apf", "initial"}
     moved = [c.describe() for c in checks if not c.inside]

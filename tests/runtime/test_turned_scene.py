@@ -3,7 +3,7 @@ to four headings: the recommended barrier behind `MujocoSafetyFilter` does the s
 
 The scene uses MuJoCo's elliptic friction cone: the default pyramidal cone has its edges along
 world axes, so a scene turned by other than a multiple of 90 degrees is another world
-(`benchmarks/heading_physics.py`); with the elliptic cone the turned world is the same world, and
+(`benchmarks/physics.py headings`); with the elliptic cone the turned world is the same world, and
 what is left to differ is the filter."""
 
 import math

@@ -50,7 +50,7 @@ Chosen on the validation tasks 20000-20004 at 10 and 40 bottles, Do Nothing behi
 barrier, while the servos still fed forward all the contact torques: the filter's f(r, u) = r + u
 then missed the achieved tip by a median of 0.05 mm, 1.0 mm at the 95th percentile at 40 bottles
 (linear moves: 0.6 and 8.9 mm; a quarter of the step: 2.4 mm at the 95th percentile; three
-quarters: 3.2 mm). As shipped, with half of them: `benchmarks/panda_vs_sphere.py`, section 2."""
+quarters: 3.2 mm). As shipped, with half of them: `benchmarks/rates.py panda-vs-sphere`, section 2."""
 
 
 def _subtree_bodies(model: mujoco.MjModel, root: int) -> np.ndarray:

@@ -1,6 +1,6 @@
 """Worked example: episodes recorded in a MuJoCo scene of our own, imported, validated, trained on.
 
-    python benchmarks/import_example.py [--episodes 120] [--hold 10] [--tasks 16] [--epochs 3] [--out runs/import-example]
+    python examples/import_example.py [--episodes 120] [--hold 10] [--tasks 16] [--epochs 3] [--out runs/import-example]
 
 Nothing here uses dcbf_zoo's simulator. The scene (`PANTRY`, written below) is a counter with two
 rows of jars, 4.5 cm in radius and 18 cm tall, 1 to 3 cm apart, pushed by a kinematic box (a
@@ -246,7 +246,7 @@ def main() -> None:
     write_table(episodes, out / "pantry-hold.parquet", labels=True)
     print(f"recorded {len(episodes)} episodes, {steps} steps, with {args.hold}-step hold labels, in {time.perf_counter() - started:.1f} s\n")
 
-    source = "benchmarks/import_example.py: a pantry of jars pushed by a kinematic wand"
+    source = "examples/import_example.py: a pantry of jars pushed by a kinematic wand"
     datasets = {"tilt": out / "pantry-tilt", "hold": out / "pantry-hold"}
     import_and_check(out / "pantry-tilt.parquet", datasets["tilt"], "pantry-tilt", source + " (labels by tilt)")
     import_and_check(out / "pantry-hold.parquet", datasets["hold"], "pantry-hold", source + f" (its own {args.hold}-step hold labels)")

@@ -1,6 +1,6 @@
 """Are two datasets' parts the same bytes?
 
-    python benchmarks/compare_datasets.py A B
+    python tools/compare_datasets.py A B
 
 Every chunk must be byte-identical; Zarr metadata may differ only in the creation time, the
 dataset's own folder in recorded commands, and the run id that newer parts record.
