@@ -20,6 +20,7 @@ made of (`options.add_fields` turns a field's type, default and docstring into i
   | evaluation | `EVALUATION_SEED` (10000, the benchmark's) | benchmark |
   | validation | `VALIDATION_SEED` (20000) | calibrate |
   | looking at one task | `DEMO_SEED` (3, the demo's) | demo, render, explain, value-map |
+  | drawing samples, not tasks | 0 (`RefineConfig.seed`) | refine |
 
   Margins are thus chosen on tasks the benchmark never runs, and the commands that show one task
   show the same one unless told: the demo's, 40 bottles where Do Nothing tips bottles and the

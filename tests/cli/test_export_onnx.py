@@ -1,4 +1,4 @@
-"""`dcbf export-onnx NAME --out DIR`: checked graphs with the card's metadata, or nothing written."""
+"""`dcbf export-onnx --barrier NAME --out DIR`: checked graphs with the card's metadata, or nothing written."""
 
 import json
 

@@ -1,4 +1,4 @@
-"""`dcbf export-onnx NAME --out DIR --record`: a checked export listed in the barrier's card, one
+"""`dcbf export-onnx --barrier NAME --out DIR --record`: a checked export listed in the barrier's card, one
 entry per folder, read back with the record; refused, with the card as it was, where it may not go."""
 
 import json

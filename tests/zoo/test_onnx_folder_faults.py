@@ -223,7 +223,7 @@ def test_a_graph_with_other_inputs_is_refused(folder, exported):
 
 
 def export_process(out, crash_at: str | None = None) -> subprocess.Popen:
-    """`dcbf export-onnx NEW --out out` in a process of its own, killed at `crash_at` when given."""
+    """`dcbf export-onnx --barrier NEW --out out` in a process of its own, killed at `crash_at` when given."""
     env = {k: v for k, v in os.environ.items() if k != CRASH_ENV}
     if crash_at:
         env[CRASH_ENV] = crash_at
