@@ -151,7 +151,7 @@ for number, (where, code) in enumerate(blocks, 1):
 def test_every_python_block_runs(workdir):
     folder, environment = workdir
     python = blocks("python")
-    assert len(python) >= 10 and {b.page for b in python} >= {"README.md", "docs/filter.md", "docs/train.md"}
+    assert len(python) >= 10 and {b.page for b in python} >= {"README.md", "docs/filter.md", "docs/zoo.md"}
     numbered = [(f"{b.page}, python block {i}", prepared(b)) for i, b in enumerate(python, 1)]
     # one interpreter for them all (imports once), each block in a namespace of its own
     done = subprocess.run(
@@ -192,9 +192,12 @@ PLACEHOLDER = re.compile(r"\.\.\.|\bNAME\b|\bHEAD\b|[<>|]")
 def test_every_command_not_run_still_parses():
     """The shell lines not run here are today's commands: each `dcbf` line parses with the CLI's
     own parser (nothing runs), each script a `python` line names is in the repository."""
+    import contextlib
+    import io
+
     from dcbf_zoo.cli import parse
 
-    checked = 0
+    checked, wrong = 0, []
     for where, line in shell_lines(quick=False):
         words = shlex.split(line)
         while words and re.fullmatch(r"[A-Z_]+=\S*", words[0]):  # MASTER_ADDR=... python ...
@@ -202,11 +205,15 @@ def test_every_command_not_run_still_parses():
         if not words or PLACEHOLDER.search(line):
             continue
         if words[0] == "dcbf":
-            assert not isinstance(parse(words[1:]), int), f"{where}: `{line}` does not parse (the error is above)"
+            with contextlib.redirect_stderr(io.StringIO()) as said:
+                if isinstance(parse(words[1:]), int):
+                    wrong.append(f"{where}: `{line}`: {said.getvalue().strip()}")
             checked += 1
         elif words[0] == "python" and words[1].endswith(".py"):
-            assert (ROOT / words[1]).is_file(), f"{where}: `{line}` names a script that is not there"
+            if not (ROOT / words[1]).is_file():
+                wrong.append(f"{where}: `{line}` names a script that is not there")
             checked += 1
+    assert not wrong, "\n".join(wrong)
     assert checked >= 30
 
 

@@ -55,3 +55,18 @@ def test_the_headline_rates_are_docs_benchmark_results():
     canonical = {(r["method"], int(r["objects"])): r for r in csv.DictReader((ROOT / "docs" / "benchmark-canonical" / "results.csv").open())}
     cells = " / ".join(f"{100 * float(canonical[('ours:mixed-canonical-refined', n)]['safe_and_reach']):.0f}" for n in (4, 10, 20, 40))
     assert f"The recommended barrier: {cells}%" in text
+
+
+def test_the_example_does_what_its_comments_say(tmp_path, monkeypatch):
+    """The nominal move runs into can0: the filter replaces it by a move of at most 1 cm that
+    still makes progress, as the printed line says."""
+    import numpy as np
+
+    monkeypatch.chdir(tmp_path)
+    (example,) = [m["body"] for m in BLOCK.finditer(README) if m["lang"] == "python"]
+    namespace = {"__name__": "__main__"}
+    exec(compile(example, "README example", "exec"), namespace)
+    u_safe, info = namespace["u_safe"], namespace["info"]
+    assert not info["nominal_kept"] and not info["untrusted"]
+    assert np.linalg.norm(u_safe) <= 0.01 + 1e-9 and u_safe[0] > 0
+    assert f"[{u_safe[0]:.4f} {u_safe[1]:.4f}] False" in example
