@@ -85,7 +85,7 @@ def make_method(method: str, config: SceneConfig, initial: str, perception: str 
         return filtered_nominal(PhysicsOracleFilter(), config, name=ORACLE)
     name = initial if method == INITIAL else method.split(":", 1)[1]
     perceived = None if perception is None else make_perception(perception, seed)
-    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method, perception=perceived, seed=seed)
+    return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method, perception=perceived)
 
 
 def benchmark_scene(n_objects: int, control_period: float, family: str, heading: float | str = 0.0, friction_cone: str = "pyramidal") -> SceneConfig:

@@ -21,7 +21,6 @@ from dcbf_zoo.runtime.perception import Perception, PerceptionConfig
 from dcbf_zoo.runtime.wrappers import FilteredController
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.families import family
-from dcbf_zoo.sim.world import Observation
 from dcbf_zoo.zoo.load import load_barrier
 
 DENSITY = 40.0
@@ -63,45 +62,22 @@ def published_barrier(name: str, cards_dir: str | None = None):
     return load_barrier(name, cards_dir)
 
 
-def filtered_nominal(safety, config: SceneConfig, name: str | None = None, perception=None, seed: int = 0):
+def filtered_nominal(safety, config: SceneConfig, name: str | None = None, perception=None, seed: int | None = None):
     """Do Nothing (straight to the goal at full step) with every action passed through `safety`,
     a SafetyFilter or anything with its `step` (the physics oracle); with `perception` (an object
-    with `reset(seed)` and `observe(observation) -> observation`, `dcbf_zoo.runtime.perception`),
-    the filter sees the objects as perceived, reset to `seed` each episode."""
-    controller = FilteredController(DoNothing(config.max_step), safety, name=name)
-    return controller if perception is None else Perceived(controller, perception, seed)
-
-
-class Perceived:
-    """A controller that sees the world through a perception model: every observation it is given
-    passes through `perception.observe` first (noisy, late or missing objects), while the world it
-    acts in, and the judgement of what tipped, stay the simulator's own."""
-
-    def __init__(self, inner, perception, seed: int) -> None:
-        self.inner, self.perception, self.seed = inner, perception, seed
-        self.name = inner.name
-
-    def reset(self) -> None:
-        self.inner.reset()
-        self.perception.reset(self.seed)  # the same seed, the same noise: methods compare on equal terms
-
-    def bind(self, world) -> None:
-        if hasattr(self.inner, "bind"):
-            self.inner.bind(world)
-
-    def act(self, observation: Observation) -> np.ndarray:
-        return self.inner.act(self.perception.observe(observation))
-
-    @property
-    def last_info(self) -> dict:
-        """The filter's info of the last step (`FilteredController.last_info`)."""
-        return self.inner.last_info
+    with `reset()` and `observe(observation) -> observation`, `dcbf_zoo.runtime.perception`), the
+    filter, and only the filter, sees the objects as perceived. With `seed`, a `Perception`'s
+    every episode starts from that seed (`make_perception` makes one so already)."""
+    if seed is not None:
+        perception = Perception(perception.config, seed, repeat=True)
+    return FilteredController(DoNothing(config.max_step), safety, name=name, perception=perception)
 
 
 def make_perception(spec: str, seed: int = 0) -> Perception:
     """The perception model a spec names ("noise=0.005,tilt=1.5,delay=1,dropout=0.02":
-    `PerceptionConfig.parse`, which names a bad key in its ValueError), seeded `seed`."""
-    return Perception(PerceptionConfig.parse(spec), seed)
+    `PerceptionConfig.parse`, which names a bad key in its ValueError), every episode seeded `seed`:
+    the same seed, the same noise, so that methods compare on equal terms."""
+    return Perception(PerceptionConfig.parse(spec), seed, repeat=True)
 
 
 def filtered_episodes(barrier, config: SceneConfig, seeds: list[int], **filter_settings: Any) -> list[EpisodeResult]:

@@ -5,9 +5,8 @@ its objects late, off by millimetres and a degree or two, and some of them not a
 while. `Perception` turns the package's one `Observation` (`dcbf_zoo.sim.world`) into what
 such a sensor reports, so that a filter can be tried against it before a robot is:
 
-- noise: Gaussian, `noise_pos` std on each of x, y and z, `noise_tilt_deg` std on the tilt,
-  fresh every call. A tilt is an angle from the vertical and cannot be negative: the noisy tilt
-  is |tilt + n|, so an upright object's noise shows folded (its spread is about 0.6 of the std);
+- noise: `dcbf_zoo.sim.sensing` (the one noise type training's augmentation shares), fresh
+  every call: `noise_pos` std on each of x, y and z, `noise_tilt_deg` std on the tilt, folded at 0;
 - delay: the objects of `delay_steps` calls ago (the first call's at an episode's start, as
   though the scene had stood still before it);
 - occlusion: each step, each object in view starts to be hidden with probability `dropout`;
@@ -26,12 +25,13 @@ from __future__ import annotations
 import math
 import re
 from collections import deque
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar
 
 import numpy as np
 
 from dcbf_zoo.configs import from_known_fields
+from dcbf_zoo.sim.sensing import SensorNoise, misread
 
 SPEC_KEYS = {
     "noise": "noise_pos",
@@ -49,31 +49,14 @@ field's own name is accepted too)."""
 INTEGER = re.compile(r"[-+]?[0-9]+")
 DECIMAL = re.compile(r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
 """What a spec's values may be written as: a sign, ASCII digits, a point and an exponent, nothing else
-(the ranges below then refuse a negative one by name)."""
-RANGES = {
-    "noise_pos": (0.0, 0.5, "m"),
-    "noise_tilt_deg": (0.0, 90.0, "degrees"),
-    "delay_steps": (0, 10_000, "steps"),
-    "dropout": (0.0, 1.0, ""),
-    "dropout_steps": (1, 1_000_000, "steps"),
-    "appear": (0.0, 1.0, ""),
-    "appear_steps": (1, 1_000_000, "steps"),
-}
-"""Each setting's accepted range. A sensor off by half a metre, or by 90 degrees, no longer sees a
-table; a delay of 10,000 steps (400 s at 40 ms) is longer than any episode, and its buffer is held in
-memory; probabilities are probabilities."""
+(the ranges then refuse a negative one by name)."""
 
 
 @dataclass(frozen=True)
-class PerceptionConfig:
-    """What the sensor gets wrong. Every default is an exact, complete, on-time observation."""
+class PerceptionConfig(SensorNoise):
+    """What the sensor gets wrong: its noise and delay (`SensorNoise`), occlusions and objects
+    that come into view late. Every default is an exact, complete, on-time observation."""
 
-    noise_pos: float = 0.0
-    """Std of the Gaussian noise on each of an object's x, y and z, m."""
-    noise_tilt_deg: float = 0.0
-    """Std of the Gaussian noise on an object's tilt, degrees (the noisy tilt is folded at 0)."""
-    delay_steps: int = 0
-    """Whole control steps by which the objects' states arrive late."""
     dropout: float = 0.0
     """Probability, per object in view per step, that an occlusion starts."""
     dropout_steps: int = 5
@@ -83,14 +66,14 @@ class PerceptionConfig:
     appear_steps: int = 50
     """Latest step at which an object that appears mid-episode comes into view."""
 
-    def __post_init__(self) -> None:
-        for name, (least, most, unit) in RANGES.items():
-            value = getattr(self, name)
-            whole = name.endswith("_steps")
-            kind = isinstance(value, (int, np.integer)) if whole else _is_number(value)
-            if not (kind and not isinstance(value, bool) and math.isfinite(value) and least <= value <= most):
-                expected = f"{'an integer' if whole else 'a number'} in [{least:g}, {most:g}] {unit}".rstrip()
-                raise ValueError(f"PerceptionConfig.{name}={value!r}: expected {expected}")
+    RANGES: ClassVar[dict[str, tuple[float, float, str]]] = {
+        **SensorNoise.RANGES,
+        "dropout": (0.0, 1.0, ""),
+        "dropout_steps": (1, 1_000_000, "steps"),
+        "appear": (0.0, 1.0, ""),
+        "appear_steps": (1, 1_000_000, "steps"),
+    }
+    """Each setting's accepted range (the noise's, `SensorNoise.RANGES`; probabilities are probabilities)."""
 
     @classmethod
     def parse(cls, spec: str) -> PerceptionConfig:
@@ -120,14 +103,6 @@ class PerceptionConfig:
         except ValueError as error:
             raise ValueError(f"perception spec {spec!r}: {error}; accepted keys: {accepted}") from None
 
-    def to_dict(self) -> dict[str, Any]:
-        """Every field, by name (what a benchmark row or a card records)."""
-        return asdict(self)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-
 
 class Perception:
     """`observe(observation)` once per control step: the observation as this sensor reports it.
@@ -135,12 +110,14 @@ class Perception:
     `Perception(config, seed)`, or `Perception(noise_pos=0.005, delay_steps=1, seed=3)`. `reset()`
     starts an episode (a new delay buffer, new occlusions and appearances); without a seed the
     generators go on, so successive episodes differ and the whole run is reproducible from the
-    seed given here; `reset(seed)` starts them over from `seed`."""
+    seed given here; `reset(seed)` starts them over from `seed`. With `repeat`, every `reset()`
+    starts them over from `seed`: each episode, and each method compared on it, sees the same noise."""
 
-    def __init__(self, config: PerceptionConfig | None = None, seed: int = 0, **settings: Any) -> None:
+    def __init__(self, config: PerceptionConfig | None = None, seed: int = 0, *, repeat: bool = False, **settings: Any) -> None:
         if config is not None and settings:
             raise ValueError(f"Perception: give a PerceptionConfig or its fields ({sorted(settings)}), not both")
         self.config = config if config is not None else from_known_fields(PerceptionConfig, settings)
+        self.seed, self.repeat = seed, repeat
         self._seed(seed)
         self.reset()
 
@@ -150,6 +127,8 @@ class Perception:
 
     def reset(self, seed: int | None = None) -> None:
         """Start an episode: forget the delayed states, every occlusion and who appears when."""
+        if seed is None and self.repeat:
+            seed = self.seed
         if seed is not None:
             self._seed(seed)
         self._past: deque[np.ndarray] = deque(maxlen=self.config.delay_steps + 1)
@@ -188,9 +167,7 @@ class Perception:
         n = len(objects)
         position = self._noise.standard_normal((n, 3))
         tilt = self._noise.standard_normal(n)
-        objects[:, :3] += self.config.noise_pos * position
-        objects[:, 3] = np.abs(objects[:, 3] + math.radians(self.config.noise_tilt_deg) * tilt)
-        return objects
+        return misread(objects, self.config.noise_pos * position, math.radians(self.config.noise_tilt_deg) * tilt)
 
     def _visible(self, n: int) -> np.ndarray:
         """(N,) bool: in view this call (appeared, and not occluded)."""

@@ -16,46 +16,40 @@ reads the same numbers either way (`barriers.frames`); one in the paper's frame 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
+
+from dcbf_zoo.sim.sensing import SensorNoise, misread
 
 PLANAR = ("robot", "reference", "next_robot", "next_reference")
 """Batch entries that are planar positions (B, 2) in the object's frame."""
 
 
 @dataclass(frozen=True)
-class Perturbation:
-    """How training batches are perturbed; at its defaults, not at all."""
+class Perturbation(SensorNoise):
+    """How training batches are perturbed; at its defaults, not at all. A perturbed sample is seen
+    through a sensor (`SensorNoise`) up to these settings: its position and tilt stds drawn
+    uniformly up to `noise_pos` and `noise_tilt_deg` (per sample; the noise independent per step
+    and coordinate), its history late by a whole number of steps drawn up to `delay_steps`."""
 
-    noise_pos: float = 0.0
-    """m: a perturbed sample's position noise has a standard deviation drawn uniformly up to this
-    (per sample; independent per step and coordinate, x, y and z)."""
-    noise_tilt_deg: float = 0.0
-    """Degrees: the same for the tilt (which stays a magnitude)."""
-    delay_steps: int = 0
-    """A perturbed sample's history is seen late by a whole number of steps drawn up to this."""
     fraction: float = 0.5
     """Share of the samples perturbed; the others stay exact, so the barrier keeps its exact-state answers."""
     turn: bool = False
     """Turn every sample's planar coordinates by a random angle and mirror half of them."""
 
-    def __post_init__(self) -> None:
-        for name in ("noise_pos", "noise_tilt_deg"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value <= (0.1 if name == "noise_pos" else 30)):
-                raise ValueError(f"Perturbation.{name}={value!r}: expected a number in [0, {0.1 if name == 'noise_pos' else 30}]")
-        if not (isinstance(self.delay_steps, int) and 0 <= self.delay_steps <= 50):
-            raise ValueError(f"Perturbation.delay_steps={self.delay_steps!r}: expected an integer in [0, 50]")
-        if not (isinstance(self.fraction, (int, float)) and 0 <= self.fraction <= 1):
-            raise ValueError(f"Perturbation.fraction={self.fraction!r}: expected a fraction in [0, 1]")
+    RANGES: ClassVar[dict[str, tuple[float, float, str]]] = {
+        "noise_pos": (0.0, 0.1, "m"),
+        "noise_tilt_deg": (0.0, 30.0, "degrees"),
+        "delay_steps": (0, 50, "steps"),
+        "fraction": (0.0, 1.0, ""),
+    }
+    """What training shows: sensors up to 10 cm, 30 degrees and 50 steps late."""
 
     @property
     def active(self) -> bool:
-        return self.turn or (self.fraction > 0 and (self.noise_pos > 0 or self.noise_tilt_deg > 0 or self.delay_steps > 0))
-
-    def to_dict(self) -> dict:
-        return asdict(self)
+        return self.turn or (self.fraction > 0 and (self.noisy or self.delay_steps > 0))
 
     def delays(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray | None, np.ndarray]:
         """(n,) steps of delay per sample (None when there is none) and (n,) which samples are perturbed."""
@@ -68,7 +62,7 @@ class Perturbation:
         """The batch (numpy arrays as `TransitionSet.windows` gives them) with the chosen samples'
         histories seen through noise, and every sample turned when `turn`; a new dict."""
         out = dict(batch)
-        if self.noise_pos > 0 or self.noise_tilt_deg > 0:
+        if self.noisy:
             scale_pos = np.where(chosen, rng.uniform(0, self.noise_pos, len(chosen)), 0.0)
             scale_tilt = np.where(chosen, rng.uniform(0, math.radians(self.noise_tilt_deg), len(chosen)), 0.0)
             for prefix in ("", "next_"):
@@ -85,12 +79,11 @@ def noisy_history(history: np.ndarray, scale_pos: np.ndarray, scale_tilt: np.nda
     """history (B, T, 4) object-centric x, y, z, tilt, with noise of std scale_pos (B,) on x, y, z
     and scale_tilt (B,) on the tilt -> the noisy history re-centred on its own noisy oldest
     position, and (B, 2) that origin's shift (subtract it from the sample's robot positions)."""
-    noise = rng.standard_normal(history.shape[:2] + (3,)) * scale_pos[:, None, None]
-    out = history.astype(np.float64).copy()
-    out[..., :3] += noise
+    position = rng.standard_normal(history.shape[:2] + (3,)) * scale_pos[:, None, None]
+    tilt = rng.standard_normal(history.shape[:2]) * scale_tilt[:, None]
+    out = misread(history.astype(np.float64), position, tilt)  # astype copies: the batch stays as given
     shift = out[:, 0, :2].copy()
     out[..., :2] -= shift[:, None, :]
-    out[..., 3] = np.abs(out[..., 3] + rng.standard_normal(history.shape[:2]) * scale_tilt[:, None])
     return out.astype(np.float32), shift
 
 

@@ -53,13 +53,13 @@ def test_a_run_folder_refuses_rows_of_another_heading_or_perception(tmp_path):
 
 class ShiftedAway:
     """A stand-in perception model: every object reported 10 m off along x (what a badly
-    calibrated camera would say), and each reset's seed kept."""
+    calibrated camera would say), and its resets counted."""
 
     def __init__(self) -> None:
-        self.seeds: list[int] = []
+        self.resets = 0
 
-    def reset(self, seed: int) -> None:
-        self.seeds.append(seed)
+    def reset(self) -> None:
+        self.resets += 1
 
     def observe(self, observation: dict) -> dict:
         objects = np.array(observation["objects"], dtype=np.float64)
@@ -74,10 +74,10 @@ def test_the_filter_reads_the_perceived_objects_while_the_world_stays_true():
     guarded = filtered_nominal(scene_filter(DiscBarrier(clearance=0.08), config), config)
     careful, _ = run_episode(config, seed, guarded, record_states=False)
     perception = ShiftedAway()
-    fooled = filtered_nominal(scene_filter(DiscBarrier(clearance=0.08), config), config, perception=perception, seed=seed)
+    fooled = filtered_nominal(scene_filter(DiscBarrier(clearance=0.08), config), config, perception=perception)
     blind, blind_record = run_episode(config, seed, fooled, record_states=False)
     assert not plain.safe and careful.safe  # the filter keeps clear of the bottles it sees where they are
-    assert perception.seeds == [seed]
+    assert perception.resets == 1  # an episode's start
     # told the bottles are far away, it lets the nominal through; the world and its judgement are the simulator's
     np.testing.assert_allclose(blind_record.actions, plain_record.actions, atol=1e-12)  # the nominal, through the filter's arithmetic
     assert not blind.safe and np.array_equal(blind.max_tilt_deg >= 15, plain.max_tilt_deg >= 15)
@@ -124,3 +124,16 @@ def test_a_turned_or_perceived_benchmark_never_writes_the_cards(tmp_path, capsys
         assert main([*argv, *extra]) == 2
         assert "the cards report the benchmark along +x, on exact states and the pyramidal cone" in capsys.readouterr().err
     assert not (tmp_path / "b").exists()
+
+
+def test_a_benchmark_perception_gives_every_episode_the_noise_of_its_seed():
+    from dcbf_zoo.evaluation.closed_loop import make_perception
+
+    observation = {"robot": np.zeros(2), "goal": np.ones(2), "objects": np.tile([0.1, 0.2, 0.1, 0.0], (5, 1))}
+    perception = make_perception("noise=0.01,tilt=2,dropout=0.3", seed=11)
+    first = [perception.observe(observation)["objects"] for _ in range(6)]
+    perception.reset()  # the next episode (or the next method on this task)
+    again = [perception.observe(observation)["objects"] for _ in range(6)]
+    other = make_perception("noise=0.01,tilt=2,dropout=0.3", seed=12).observe(observation)["objects"]
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(first, again))
+    assert not np.array_equal(first[0], other, equal_nan=True)
