@@ -21,7 +21,7 @@ import numpy as np
 from dcbf_zoo.barriers.inference import transition_values
 from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
-from dcbf_zoo.evaluation.value_map import scene_objects_geometry, scene_window, value_map
+from dcbf_zoo.evaluation.value_map import free_ruled_out
 from dcbf_zoo.zoo.reference import BarrierReference
 
 
@@ -76,35 +76,16 @@ def sign_errors(barrier, boundary: BoundarySamples) -> dict[str, float]:
     }
 
 
-def conservativeness(barrier, evaluation: EvalConfig) -> float:
-    """Fraction of free end-effector positions in the bottle area (not touching any bottle, so the
-    robot standing there tips nothing: safe by ground truth) that B_global rules out, in scenes
-    where Do Nothing has pushed for `push_steps` steps (the paper's Fig. 2 is drawn under contact)."""
-    config = scene_for(evaluation.objects, family_name=evaluation.family)
-    ruled_out = []
-    for k in range(evaluation.episodes):
-        window, _, _ = scene_window(config, evaluation.seed + k, barrier.config.history, push_steps=evaluation.push_steps)
-        geometry = scene_objects_geometry(barrier, config, evaluation.seed + k)
-        xs, ys, values = value_map(barrier, window, config.area, grid=evaluation.grid, geometry=geometry)
-        points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
-        clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
-        free = clearance > config.largest_radius + config.ee_radius
-        ruled_out.append(float(np.mean(values.reshape(-1)[free] < 0)))
-    return float(np.mean(ruled_out))
-
-
-def closed_loop(barrier, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
-    """Do Nothing behind the filter on the fixed seeded scenes."""
-    seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
-    return rates(filtered_episodes(barrier, scene_for(evaluation.objects, family_name=evaluation.family), seeds, margin=margin))
-
-
 def measure(reference: str, boundary: BoundarySamples, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
-    """Every measurement of the barrier `reference` (a published name or folder, or a .ckpt)."""
+    """Every measurement of the barrier `reference` (a published name or folder, or a .ckpt): its
+    sign errors on the boundary samples, its conservativeness (`free_ruled_out`: the paper's Fig. 2
+    is drawn under contact) and Do Nothing behind its filter, on the loop's seeded scenes."""
     barrier = BarrierReference(str(reference)).barrier()
+    config = scene_for(evaluation.objects, family_name=evaluation.family)
+    seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
     metrics = sign_errors(barrier, boundary)
-    metrics["conservativeness"] = conservativeness(barrier, evaluation)
-    metrics.update(closed_loop(barrier, evaluation, margin))
+    metrics["conservativeness"] = free_ruled_out(barrier, config, seeds, evaluation.grid, evaluation.push_steps)
+    metrics.update(rates(filtered_episodes(barrier, config, seeds, margin=margin)))
     errors = [metrics[k] for k in ("false_safe", "false_unsafe") if not math.isnan(metrics[k])]
     metrics["boundary_balanced_acc"] = 1.0 - float(np.mean(errors)) if errors else 0.0
     return metrics

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +11,8 @@ from dcbf_zoo.control import DoNothing
 from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.barriers.inference import encode_window, reads_reference, score_actions, torch_threads
 from dcbf_zoo.sim.config import SceneConfig
-from dcbf_zoo.sim.scene import scene_geometry
-from dcbf_zoo.sim.tasks import make_episode
+from dcbf_zoo.sim.scene import SceneSpec, scene_geometry
+from dcbf_zoo.sim.tasks import Task, make_episode
 from dcbf_zoo.sim.world import ClutterWorld
 from dcbf_zoo.zoo.load import load_barrier
 
@@ -59,16 +60,32 @@ def _standing_values(barrier, window: np.ndarray, points: np.ndarray, geometry: 
     return values
 
 
-def scene_objects_geometry(barrier, config: SceneConfig, seed: int) -> np.ndarray | None:
-    """Episode `seed`'s objects' geometry (`scene_geometry`) when the barrier reads it, else None."""
-    if not getattr(barrier.config, "uses_geometry", False):
-        return None
-    spec, _ = make_episode(config, seed)
-    return scene_geometry(spec, config)
+@dataclass(frozen=True)
+class PushedScene:
+    """Episode `seed`'s scene after some Do Nothing steps: what a value map is drawn over, its
+    scene built once."""
+
+    spec: SceneSpec
+    task: Task
+    states: np.ndarray
+    """(push_steps + 1, N, 4) the objects' states from the start."""
+    robot: np.ndarray
+    """(2,) where the end effector stands after the push."""
+
+    def window(self, history: int) -> np.ndarray:
+        """(history, N, 4) the last `history` states, the first repeated where there are fewer."""
+        window = self.states[-history:]
+        if len(window) < history:
+            window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
+        return window
+
+    def geometry(self, barrier, config: SceneConfig) -> np.ndarray | None:
+        """The objects' geometry (`scene_geometry`) when the barrier reads it, else None."""
+        return scene_geometry(self.spec, config) if getattr(barrier.config, "uses_geometry", False) else None
 
 
-def scene_window(config: SceneConfig, seed: int, history: int, push_steps: int) -> tuple[np.ndarray, object, np.ndarray]:
-    """The objects' last `history` states after `push_steps` Do Nothing steps of episode `seed`."""
+def pushed_scene(config: SceneConfig, seed: int, push_steps: int) -> PushedScene:
+    """Episode `seed` after `push_steps` Do Nothing steps."""
     spec, task = make_episode(config, seed)
     world = ClutterWorld(spec, config)
     world.reset(task.start)
@@ -77,10 +94,23 @@ def scene_window(config: SceneConfig, seed: int, history: int, push_steps: int) 
     for _ in range(push_steps):
         world.step(nominal.act({"robot": world.robot_xy, "goal": task.goal, "objects": states[-1]}))
         states.append(world.object_states())
-    window = np.array(states[-history:])
-    if len(window) < history:
-        window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
-    return window, task, world.robot_xy
+    return PushedScene(spec, task, np.array(states), world.robot_xy)
+
+
+def free_ruled_out(barrier, config: SceneConfig, seeds: list[int], grid: int = GRID, push_steps: int = 0) -> float:
+    """Mean over the seeds' scenes (after `push_steps` Do Nothing steps, so that bottles are in
+    contact) of the share of free end-effector positions in the object area (clear of every
+    object, so safe by ground truth) that B_global rules out: how conservative the barrier is."""
+    shares = []
+    for seed in seeds:
+        scene = pushed_scene(config, seed, push_steps)
+        window = scene.window(barrier.config.history)
+        xs, ys, values = value_map(barrier, window, config.area, grid=grid, geometry=scene.geometry(barrier, config))
+        points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+        clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
+        free = clearance > config.largest_radius + config.ee_radius
+        shares.append(float(np.mean(values.reshape(-1)[free] < 0)))
+    return float(np.mean(shares))
 
 
 RUNS_DIR = Path("runs") / "value-map"
@@ -103,10 +133,11 @@ def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, p
 
     config = scene_for(n_objects)
     loaded = [load_barrier(b) for b in barriers]
-    window, task, robot = scene_window(config, seed, loaded[0].config.history, push_steps)
+    scene = pushed_scene(config, seed, push_steps)
+    window, task, robot = scene.window(loaded[0].config.history), scene.task, scene.robot
     fig, axes = plt.subplots(1, len(loaded), figsize=(5.2 * len(loaded), 4.6), squeeze=False)
     for ax, name, barrier in zip(axes[0], barriers, loaded):
-        geometry = scene_objects_geometry(barrier, config, seed)
+        geometry = scene.geometry(barrier, config)
         xs, ys, values = value_map(barrier, window[-barrier.config.history :], config.table_size, geometry=geometry)
         limit = float(np.nanmax(np.abs(values[np.isfinite(values)]))) or 1.0
         image = ax.pcolormesh(xs, ys, values, cmap="RdBu", vmin=-limit, vmax=limit, shading="auto")
