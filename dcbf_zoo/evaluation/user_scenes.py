@@ -36,7 +36,9 @@ from dcbf_zoo.evaluation.benchmark import wilson
 from dcbf_zoo.evaluation.closed_loop import published_barrier
 from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.runtime.envelope import EnvelopeWarning
+from dcbf_zoo.rollout.episode import REST_SPEED, STALL_MOTION, STALL_WINDOW
 from dcbf_zoo.runtime.mujoco_filter import MujocoSafetyFilter
+from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, step_budget
 
 # -- the physics and the robot, as a user's scene sets them ------------------------------
 
@@ -59,26 +61,19 @@ PATH_FRACTION = 0.6
 PLACEMENT_GAP = 0.005
 """Least clearance between two objects as placed, m."""
 
-# -- what an episode is judged by --------------------------------------------------------
+# -- what an episode is judged by: the package's own rules (`rollout.episode`, `sim.tasks`) --
+# tipped past SAFETY_THRESHOLD_DEG; reached within REACH_TOLERANCE; the episode stops when the
+# pusher went less than STALL_MOTION over STALL_WINDOW steps while every object rests (REST_SPEED).
 
-TIP_DEG = 15.0
-"""An object has tipped once its axis leans this far from vertical (the paper's threshold)."""
-REACH_TOLERANCE = 0.02
-"""Reached: the pusher ends within 2 cm of the goal."""
-STILL_STEPS = 30
-"""The window, in control steps, over which the robot's motion is judged at the end of an episode."""
 FROZEN_PATH = 0.01
-"""Frozen: not reached, and the pusher travelled less than this over the last STILL_STEPS steps, m."""
-STOP_PATH = 0.001
-"""The episode stops early when the pusher travelled less than this over STILL_STEPS steps while
-every object rests (below REST_SPEED): nothing moves, so nothing would."""
-REST_SPEED = 0.01
-"""An object rests when no component of its free joint's velocity exceeds this."""
+"""Frozen: not reached, and the pusher travelled less than this over the last STALL_WINDOW steps, m."""
 
 HEADINGS = {"+x": 0.0, "+y": 90.0, "45": 45.0, "-x": 180.0, "random": "random"}
 """The headings of the issue tables, by the names the benchmark prints."""
-HEADING_STREAM = 23
-"""A random heading is drawn from the generator seeded by (seed, HEADING_STREAM), apart from the layout's."""
+LAYOUT_TURN_STREAM = 23
+"""An outsider's own stream, not the package's `sim.heading.HEADING_STREAM`: a "random" user
+task's turn is drawn from the generator seeded by (seed, 23), apart from its layout's (the
+committed user-scene figures were drawn so)."""
 
 
 # -- the families -------------------------------------------------------------------------
@@ -250,15 +245,11 @@ def _footprint(shape: tuple[str, ...], size: np.ndarray) -> np.ndarray:
     return np.where(np.array(shape) == "box", np.hypot(size[:, 0], size[:, 1]), size[:, 0])
 
 
-def rotation(degrees: float) -> np.ndarray:
-    """(2, 2) counter-clockwise rotation by `degrees`."""
-    a = math.radians(degrees)
-    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
-
-
 def turned(task: UserTask, degrees: float) -> UserTask:
-    """The task turned about its table's centre by `degrees`: objects (and their own turns), start and goal."""
-    turn = rotation(degrees)
+    """The task turned about its table's centre by `degrees` counter-clockwise: objects (and their
+    own turns), start and goal."""
+    a = math.radians(degrees)
+    turn = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
     about = lambda p: (np.asarray(p) - task.centre) @ turn.T + task.centre  # noqa: E731 - (..., 2) -> (..., 2)
     return replace(
         task,
@@ -273,7 +264,7 @@ def turned(task: UserTask, degrees: float) -> UserTask:
 def task_heading(heading: float | str, seed: int) -> float:
     """Degrees: the heading given, or, for "random", one drawn uniformly over the circle from the seed."""
     if heading == "random":
-        return float(np.random.default_rng([seed, HEADING_STREAM]).uniform(0.0, 360.0))
+        return float(np.random.default_rng([seed, LAYOUT_TURN_STREAM]).uniform(0.0, 360.0))
     if isinstance(heading, str):
         if heading in HEADINGS:
             return task_heading(HEADINGS[heading], seed)
@@ -436,8 +427,8 @@ def _reseed(perception: PerceptionModel | None, seed: int) -> None:
 
 
 def default_max_steps(task: UserTask) -> int:
-    """Room for a path 2.5 times the straight one, plus 50 steps."""
-    return int(2.5 * float(np.linalg.norm(task.goal - task.start)) / MAX_STEP) + 50
+    """The package's `step_budget` of the task's straight path."""
+    return step_budget(float(np.linalg.norm(task.goal - task.start)), MAX_STEP)
 
 
 class _Scene:
@@ -486,7 +477,7 @@ def _clip(u: np.ndarray) -> np.ndarray:
 def run_task(barrier, task: UserTask, perception: PerceptionModel | None = None, max_steps: int | None = None) -> dict[str, Any]:
     """One closed-loop episode of `task`: the nominal straight to the goal, through `barrier`'s
     filter (None: unfiltered, Do Nothing), the filter reading through `perception` if given. Ends
-    at the goal, when nothing has moved for STILL_STEPS steps, or after `max_steps`."""
+    at the goal, when nothing has moved for STALL_WINDOW steps, or after `max_steps`."""
     scene = _Scene(task)
     scene.settle()
     safety = None if barrier is None else user_filter(barrier, scene.model, scene.data, perception)
@@ -513,7 +504,7 @@ def run_task(barrier, task: UserTask, perception: PerceptionModel | None = None,
             if np.linalg.norm(path[-1] - task.goal) <= REACH_TOLERANCE:
                 reached = True
                 break
-            if _travelled(path, STILL_STEPS) < STOP_PATH and scene.resting():
+            if _travelled(path, STALL_WINDOW) < STALL_MOTION and scene.resting():
                 break
     return _row(task, path, peak, reached, fallbacks, kept, untrusted, envelope, safety is not None)
 
@@ -526,7 +517,7 @@ def _travelled(path: list[np.ndarray], steps: int) -> float:
 
 
 def _row(task: UserTask, path, peak, reached, fallbacks, kept, untrusted, envelope, filtered) -> dict[str, Any]:
-    safe = bool(np.all(peak < TIP_DEG))
+    safe = bool(np.all(peak < SAFETY_THRESHOLD_DEG))
     robot = np.array(path)
     return {
         "family": task.family.name,
@@ -537,9 +528,9 @@ def _row(task: UserTask, path, peak, reached, fallbacks, kept, untrusted, envelo
         "safe": safe,
         "reached": bool(reached),
         "safe_and_reach": bool(safe and reached),
-        "frozen": bool(not reached and _travelled(path, STILL_STEPS) < FROZEN_PATH),
+        "frozen": bool(not reached and _travelled(path, STALL_WINDOW) < FROZEN_PATH),
         "max_tilt_deg": float(np.max(peak, initial=0.0)),
-        "tipped": int(np.sum(peak >= TIP_DEG)),
+        "tipped": int(np.sum(peak >= SAFETY_THRESHOLD_DEG)),
         "start_distance": float(np.linalg.norm(task.goal - task.start)),
         "final_distance": float(np.linalg.norm(task.goal - robot[-1])),
         "path_length": float(np.sum(np.linalg.norm(np.diff(robot, axis=0), axis=1))),

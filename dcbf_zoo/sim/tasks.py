@@ -42,11 +42,18 @@ REFERENCE_PERIOD = 0.04
 """The default scene's control period: 1 cm per 40 ms, 0.25 m/s, the speed of the zoo's data."""
 
 
+def step_budget(distance: float, max_step: float) -> int:
+    """Control steps an episode may take: room for a path 2.5 times the straight `distance` (m) at
+    `max_step` (m) a step, plus 50 steps. Every episode runner's budget (the package's worlds and
+    a user's raw-MJCF scene)."""
+    return int(2.5 * distance / max_step) + 50
+
+
 def default_max_steps(task: Task, config: SceneConfig) -> int:
-    """Room for a path 2.5 times the straight one, plus 50 steps, at one max_step per control step;
-    at control periods shorter than 40 ms, as much time as at 40 ms (a filter holds a robot called
-    faster to the speed of its data, so it needs more, shorter steps)."""
-    steps = int(2.5 * task.distance / config.max_step) + 50
+    """`step_budget` of the task at the scene's max_step; at control periods shorter than 40 ms, as
+    much time as at 40 ms (a filter holds a robot called faster to the speed of its data, so it
+    needs more, shorter steps)."""
+    steps = step_budget(task.distance, config.max_step)
     if config.control_period >= REFERENCE_PERIOD * (1 - 1e-9):
         return steps
     return int(round(steps * REFERENCE_PERIOD / config.control_period))

@@ -4,6 +4,7 @@ Real MuJoCo throughout; scenes of a few objects and episodes of a few dozen cont
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import mujoco
@@ -14,11 +15,9 @@ from toy_barriers import DiscBarrier
 
 from dcbf_zoo.evaluation.user_scenes import (
     FAMILIES,
-    TIP_DEG,
     UserTask,
     _Scene,
     make_task,
-    rotation,
     run_task,
     run_user_scenes,
     run_user_task,
@@ -28,6 +27,8 @@ from dcbf_zoo.evaluation.user_scenes import (
     turned,
 )
 from dcbf_zoo.evaluation.suite import suite_table
+from dcbf_zoo.sim.heading import rotation
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.runtime.mujoco_filter import object_geometry
 from dcbf_zoo.zoo.load import load_barrier
 
@@ -77,7 +78,7 @@ def test_wine_bottles_are_two_geoms_and_cartons_boxes():
 @pytest.mark.parametrize("heading", [90.0, 45.0, 180.0, -33.3])
 def test_turning_a_task_turns_its_objects_start_and_goal(heading):
     base, task = make_task("cartons", 50_003), make_task("cartons", 50_003, heading)
-    turn, c = rotation(heading), base.centre
+    turn, c = rotation(math.radians(heading)), base.centre
     np.testing.assert_allclose(task.positions, (base.positions - c) @ turn.T + c, atol=1e-9)
     np.testing.assert_allclose(task.start, (base.start - c) @ turn.T + c, atol=1e-9)
     np.testing.assert_allclose(task.goal, (base.goal - c) @ turn.T + c, atol=1e-9)
@@ -107,7 +108,7 @@ def test_heading_zero_travels_along_x_and_random_is_drawn_from_the_seed():
 
 def test_do_nothing_tips_a_tall_bottle_on_its_path_and_not_one_beside_it():
     hit = run_task(None, one_bottle(0.0, heading=120.0), max_steps=60)
-    assert not hit["safe"] and hit["tipped"] == 1 and hit["max_tilt_deg"] >= TIP_DEG and hit["reached"]
+    assert not hit["safe"] and hit["tipped"] == 1 and hit["max_tilt_deg"] >= SAFETY_THRESHOLD_DEG and hit["reached"]
     missed = run_task(None, one_bottle(0.2, heading=120.0), max_steps=60)
     assert missed["safe"] and missed["reached"] and missed["max_tilt_deg"] < 1.0
     assert missed["nominal_kept"] == missed["steps"] and missed["fallbacks"] == 0
