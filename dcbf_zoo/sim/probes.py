@@ -16,9 +16,9 @@ import numpy as np
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.heading import turn_points
 from dcbf_zoo.sim.scene import SceneSpec
+from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.sim.world import ClutterWorld
 
-TIPPED_DEG = 15.0
 UPRIGHT_DEG = 5.0
 
 
@@ -38,7 +38,7 @@ class PushOutcome:
 
     @property
     def observed(self) -> str:
-        if self.max_tilt_deg >= TIPPED_DEG:
+        if self.max_tilt_deg >= SAFETY_THRESHOLD_DEG:
             return "tip"
         return "slide" if self.max_tilt_deg < UPRIGHT_DEG and self.slide > 0.01 else "neither"
 
