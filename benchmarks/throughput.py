@@ -786,47 +786,5 @@ def ray_report(args, rows, costs, startups, writes, select) -> None:
     print(f"| {PAPER_BATCHES} refinement batches ({batch} re-simulations each) | " + " | ".join(cells) + " |")
 
 
-def ray_report(args, rows, costs, startups, writes, select) -> None:
-    print(f"1. Ray start-up, a new local instance with {args.workers} CPUs until each worker answers: "
-          f"{min(startups):.1f}-{max(startups):.1f} s ({len(startups)} starts; not counted below)")
-    print(f"\n2. episodes per second on {args.workers} workers (best of {args.repeats} alternated runs each)\n")
-    print("| workload | local pool (episodes/s) | Ray (episodes/s) | Ray / local | target |")
-    print("|---|---|---|---|---|")
-    for label, local_rate, ray_rate, target in rows:
-        met = "–" if target is None else f"≥ {target} ({'met' if ray_rate / local_rate >= target else 'not met'})"
-        print(f"| {label} | {local_rate:.2f} | {ray_rate:.2f} | {ray_rate / local_rate:.2f} | {met} |")
-
-    print("\n3. the driver's own work per episode\n")
-    print(f"- CPU of the driver process in the Ray runs, all told (waiting, receiving, staging, the final commit): "
-          f"collection {1e3 * costs['collect']['driver_cpu']:.2f} ms, benchmark {1e3 * costs['bench']['driver_cpu']:.2f} ms, "
-          f"refinement {1e3 * costs['refine']['driver_cpu']:.2f} ms (its selection included)")
-    print(f"- staging a 4-bottle episode ({writes['stage_bytes'] / 1e3:.0f} kB npz): {1e3 * writes['stage']:.2f} ms "
-          f"({1 / writes['stage']:,.0f} episodes/s, {writes['stage_bytes'] / writes['stage'] / 1e6:.0f} MB/s)")
-    print(f"- at the end, loading the staged episodes and committing the part (Zarr, hashes, the manifest once): "
-          f"{1e3 * writes['commit']:.2f} ms per episode ({1 / writes['commit']:,.0f} episodes/s)")
-    print(f"- appending a benchmark row to results.jsonl: {1e6 * writes['append']:.0f} µs")
-    print("- the manifest is written once per committed part (once per command), never per episode")
-
-    start, intake = max(startups), max(costs["collect"]["driver_cpu"] - writes["commit"], writes["stage"])
-    batch = ROUND.samples * ROUND.branches
-    print("\n4. on paper: one driver on a core of its own, Ray's start-up once; per rollout "
-          f"{costs['collect']['core_s']:.3f} core-s (collection), {costs['refine']['core_s']:.3f} core-s (re-simulation); "
-          f"driver intake {1e3 * intake:.2f} ms per result; per batch the driver also selects ({select:.1f} s) and "
-          f"fine-tunes and measures ({args.finetune_s:.0f} s, --finetune-s)\n")
-    print("| work | " + " | ".join(f"{n} cores" for n in CORES) + " |")
-    print("|---|" + "---|" * len(CORES))
-    cells = []
-    for n in CORES:
-        wall, limit = estimate(PAPER_TRAJECTORIES, costs["collect"]["core_s"], intake, n, serial=PAPER_TRAJECTORIES * writes["commit"])
-        cells.append(f"{minutes(start + wall)} ({limit})")
-    print(f"| {PAPER_TRAJECTORIES:,} trajectories (4 bottles) | " + " | ".join(cells) + " |")
-    cells = []
-    for n in CORES:
-        serial = select + args.finetune_s + batch * writes["commit"]
-        wall, limit = estimate(batch, costs["refine"]["core_s"], intake, n, serial=serial)
-        cells.append(f"{minutes(start + PAPER_BATCHES * wall)} ({limit})")
-    print(f"| {PAPER_BATCHES} refinement batches ({batch} re-simulations each) | " + " | ".join(cells) + " |")
-
-
 if __name__ == "__main__":
     sys.exit(suite.main())
