@@ -3,7 +3,7 @@
 Two ways in:
 
 - `OnnxBarrier`, the kind `dcbf-onnx`: the `encode` / `score` halves of `barriers.inference.Barrier`
-  run on an exported folder's graphs (`dcbf export onnx`), so anything that asks a barrier (the
+  run on an exported folder's graphs (`dcbf export-onnx --barrier NAME`), so anything that asks a barrier (the
   filter, the value map) can ask it; it takes and returns torch tensors like the torch kinds.
 - `FusedSession`: the fused `barrier` graph, one call for every (object, candidate) pair asked,
   into buffers allocated once and reused (IO binding), on one thread, sequential (`fused_session`):
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from dcbf_zoo.barriers._registry import register_barrier
-from dcbf_zoo.barriers.features import LEGACY, check_features, uses_geometry
+from dcbf_zoo.barriers.features import LEGACY, ObjectInputs, check_features
 from dcbf_zoo.barriers.frames import check_frame
 from dcbf_zoo.barriers.onnx_graphs import barrier_graph, encoding_width
 from dcbf_zoo.configs import from_known_fields
@@ -171,11 +171,11 @@ def fused_session(barrier, threads: int = 1) -> FusedSession:
 
 
 @dataclass(frozen=True)
-class OnnxBarrierConfig:
+class OnnxBarrierConfig(ObjectInputs):
     """An exported barrier: where its graphs are, and what they read (from their metadata)."""
 
     folder: str = ""
-    """The folder `dcbf export onnx` wrote (FILES)."""
+    """The folder `dcbf export-onnx --barrier NAME` wrote (FILES)."""
     history: int = 10
     object_features: tuple[str, ...] = LEGACY
     frame: str = "translate"
@@ -190,14 +190,6 @@ class OnnxBarrierConfig:
             raise ValueError(f"OnnxBarrierConfig.history={self.history!r}: expected an integer >= 1")
         check_features(self.object_features)
         check_frame(self.frame)
-
-    @property
-    def uses_geometry(self) -> bool:
-        return uses_geometry(self.object_features)
-
-    @property
-    def canonical(self) -> bool:
-        return self.frame == "canonical"
 
     def to_dict(self) -> dict[str, Any]:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -253,7 +245,7 @@ def read_export(folder: str | Path) -> CheckedExport:
     `OnnxFolderError` naming the first file that is not as the export wrote it."""
     folder = Path(folder)
     if not folder.is_dir():
-        raise OnnxFolderError(f"{folder}: not a folder; expected a folder written by `dcbf export onnx`")
+        raise OnnxFolderError(f"{folder}: not a folder; expected a folder written by `dcbf export-onnx --barrier NAME`")
     values = _manifest(folder)
     config = _config(folder, values)
     data = _checked_files(folder, values)
@@ -270,9 +262,9 @@ def _manifest(folder: Path) -> dict[str, Any]:
     try:
         values = json.loads(_read_plain(path))
     except (ValueError, UnicodeDecodeError):
-        raise OnnxFolderError(f"{path}: not valid JSON; expected the file list `dcbf export onnx` writes") from None
+        raise OnnxFolderError(f"{path}: not valid JSON; expected the file list `dcbf export-onnx --barrier NAME` writes") from None
     if not isinstance(values, dict):
-        raise OnnxFolderError(f"{path}: a JSON {type(values).__name__}; expected the object `dcbf export onnx` writes")
+        raise OnnxFolderError(f"{path}: a JSON {type(values).__name__}; expected the object `dcbf export-onnx --barrier NAME` writes")
     version = values.get("format_version")
     if version != EXPORT_VERSION:
         raise OnnxFolderError(
@@ -303,11 +295,11 @@ def _read_plain(path: Path) -> bytes:
     try:
         info = os.lstat(path)
     except FileNotFoundError:
-        raise OnnxFolderError(f"{path}: missing; expected the file `dcbf export onnx` writes there") from None
+        raise OnnxFolderError(f"{path}: missing; expected the file `dcbf export-onnx --barrier NAME` writes there") from None
     if stat.S_ISLNK(info.st_mode):
         raise OnnxFolderError(f"{path}: a symbolic link; expected a plain file inside the exported folder")
     if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_BYTES:
-        raise OnnxFolderError(f"{path}: not a plain file of at most {MAX_BYTES >> 20} MiB; expected the file `dcbf export onnx` writes")
+        raise OnnxFolderError(f"{path}: not a plain file of at most {MAX_BYTES >> 20} MiB; expected the file `dcbf export-onnx --barrier NAME` writes")
     try:
         with os.fdopen(os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)), "rb") as handle:
             return handle.read(MAX_BYTES + 1)[:MAX_BYTES]
@@ -503,7 +495,7 @@ class OnnxBarrier:
 
 
 def load_onnx_barrier(folder: str | Path) -> OnnxBarrier:
-    """The barrier a `dcbf export onnx` folder holds, once checked against its `export.json`
+    """The barrier a `dcbf export-onnx --barrier NAME` folder holds, once checked against its `export.json`
     (`read_export`), configured and set (`record`) as the export says."""
     checked = read_export(folder)
     return OnnxBarrier(checked.config, checked)

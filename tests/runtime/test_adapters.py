@@ -75,6 +75,7 @@ def test_mujoco_filter_reads_the_one_observation_and_hands_it_to_the_filter(fore
 
 
 def test_the_controller_and_the_wrapper_give_the_filter_the_whole_observation():
+    from dcbf_zoo.control import DoNothing
     from dcbf_zoo.runtime.wrappers import FilteredController, env_observation
 
     class Recording:
@@ -85,21 +86,12 @@ def test_the_controller_and_the_wrapper_give_the_filter_the_whole_observation():
             self.calls.append(extras)
             return np.asarray(u_nom, float), {}
 
-    class Still:
-        name = "still"
-
-        def reset(self):
-            pass
-
-        def act(self, observation):
-            return np.zeros(2)
-
     env = gym.make("dcbf/Clutter-v0", n_objects=3)
     obs, info = env.reset(seed=1)
     seen = env_observation(obs, info)
     assert seen["push_height"] == info["push_height"] and seen["object_sizes"] is obs["object_sizes"]
     recording = Recording()
-    controller = FilteredController(Still(), recording)
+    controller = FilteredController(DoNothing(), recording)  # any nominal: the test is of what the filter is handed
     controller.reset()
     controller.act(env.unwrapped.world.observation(env.unwrapped.task.goal))
     extras = recording.calls[0]
