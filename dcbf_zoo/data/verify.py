@@ -397,5 +397,5 @@ def verify_content(root: Path, parts: list[dict[str, Any]]) -> None:
 
 def _raise_first(root: Path, problems: list[str]) -> None:
     if problems:
-        more = f" (and {len(problems) - 1} more; run `dcbf dataset validate {root}`)" if len(problems) > 1 else ""
+        more = f" (and {len(problems) - 1} more; run `dcbf dataset validate --dataset {root}`)" if len(problems) > 1 else ""
         raise DatasetError(problems[0] + more)

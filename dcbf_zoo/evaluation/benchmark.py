@@ -16,7 +16,7 @@ table's centre (`dcbf_zoo.sim.heading`): a fixed number of degrees, or "random",
 from its seed. `perception` makes the filtered methods see the objects through a perception model
 (noise, delay, dropout; `dcbf_zoo.runtime.perception`) while the world stays exact.
 `friction_cone` elliptic makes the friction the same at every heading (MuJoCo's default pyramid
-is weaker along the diagonals: `benchmarks/heading_physics.py`). All three are recorded in every
+is weaker along the diagonals: `benchmarks/physics.py headings`). All three are recorded in every
 row, and a run folder holds rows of one setting of each only.
 """
 

@@ -4,7 +4,7 @@
 filter chose against its margin (frozen spells shaded, fallbacks ticked, tips as red lines),
 and below it the binding object of every step, the objects that tipped in red. `plot_step_map`
 draws B_global around the robot at one step, from the objects the filter evaluated there
-(`value_map.value_map`, the picture of `dcbf plot value-map`), with the step's candidate fan
+(`value_map.value_map`, the picture of `dcbf value-map`), with the step's candidate fan
 coloured by B and the binding object outlined.
 """
 

@@ -1,4 +1,4 @@
-"""`dcbf plot value-map`: B_global over end-effector positions for one scene (the paper's Fig. 2)."""
+"""`dcbf value-map`: B_global over end-effector positions for one scene (the paper's Fig. 2)."""
 
 from __future__ import annotations
 
@@ -114,7 +114,7 @@ def free_ruled_out(barrier, config: SceneConfig, seeds: list[int], grid: int = G
 
 
 RUNS_DIR = Path("runs") / "value-map"
-"""Where `dcbf plot value-map` draws unless told (not the working directory, where it would pile up)."""
+"""Where `dcbf value-map` draws unless told (not the working directory, where it would pile up)."""
 
 
 def default_out(barriers: list[str], n_objects: int, seed: int, push_steps: int, runs_dir: Path = RUNS_DIR) -> Path:

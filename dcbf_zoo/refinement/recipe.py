@@ -25,7 +25,7 @@ def build_parser() -> ArgumentParser:
     parser = ArgumentParser(prog="recipes/refine.py", description="Refine a barrier for R rounds, then publish the best round.")
     parser.add_argument("--config", action=ActionConfigFile, help="a YAML file of LoopConfig fields")
     parser.add_class_arguments(LoopConfig, nested_key=None, fail_untyped=True)
-    parser.add_argument("--publish", action=ActionYesNo, default=False, help="publish the best round into your own zoo, where dcbf publish writes (dcbf zoo list shows it)")
+    parser.add_argument("--publish", action=ActionYesNo, default=False, help="publish the best round into your own zoo, where dcbf publish writes (dcbf zoo shows it)")
     return parser
 
 

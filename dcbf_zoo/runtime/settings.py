@@ -41,7 +41,7 @@ class FilterConfig:
     into a bottle it slides at full speed) is further into the object for the same move; a lead
     judges the move nearer where the barrier's data would have had the sphere. Measured on the
     Panda made stiff (contact torques fed forward in full): lead 0.5 took it from 69 to 74 of 80
-    validation tasks safely to the goal (`benchmarks/panda_lead.py --contact-feedforward 1`)."""
+    validation tasks safely to the goal (`benchmarks/rates.py panda-lead --contact-feedforward 1`)."""
     control_period: float | None = None
     """Seconds between calls of `step`. None: measured from the `time` each step is given, or,
     without one, taken to be the barrier's own (its card's envelope)."""
@@ -119,7 +119,7 @@ class Deployment:
     """Torch threads for the barrier's inference, set for each step and restored after. At the
     filter's batch sizes more threads gain little on idle cores, and with a core busy they cost
     stalls: at N = 40 on two cores one thread's 95th-percentile step is about a third of two's
-    (`python benchmarks/filter_latency.py --busy-core`)."""
+    (`python benchmarks/latency.py filter --busy-core`)."""
     backend: str = "torch"
     """What runs the barrier: `torch`, or `onnxruntime` (its encode and score ONNX graphs, on `threads`
     threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""

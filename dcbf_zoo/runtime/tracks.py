@@ -8,7 +8,7 @@ its object, as a tracker keeps an identity). The filter's rule, per object:
   judged by the barrier as any object is (its history goes on, and does not start over). (Also
   forbidding moves toward a held object within reach of the robot was tried: it saved one
   occluded bottle in a test scene and cost three more tips over the robustness suite's 220
-  occluded tasks, `benchmarks/robustness_suite.py --settings dropout`, so it is not the rule);
+  occluded tasks, `benchmarks/rates.py robustness --settings dropout`, so it is not the rule);
 - *unknown*: missing for longer. Its last state says where it was, not where it is, and a
   frozen history would tell the barrier it is at rest, which nothing backs. So the barrier does
   not judge it; instead, while its last seen position is within the filter's radius of the robot,

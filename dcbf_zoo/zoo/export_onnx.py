@@ -1,4 +1,4 @@
-"""`dcbf export onnx NAME --out DIR`: a published barrier as ONNX graphs, checked against torch first.
+"""`dcbf export-onnx --barrier NAME --out DIR`: a published barrier as ONNX graphs, checked against torch first.
 
 The folder gets the three graphs of `barriers.onnx_graphs` (encode, score, and the two fused), each
 carrying the card's name, the weights' checksum, the config (features, frame), the envelope and the
@@ -314,7 +314,7 @@ def check_destination(out: Path) -> None:
         foreign = sorted(p.name for p in out.iterdir() if p.name not in WRITTEN and not p.name.endswith(".tmp"))
         if foreign:
             raise ExportFolderError(
-                f"--out {out} holds {foreign[:5]}, which no export wrote; expected an empty folder or one `dcbf export onnx` wrote (it is replaced whole)"
+                f"--out {out} holds {foreign[:5]}, which no export wrote; expected an empty folder or one `dcbf export-onnx` wrote (it is replaced whole)"
             )
 
 

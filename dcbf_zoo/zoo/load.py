@@ -78,7 +78,7 @@ def resolve(reference: str | Path, cards_dir: str | Path | None = None) -> Path:
         return folder
     if not is_name(text):
         raise BarrierLoadError(f"barrier reference {text!r} is not a zoo name; expected {NAME_RULE}, or a folder written as a path (e.g. './folder')")
-    found = zoo_entries(cards_dir)  # the same entries `dcbf zoo list` shows, so both agree on which folder a name means
+    found = zoo_entries(cards_dir)  # the same entries `dcbf zoo` shows, so both agree on which folder a name means
     if text not in found:
         aliased = alias_entries(cards_dir)
         if text in aliased:

@@ -1,4 +1,4 @@
-"""`dcbf publish CHECKPOINT --name NAME`: a Lightning checkpoint becomes a published barrier.
+"""`dcbf publish --checkpoint CHECKPOINT --barrier NAME`: a Lightning checkpoint becomes a published barrier.
 
 The checkpoint is read with `torch.load(weights_only=True)` (no arbitrary objects) and must come
 from a whole fit (no fast_dev_run, every batch of every epoch), the barrier is re-measured on
@@ -164,7 +164,7 @@ def publish(
     data = checkpoint["dcbf"]["data"]
     hyper = public(checkpoint["hyper_parameters"])
     training = {
-        "command": command or f"python recipes/train.py fit --config <config>  # then: dcbf publish <ckpt> --name {name}",
+        "command": command or f"python recipes/train.py fit --config <config>  # then: dcbf publish --checkpoint <ckpt> --barrier {name}",
         "hyperparameters": hyper,
         "data_hyperparameters": public(checkpoint["datamodule_hyper_parameters"]),
         "transitions": data["transitions"],

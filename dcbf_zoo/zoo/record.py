@@ -80,7 +80,7 @@ class BarrierRecord:
     """MuJoCo, torch and NumPy that measured `benchmark` and `calibration` (they can be newer than
     the weights: `dcbf benchmark --update-cards` rewrites them)."""
     exports: list[dict[str, Any]] = field(default_factory=list)
-    """Folders of graphs exported from these weights for other runtimes (`dcbf export onnx NAME
+    """Folders of graphs exported from these weights for other runtimes (`dcbf export-onnx --barrier NAME
     --out DIR --record`, `zoo.export_onnx.export_entry`), one per folder: format, folder, opset,
     the weights' checksum the graphs carry, files {name: {sha256, bytes}}, the check against torch,
     versions, UTC date. Empty for a card never exported, which then reads and renders as cards
@@ -323,7 +323,7 @@ class BarrierRecord:
         return lines
 
     def registry_entry(self) -> dict[str, Any]:
-        """What `dcbf zoo list` shows."""
+        """What `dcbf zoo` shows."""
         return {
             "name": self.name,
             "dataset": " + ".join(f"{d['name']}@{d['version']}" for d in self.training_data),

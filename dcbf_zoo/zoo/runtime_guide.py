@@ -52,7 +52,7 @@ def _before(name: str) -> list[str]:
         f"`encode.onnx`, `score.onnx` and `barrier.onnx` (ONNX opset {OPSET}, float32 in and out) answer the barrier B for",
         "object histories and robot positions: B >= 0 is safe. What follows is the rest of a filter step, as",
         "`dcbf_zoo.runtime.SafetyFilter` takes it at this barrier's own period on exact states of every object,",
-        "with the settings this barrier's card publishes. Written by `dcbf export onnx`; the numbers are this barrier's.",
+        "with the settings this barrier's card publishes. Written by `dcbf export-onnx`; the numbers are this barrier's.",
         "",
         "## Before loading the graphs",
         "",
