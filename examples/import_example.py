@@ -217,8 +217,8 @@ def import_and_check(table: Path, dataset: Path, name: str, source: str) -> None
     if (dataset / "manifest.json").exists():
         print(f"{dataset}: already imported; reused")
     else:
-        dcbf("dataset", "import", str(table), "--out", str(dataset), "--name", name, "--license", "cc-by-4.0", "--source", source)
-    dcbf("dataset", "validate", str(dataset))
+        dcbf("dataset", "import", "--steps", str(table), "--out", str(dataset), "--name", name, "--license", "cc-by-4.0", "--source", source)
+    dcbf("dataset", "validate", "--dataset", str(dataset))
 
 
 def main() -> None:
@@ -250,7 +250,7 @@ def main() -> None:
     datasets = {"tilt": out / "pantry-tilt", "hold": out / "pantry-hold"}
     import_and_check(out / "pantry-tilt.parquet", datasets["tilt"], "pantry-tilt", source + " (labels by tilt)")
     import_and_check(out / "pantry-hold.parquet", datasets["hold"], "pantry-hold", source + f" (its own {args.hold}-step hold labels)")
-    dcbf("dataset", "info", str(datasets["hold"]))
+    dcbf("dataset", "info", "--dataset", str(datasets["hold"]))
 
     barriers = {"straight, no filter": None, BARRIER: load_barrier(BARRIER)}
     for labels, dataset in datasets.items():
