@@ -39,7 +39,7 @@ def test_every_link_is_a_file_or_page_that_exists():
 
 
 def test_the_zoo_table_is_the_cards():
-    check_zoo_table(README, "Published so far (`dcbf zoo list`")
+    check_zoo_table(README, "Published so far (`dcbf zoo`")
 
 
 def test_the_headline_rates_are_docs_benchmark_results():
