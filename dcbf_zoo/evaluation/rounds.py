@@ -21,7 +21,8 @@ import numpy as np
 from dcbf_zoo.barriers.inference import transition_values
 from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
-from dcbf_zoo.evaluation.value_map import free_ruled_out
+from dcbf_zoo.evaluation.value_map import PushedScene, free_ruled_out, pushed_scene
+from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.zoo.reference import BarrierReference
 
 
@@ -42,50 +43,61 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
-class BoundarySamples:
-    """Held-out samples near the starting barrier's boundary."""
+class Yardstick:
+    """What every round of a loop is measured on, built once for the loop: the held-out boundary
+    samples, and the seeded scenes with each seed's scene pushed once (the push is Do Nothing's
+    alone, the same for every barrier)."""
 
-    transitions: TransitionSet
-    """Every sample of the starting version."""
-    which: np.ndarray
-    """(K,) indices into `transitions` of the validation samples with |B| <= band."""
+    boundary: TransitionSet
+    """The validation samples of the starting version with |B| <= band under the starting barrier."""
+    config: SceneConfig
+    """The seeded scenes' config (`closed_loop.scene_for`)."""
+    seeds: list[int]
+    scenes: list[PushedScene]
+    """Each seed's scene after `EvalConfig.push_steps` Do Nothing steps."""
+    grid: int
+    """Value-map lattice for the conservativeness measure."""
+    margin: float
+    """The filter's acceptance margin in the closed-loop measurements."""
 
 
-def boundary_samples(dataset: str, version: str, start: str, band: float) -> BoundarySamples:
-    """The validation samples of `dataset@version` with |B| <= band under the barrier `start`."""
+def yardstick(dataset: str, version: str, start: str, band: float, evaluation: EvalConfig, margin: float = 0.0) -> Yardstick:
+    """The loop's yardstick: the boundary samples of `dataset@version` (|B| <= band under the
+    barrier `start`) and its seeded scenes, each pushed once."""
     from dcbf_zoo.training.datamodule import BarrierDataModule  # lightning: loaded when the loop runs
 
     barrier = BarrierReference(start).barrier()
     dm = BarrierDataModule(dataset=dataset, version=version, history=barrier.config.history, free_space_keep=1.0)
     dm.setup("validate")
-    b = transition_values(barrier, dm.transitions)
-    return BoundarySamples(dm.transitions, dm.val_idx[np.abs(b[dm.val_idx]) <= band])
-
-
-def sign_errors(barrier, boundary: BoundarySamples) -> dict[str, float]:
-    """False-safe (B >= 0 on unsafe) and false-unsafe (B < 0 on safe) rates on the boundary samples."""
-    t = boundary.transitions
+    t = dm.transitions
+    which = dm.val_idx[np.abs(transition_values(barrier, t)[dm.val_idx]) <= band]
     # the samples alone, scored in batches of their own (as every loop before scored them)
-    sub = TransitionSet(t.tracks, t.robot, t.index.take(boundary.which), t.config, {}, sizes=t.sizes, push=t.push)
-    b = transition_values(barrier, sub)
-    unsafe = sub.index.label == 1
+    boundary = TransitionSet(t.tracks, t.robot, t.index.take(which), t.config, {}, sizes=t.sizes, push=t.push)
+    config = scene_for(evaluation.objects, family_name=evaluation.family)
+    seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
+    scenes = [pushed_scene(config, seed, evaluation.push_steps) for seed in seeds]
+    return Yardstick(boundary, config, seeds, scenes, evaluation.grid, margin)
+
+
+def sign_errors(barrier, boundary: TransitionSet) -> dict[str, float]:
+    """False-safe (B >= 0 on unsafe) and false-unsafe (B < 0 on safe) rates on the boundary samples."""
+    b = transition_values(barrier, boundary)
+    unsafe = boundary.index.label == 1
     return {
-        "boundary_samples": int(len(boundary.which)),
+        "boundary_samples": len(boundary),
         "false_safe": float(np.mean(b[unsafe] >= 0)) if unsafe.any() else float("nan"),
         "false_unsafe": float(np.mean(b[~unsafe] < 0)) if (~unsafe).any() else float("nan"),
     }
 
 
-def measure(reference: str, boundary: BoundarySamples, evaluation: EvalConfig, margin: float = 0.0) -> dict[str, float]:
+def measure(reference: str, on: Yardstick) -> dict[str, float]:
     """Every measurement of the barrier `reference` (a published name or folder, or a .ckpt): its
     sign errors on the boundary samples, its conservativeness (`free_ruled_out`: the paper's Fig. 2
     is drawn under contact) and Do Nothing behind its filter, on the loop's seeded scenes."""
     barrier = BarrierReference(str(reference)).barrier()
-    config = scene_for(evaluation.objects, family_name=evaluation.family)
-    seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
-    metrics = sign_errors(barrier, boundary)
-    metrics["conservativeness"] = free_ruled_out(barrier, config, seeds, evaluation.grid, evaluation.push_steps)
-    metrics.update(rates(filtered_episodes(barrier, config, seeds, margin=margin)))
+    metrics = sign_errors(barrier, on.boundary)
+    metrics["conservativeness"] = free_ruled_out(barrier, on.scenes, on.config, on.grid)
+    metrics.update(rates(filtered_episodes(barrier, on.config, on.seeds, margin=on.margin)))
     errors = [metrics[k] for k in ("false_safe", "false_unsafe") if not math.isnan(metrics[k])]
     metrics["boundary_balanced_acc"] = 1.0 - float(np.mean(errors)) if errors else 0.0
     return metrics

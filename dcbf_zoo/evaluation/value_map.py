@@ -71,6 +71,8 @@ class PushedScene:
     """(push_steps + 1, N, 4) the objects' states from the start."""
     robot: np.ndarray
     """(2,) where the end effector stands after the push."""
+    shapes: np.ndarray
+    """(N, 3) the objects' geometry (`scene_geometry`), for a barrier that reads it."""
 
     def window(self, history: int) -> np.ndarray:
         """(history, N, 4) the last `history` states, the first repeated where there are fewer."""
@@ -79,9 +81,9 @@ class PushedScene:
             window = np.concatenate([np.repeat(window[:1], history - len(window), axis=0), window])
         return window
 
-    def geometry(self, barrier, config: SceneConfig) -> np.ndarray | None:
-        """The objects' geometry (`scene_geometry`) when the barrier reads it, else None."""
-        return scene_geometry(self.spec, config) if getattr(barrier.config, "uses_geometry", False) else None
+    def geometry(self, barrier) -> np.ndarray | None:
+        """The objects' geometry when the barrier reads it, else None."""
+        return self.shapes if getattr(barrier.config, "uses_geometry", False) else None
 
 
 def pushed_scene(config: SceneConfig, seed: int, push_steps: int) -> PushedScene:
@@ -94,18 +96,17 @@ def pushed_scene(config: SceneConfig, seed: int, push_steps: int) -> PushedScene
     for _ in range(push_steps):
         world.step(nominal.act({"robot": world.robot_xy, "goal": task.goal, "objects": states[-1]}))
         states.append(world.object_states())
-    return PushedScene(spec, task, np.array(states), world.robot_xy)
+    return PushedScene(spec, task, np.array(states), world.robot_xy, scene_geometry(spec, config))
 
 
-def free_ruled_out(barrier, config: SceneConfig, seeds: list[int], grid: int = GRID, push_steps: int = 0) -> float:
-    """Mean over the seeds' scenes (after `push_steps` Do Nothing steps, so that bottles are in
+def free_ruled_out(barrier, scenes: list[PushedScene], config: SceneConfig, grid: int = GRID) -> float:
+    """Mean over pushed scenes (`pushed_scene`: after some Do Nothing steps, so that bottles are in
     contact) of the share of free end-effector positions in the object area (clear of every
     object, so safe by ground truth) that B_global rules out: how conservative the barrier is."""
     shares = []
-    for seed in seeds:
-        scene = pushed_scene(config, seed, push_steps)
+    for scene in scenes:
         window = scene.window(barrier.config.history)
-        xs, ys, values = value_map(barrier, window, config.area, grid=grid, geometry=scene.geometry(barrier, config))
+        xs, ys, values = value_map(barrier, window, config.area, grid=grid, geometry=scene.geometry(barrier))
         points = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
         clearance = np.min(np.linalg.norm(points[:, None] - window[-1, None, :, :2], axis=2), axis=1)
         free = clearance > config.largest_radius + config.ee_radius
@@ -137,7 +138,7 @@ def plot_value_maps(barriers: list[str], n_objects: int, seed: int, out: Path, p
     window, task, robot = scene.window(loaded[0].config.history), scene.task, scene.robot
     fig, axes = plt.subplots(1, len(loaded), figsize=(5.2 * len(loaded), 4.6), squeeze=False)
     for ax, name, barrier in zip(axes[0], barriers, loaded):
-        geometry = scene.geometry(barrier, config)
+        geometry = scene.geometry(barrier)
         xs, ys, values = value_map(barrier, window[-barrier.config.history :], config.table_size, geometry=geometry)
         limit = float(np.nanmax(np.abs(values[np.isfinite(values)]))) or 1.0
         image = ax.pcolormesh(xs, ys, values, cmap="RdBu", vmin=-limit, vmax=limit, shading="auto")

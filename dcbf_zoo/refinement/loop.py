@@ -19,7 +19,7 @@ from typing import Any
 
 from dcbf_zoo.barriers.inference import torch_threads
 from dcbf_zoo.data.dataset import open_dataset
-from dcbf_zoo.evaluation.rounds import EvalConfig, boundary_samples, measure, plot_rounds
+from dcbf_zoo.evaluation.rounds import EvalConfig, Yardstick, measure, plot_rounds, yardstick
 from dcbf_zoo.files import atomic_write_text
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.refinement.round import RefineConfig, refine
@@ -102,13 +102,13 @@ def _round_source(state: dict[str, Any], state_path: Path, r: int, dataset: str)
     return state["pending"]["source_version"]
 
 
-def _run_round(config: LoopConfig, r: int, previous: str, source: str, boundary, out: Path) -> dict[str, Any]:
+def _run_round(config: LoopConfig, r: int, previous: str, source: str, on: Yardstick, out: Path) -> dict[str, Any]:
     """Round r: refine `source` with `previous`, fine-tune on the new version, measure; its record."""
     started_wall, started_cpu = time.perf_counter(), _cpu_seconds()
     settings = RefineConfig(**{**asdict(config.refine), "seed": config.refine.seed + r})
     entry = refine(config.dataset, previous, settings, version=source, workers=config.workers, progress=True, executor=config.executor)
     checkpoint = finetune(previous, config.dataset, entry["id"], config.finetune, out / f"round{r:02d}")
-    metrics = measure(checkpoint, boundary, config.evaluation, config.margin)
+    metrics = measure(checkpoint, on)
     return {
         "round": r,
         "version": entry["id"],
@@ -128,15 +128,15 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.json"
     state = _open_state(config, state_path)
-    boundary = boundary_samples(config.dataset, state["start_version"], config.start, config.refine.band)
+    on = yardstick(config.dataset, state["start_version"], config.start, config.refine.band, config.evaluation, config.margin)
     if "round0" not in state:
-        state["round0"] = measure(config.start, boundary, config.evaluation, config.margin)
+        state["round0"] = measure(config.start, on)
         atomic_write_text(state_path, json.dumps(state, indent=2))
         log(f"round 0 (start): {state['round0']}")
     previous = state["rounds"][-1]["checkpoint"] if state["rounds"] else config.start
     for r in range(len(state["rounds"]) + 1, config.rounds + 1):
         source = _round_source(state, state_path, r, config.dataset)
-        record = _run_round(config, r, previous, source, boundary, out)
+        record = _run_round(config, r, previous, source, on, out)
         state["rounds"].append(record)
         state.pop("pending", None)
         atomic_write_text(state_path, json.dumps(state, indent=2))

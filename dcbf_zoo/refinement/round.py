@@ -240,9 +240,9 @@ def refine(
     `executor` runs the re-simulations (default: local worker processes); its workers read the
     dataset at `root`, so on a cluster that folder must be at the same path on every node."""
     root = Path(root)
+    barrier, producer_id = load_refining_barrier(barrier_ref)
     ds_version = open_dataset(root, version)
     ds_version.require_states("a refinement round")
-    barrier, producer_id = load_refining_barrier(barrier_ref)
     if executor is not None:
         executor.connect(workers)  # before the transaction: waiting for a cluster must not block the dataset's other writers
     # the barrier by name and checksum: the same checkpoint under another path is the same run
