@@ -30,10 +30,9 @@ from dcbf_zoo.control.baselines import CONTROLLERS
 from dcbf_zoo.evaluation import benchmark as bench
 from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, benchmark_scene, recorded_versions, wilson
 from dcbf_zoo.evaluation.calibrate import CALIBRATION_SEED, CalibrationConfig, sweep
-from dcbf_zoo.evaluation.closed_loop import filtered_nominal, published_barrier, scene_filter, scene_for
+from dcbf_zoo.evaluation.closed_loop import filtered_nominal, make_perception, published_barrier, scene_filter, scene_for
 from dcbf_zoo.evaluation.reproduce import check_rates
-from dcbf_zoo.evaluation.suite import USER_SCENES, cell_folder, run_suite
-from dcbf_zoo.evaluation.user_scenes import FAMILIES, HEADINGS, run_user_scenes
+from dcbf_zoo.evaluation.suite import cell_folder, run_suite, suite_table
 from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.filter import SafetyFilter
@@ -46,6 +45,8 @@ from dcbf_zoo.sim.tasks import make_episode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # run as a script from the repository root
 from harness import Suite, arg, one_torch_thread, take_turns  # noqa: E402
+from user_loop import USER_CELL, run_user_scenes, user_cell  # noqa: E402
+from user_world import FAMILIES, HEADINGS  # noqa: E402
 
 suite = Suite(__doc__)
 BARRIER = "bottles4-hold10-refined-s0.01"
@@ -490,10 +491,11 @@ SETTINGS = {
     "dropout": dict(heading=0.0, perception="dropout=0.02,dropout_steps=5"),
 }
 QUARTER = (90.0, 180.0, 270.0)
+USER_SEED_OFFSET = 40_000
+"""User-scene tasks are seeds --seed + 40000 + k (50000+ for the default 10000): scenes of their own."""
 
 
-def rows_of(folder: Path, name: str) -> list[dict]:
-    path = folder / ("rows.jsonl" if name == USER_SCENES else "results.jsonl")
+def rows_of(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
@@ -510,7 +512,8 @@ def task_key(row: dict) -> tuple:
 
 
 def run_setting(name: str, barrier: str, plan, args) -> list[dict]:
-    """Rows of every cell of `plan` under setting `name`, each with its cell's name."""
+    """Rows of every cell of `plan` (and of every user family, unless --no-user-scenes) under
+    setting `name`, each with its cell's name."""
     settings = SETTINGS[name]
     headings = QUARTER if settings["heading"] == "quarter" else (settings["heading"],)
     rows = []
@@ -521,8 +524,12 @@ def run_setting(name: str, barrier: str, plan, args) -> list[dict]:
         out = Path(args.out) / barrier / (name if len(headings) == 1 else f"{name}-{heading:g}")
         run_suite(plan, base, out, workers=args.workers, progress=False, log=lambda _: None)
         for cell, counts in plan:
-            for row in rows_of(cell_folder(out, cell, counts), cell):
-                rows.append({**row, "cell": f"user:{row['family']}" if cell == USER_SCENES else f"{cell}-{row['objects']}"})
+            rows += [{**row, "cell": f"{cell}-{row['objects']}"} for row in rows_of(cell_folder(out, cell, counts) / "results.jsonl")]
+        if not args.no_user_scenes:
+            seeds = range(args.seed + USER_SEED_OFFSET, args.seed + USER_SEED_OFFSET + args.episodes)
+            seen = make_perception(base.perception) if base.perception else None  # reseeded per task
+            user_cell(base.methods, heading, seeds, out / USER_CELL, seen, workers=args.workers, progress=False)
+            rows += [{**row, "cell": f"user:{row['family']}"} for row in rows_of(out / USER_CELL / "rows.jsonl")]
     return rows
 
 
@@ -560,7 +567,7 @@ def robustness_suite(args) -> None:
 
 Each setting runs the same tasks (seeds --seed + k, the suite's 10000+, and the user scenes'
 50000+) of the generalisation suite's families at --objects objects plus every raw-MJCF user
-family (`evaluation.user_scenes`), Do Nothing through the barrier, and prints one table: per cell,
+family (`benchmarks/user_world.py`, run by `benchmarks/user_loop.py`), Do Nothing through the barrier, and prints one table: per cell,
 safe-and-reach and safe under each setting, the change from the exact run, and how many
 episodes ended farther from their goal than they started (the issue's "it may stop, never
 flee"). Settings:
@@ -578,10 +585,10 @@ Every cell's rows stay in --out (resumable, as every benchmark folder).
     from dcbf_zoo.zoo import load_barrier
 
     barrier = load_barrier(args.barrier).record.name  # the real card's name, also behind an alias
-    plan = tuple((family, (args.objects,)) for family in args.families) + (() if args.no_user_scenes else ((USER_SCENES, ()),))
+    plan = tuple((family, (args.objects,)) for family in args.families)
     results = {name: summary(run_setting(name, barrier, plan, args)) for name in args.settings}
     reference = results.get("exact")
-    print(f"{barrier}: {args.episodes} tasks per cell (seeds {args.seed}+; user scenes {args.seed + 40_000}+), Do Nothing through the filter\n")
+    print(f"{barrier}: {args.episodes} tasks per cell (seeds {args.seed}+; user scenes {args.seed + USER_SEED_OFFSET}+), Do Nothing through the filter\n")
     head = " | ".join(f"{name}: S&R / safe{' (Δ S&R)' if reference and name != 'exact' else ''}" for name in args.settings)
     print(f"| cell | {head} | ended farther than it started |")
     print("|---" * (len(args.settings) + 2) + "|")
@@ -675,6 +682,8 @@ def noise_table(args, families: dict[str, Any], log) -> None:
     arg("--objects", type=int, default=None, help="objects per scene instead of each family's own (quick runs)"),
     arg("--max-steps", type=int, default=None, help="control steps per task (default: 2.5 x the straight path + 50)"),
     arg("--workers", type=int, default=1),
+    arg("--cell", default=None, help="instead of the tables: write the suite-schema cell of every family here (rows.jsonl, cells.md)"),
+    arg("--methods", nargs="+", default=None, help="--cell: do_nothing and ours:NAME (default: do_nothing, ours:--barrier)"),
 )
 def user_scenes(args) -> None:
     """A barrier on scenes written outside the package, turned and seen through noise (issues 23, 24).
@@ -683,8 +692,9 @@ def user_scenes(args) -> None:
         [--families thin-tall-bottles four-sizes ...] [--headings +x,+y,45,-x,random]
         [--noise none 2mm 5mm 1cm] [--noise-families four-sizes] [--delay 0] [--workers 2]
 
-The scenes are `dcbf_zoo.evaluation.user_scenes`: raw MJCF (objects `item*`, a 2.5 cm mocap
-sphere `pusher`, 40 ms control period, 1 cm waypoints), Do Nothing behind `MujocoSafetyFilter`.
+The scenes are `benchmarks/user_world.py`'s: raw MJCF (objects `item*`, a 2.5 cm mocap
+sphere `pusher`, 40 ms control period, 1 cm waypoints), Do Nothing behind `MujocoSafetyFilter`
+(`benchmarks/user_loop.py`).
 Tasks are seeded `--seed`, `--seed` + 1, ... (default 50000+, apart from the benchmark's 10000+);
 the same seeds at every heading, so a column is the same layouts turned ("random": a heading
 drawn per task from its seed).
@@ -695,9 +705,20 @@ from the goal, hardly moving) and how many tipped something:
 2. noise on the object states the filter reads (`--noise` levels: `dcbf_zoo.runtime.Perception`'s
    Gaussian noise on x, y, z and on the tilt, per object per step, plus `--delay` whole steps),
    travel along +x, each cell with the mean final and start distances to the goal.
+
+With `--cell FOLDER`, instead: one cell per family in the generalisation suite's schema, Do Nothing
+and each of `--methods` at the one heading of `--headings` (the `user-mjcf` cells committed
+beside the suite, e.g. `docs/benchmark-headings/heading-random/user-mjcf`, came from
+`--cell FOLDER --methods do_nothing ours:mixed-canonical-refined ours:mixed-refined --tasks 20 --headings random --workers 2`).
 """
     args.seeds = list(range(args.seed, args.seed + args.tasks))
     args.headings = [h.strip() for h in args.headings.split(",") if h.strip()]
+    if args.cell:
+        (heading,) = [HEADINGS.get(h, h) if h in HEADINGS else float(h) for h in args.headings]
+        methods = args.methods or ["do_nothing", f"ours:{args.barrier}"]
+        cells = user_cell(methods, heading, args.seeds, Path(args.cell), workers=args.workers, progress=False)
+        print(suite_table(cells))
+        return
     families = {n: f if args.objects is None else replace(f, n_objects=args.objects) for n, f in FAMILIES.items()}
     started = time.perf_counter()
     if args.headings:

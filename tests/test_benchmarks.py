@@ -18,7 +18,9 @@ from pinned import exact_on_pinned_stack
 from dcbf_zoo.evaluation.benchmark import recorded_versions
 
 ROOT = Path(__file__).resolve().parents[1]
-ENTRY_POINTS = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py") if p.name != "harness.py")
+HELPERS = ("harness.py", "user_world.py", "user_loop.py")
+"""Modules of benchmarks/ that the entry points import: the harness, and the outsider's world and its loop."""
+ENTRY_POINTS = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py") if p.name not in HELPERS)
 OTHERS = ("tools/compare_datasets.py", "examples/import_example.py")
 """Scripts outside benchmarks/ that measure nothing but run here the same way."""
 

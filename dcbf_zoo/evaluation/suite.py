@@ -21,15 +21,10 @@ from typing import Any, Callable
 from dcbf_zoo._version import describe as describe_versions
 from dcbf_zoo._version import stack_versions
 from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, settings_line, summarise, write_results
-from dcbf_zoo.evaluation.closed_loop import make_perception, scene_for
-from dcbf_zoo.evaluation.user_scenes import FAMILIES, run_user_scenes
-from dcbf_zoo.evaluation.user_scenes import summarise as summarise_user
+from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.jobs import Executor
 from dcbf_zoo.zoo.load import list_barriers
 
-USER_SCENES = "user-mjcf"
-"""The cell of scenes written as raw MJCF outside the package (`evaluation.user_scenes`: other
-names, boxes and necked bottles, another pusher), every one of its families."""
 PERCEIVED = "mixed-perceived"
 """The perception cell: the `mixed` family with the learned filters seeing its objects through
 `PERCEIVED_SPEC` (a suite run with its own `--perception` applies that one here too)."""
@@ -37,7 +32,7 @@ PERCEIVED_SPEC = "noise=0.005,tilt=1.5,delay=1"
 """5 mm and 1.5 degrees of noise on every object state, one step late (issue 24's first target)."""
 SUITES: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
     "generalisation": (
-        ("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (PERCEIVED, (40,)), (USER_SCENES, ()),
+        ("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (PERCEIVED, (40,)),
     ),
 }
 SUITE_METHODS = (
@@ -88,38 +83,13 @@ def family_cell(family: str, counts: tuple[int, ...], base: BenchmarkConfig, fol
 CellRunner = Callable[..., list[dict[str, Any]]]
 """How a suite runs one cell: (name, counts, base, folder, **run) -> summary cells, each with
 `family` (the cell's name), `density` and the keys of `summarise`'s cells."""
-USER_SEED_OFFSET = 40_000
-"""User-scene tasks are seeds base.seed + 40000 + k (50000+ for the benchmark's 10000): scenes of their own."""
-
-
-def user_scenes_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, workers: int = 2, progress: bool = True, **_: Any) -> list[dict[str, Any]]:
-    """The raw-MJCF cell: every user-scene family, `base.episodes` tasks each, Do Nothing and each
-    published barrier of `base.methods` (the oracle and the baselines need the package's world and
-    are left out), at `base.heading` and through `base.perception`; rows in `folder/rows.jsonl`.
-    Each family is a cell of its own, named `user:<family>`."""
-    seeds = range(base.seed + USER_SEED_OFFSET, base.seed + USER_SEED_OFFSET + base.episodes)
-    perception = make_perception(base.perception) if base.perception else None  # reseeded per task
-    rows = []
-    for method in (m for m in base.methods if m == "do_nothing" or m.startswith("ours:")):
-        barrier = None if method == "do_nothing" else method.split(":", 1)[1]
-        for row in run_user_scenes(barrier, list(FAMILIES), [base.heading], seeds, perception, workers=workers, progress=progress):
-            rows.append({**row, "barrier": row["barrier"] or "do-nothing"})
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "rows.jsonl").write_text("".join(json.dumps(r, sort_keys=True, default=float) + "\n" for r in rows))
-    cells = summarise_user(rows)
-    for cell in cells:
-        cell["family"] = f"user:{cell['family']}"
-    (folder / "cells.md").write_text(suite_table(cells) + "\n")
-    return cells
-
-
 def perceived_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, **run: Any) -> list[dict[str, Any]]:
     """The `mixed` family's cell with the filters seeing through perception (`PERCEIVED_SPEC`, or the base's own)."""
     cells = family_cell("mixed", counts, replace(base, perception=base.perception or PERCEIVED_SPEC), folder, **run)
     return [{**cell, "family": name} for cell in cells]
 
 
-CELL_RUNNERS: dict[str, CellRunner] = {USER_SCENES: user_scenes_cell, PERCEIVED: perceived_cell}
+CELL_RUNNERS: dict[str, CellRunner] = {PERCEIVED: perceived_cell}
 """Cells that are not a scene family of the package, by the name a plan gives them (any other
 name is a family, run by `family_cell`)."""
 

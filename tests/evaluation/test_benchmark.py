@@ -198,20 +198,6 @@ def test_a_panda_benchmark_counts_arm_contacts_and_tracking_and_keeps_its_rows_a
         BenchmarkConfig(methods=("do_nothing",), robot="ur5")
 
 
-def test_the_suites_user_scene_cell_runs_every_raw_mjcf_family_at_the_suites_heading(tmp_path):
-    from dcbf_zoo.evaluation.benchmark import BenchmarkConfig
-    from dcbf_zoo.evaluation.suite import USER_SCENES, cell_folder, run_suite, suite_table
-    from dcbf_zoo.evaluation.user_scenes import FAMILIES
-
-    base = BenchmarkConfig(methods=("do_nothing", "oracle"), episodes=1, heading="random")
-    cells = run_suite(((USER_SCENES, ()),), base, tmp_path, workers=2, progress=False, log=lambda _: None)
-    assert [c["family"] for c in cells] == [f"user:{family}" for family in FAMILIES]  # the oracle needs our world: left out
-    assert {c["method"] for c in cells} == {"do_nothing"} and {c["heading"] for c in cells} == {"random"}
-    rows = [json.loads(line) for line in (cell_folder(tmp_path, USER_SCENES, ()) / "rows.jsonl").read_text().splitlines()]
-    assert {r["seed"] for r in rows} == {50_000}
-    assert "| user:cartons |" in suite_table(cells)
-
-
 def test_the_suites_perception_cell_is_the_mixed_family_seen_through_noise_and_delay(tmp_path):
     from dcbf_zoo.evaluation.benchmark import BenchmarkConfig
     from dcbf_zoo.evaluation.suite import PERCEIVED, PERCEIVED_SPEC, SUITES, cell_folder, run_suite

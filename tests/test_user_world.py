@@ -1,11 +1,16 @@
-"""User scenes: raw MJCF written outside dcbf_zoo.sim, turned tasks, and the closed loop on them.
+"""The outsider's world (benchmarks/user_world.py: raw MJCF written from scratch, turned tasks) and
+the closed loop a user runs on it through the package's filter (benchmarks/user_loop.py).
 
 Real MuJoCo throughout; scenes of a few objects and episodes of a few dozen control steps."""
 
 from __future__ import annotations
 
+import ast
+import json
 import math
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -13,19 +18,11 @@ import pytest
 
 from toy_barriers import DiscBarrier
 
-from dcbf_zoo.evaluation.user_scenes import (
-    FAMILIES,
-    UserTask,
-    _Scene,
-    make_task,
-    run_task,
-    run_user_scenes,
-    run_user_task,
-    summarise,
-    task_heading,
-    task_mjcf,
-    turned,
-)
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+sys.path.insert(0, str(BENCHMARKS))
+from user_loop import USER_CELL, _Scene, run_task, run_user_scenes, run_user_task, summarise, user_cell  # noqa: E402
+from user_world import FAMILIES, UserTask, make_task, task_heading, task_mjcf, turned  # noqa: E402
+
 from dcbf_zoo.evaluation.suite import suite_table
 from dcbf_zoo.sim.heading import rotation
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
@@ -164,3 +161,20 @@ def test_perception_changes_what_the_filter_reads_not_the_judgement():
     assert len(shown) == seen["steps"]
     np.testing.assert_allclose(shown[:, 0, :2], np.broadcast_to(task.positions[0], (len(shown), 2)), atol=1e-3)
     assert np.max(shown[:, 0, 3]) < np.radians(1.0)
+
+
+def test_the_writer_imports_nothing_of_the_package_and_stays_small():
+    source = (BENCHMARKS / "user_world.py").read_text()
+    imported = {a.name for n in ast.walk(ast.parse(source)) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module for n in ast.walk(ast.parse(source)) if isinstance(n, ast.ImportFrom)}
+    assert imported == {"__future__", "math", "dataclasses", "numpy"}
+    assert len(source.splitlines()) <= 250
+
+
+def test_the_user_cell_runs_every_family_with_the_published_barriers_only(tmp_path):
+    cells = user_cell(("do_nothing", "oracle"), "random", [50_000], tmp_path / USER_CELL, workers=2, progress=False)
+    assert [c["family"] for c in cells] == [f"user:{family}" for family in FAMILIES]  # the oracle needs our world: left out
+    assert {c["method"] for c in cells} == {"do_nothing"} and {c["heading"] for c in cells} == {"random"}
+    rows = [json.loads(line) for line in (tmp_path / USER_CELL / "rows.jsonl").read_text().splitlines()]
+    assert {r["seed"] for r in rows} == {50_000}
+    assert "| user:cartons |" in (tmp_path / USER_CELL / "cells.md").read_text()
