@@ -31,7 +31,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from dcbf_zoo.configs import from_known_fields
-from dcbf_zoo.sim.sensing import SensorNoise, misread
+from dcbf_zoo.sim.sensing import PROBABILITY, SensorNoise, misread
 
 SPEC_KEYS = {
     "noise": "noise_pos",
@@ -68,10 +68,8 @@ class PerceptionConfig(SensorNoise):
 
     RANGES: ClassVar[dict[str, tuple[float, float, str]]] = {
         **SensorNoise.RANGES,
-        "dropout": (0.0, 1.0, ""),
-        "dropout_steps": (1, 1_000_000, "steps"),
-        "appear": (0.0, 1.0, ""),
-        "appear_steps": (1, 1_000_000, "steps"),
+        **dict.fromkeys(("dropout", "appear"), PROBABILITY),
+        **dict.fromkeys(("dropout_steps", "appear_steps"), (1, 1_000_000, "steps")),
     }
     """Each setting's accepted range (the noise's, `SensorNoise.RANGES`; probabilities are probabilities)."""
 

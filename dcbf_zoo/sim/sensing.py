@@ -34,6 +34,15 @@ def check_ranges(config: Any, ranges: dict[str, tuple[float, float, str]]) -> No
             raise ValueError(f"{type(config).__name__}.{name}={value!r}: expected {expected}")
 
 
+PROBABILITY = (0.0, 1.0, "")
+"""The accepted range of a probability or a share."""
+
+
+def noise_ranges(pos: float, tilt_deg: float, delay_steps: int) -> dict[str, tuple[float, float, str]]:
+    """The accepted ranges of a `SensorNoise`'s fields, each from 0 up to its most, in its unit."""
+    return {"noise_pos": (0.0, pos, "m"), "noise_tilt_deg": (0.0, tilt_deg, "degrees"), "delay_steps": (0, delay_steps, "steps")}
+
+
 @dataclass(frozen=True)
 class SensorNoise:
     """What a sensor gets wrong of each object's state. Every default is exact and on time."""
@@ -45,11 +54,7 @@ class SensorNoise:
     delay_steps: int = 0
     """Whole control steps by which the objects' states arrive late."""
 
-    RANGES: ClassVar[dict[str, tuple[float, float, str]]] = {
-        "noise_pos": (0.0, 0.5, "m"),
-        "noise_tilt_deg": (0.0, 90.0, "degrees"),
-        "delay_steps": (0, 10_000, "steps"),
-    }
+    RANGES: ClassVar[dict[str, tuple[float, float, str]]] = noise_ranges(0.5, 90.0, 10_000)
     """Each setting's accepted range. A sensor off by half a metre, or by 90 degrees, no longer
     sees a table; a delay of 10,000 steps (400 s at 40 ms) is longer than any episode."""
 

@@ -21,7 +21,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from dcbf_zoo.sim.sensing import SensorNoise, misread
+from dcbf_zoo.sim.sensing import PROBABILITY, SensorNoise, misread, noise_ranges
 
 PLANAR = ("robot", "reference", "next_robot", "next_reference")
 """Batch entries that are planar positions (B, 2) in the object's frame."""
@@ -39,12 +39,7 @@ class Perturbation(SensorNoise):
     turn: bool = False
     """Turn every sample's planar coordinates by a random angle and mirror half of them."""
 
-    RANGES: ClassVar[dict[str, tuple[float, float, str]]] = {
-        "noise_pos": (0.0, 0.1, "m"),
-        "noise_tilt_deg": (0.0, 30.0, "degrees"),
-        "delay_steps": (0, 50, "steps"),
-        "fraction": (0.0, 1.0, ""),
-    }
+    RANGES: ClassVar[dict[str, tuple[float, float, str]]] = {**noise_ranges(0.1, 30.0, 50), "fraction": PROBABILITY}
     """What training shows: sensors up to 10 cm, 30 degrees and 50 steps late."""
 
     @property
