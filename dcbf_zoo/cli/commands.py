@@ -562,7 +562,7 @@ def run_import(args: argparse.Namespace) -> int:
     return 0
 
 
-# -- publish / zoo list ----------------------------------------------------------------
+# -- publish / zoo -------------------------------------------------------------------------
 
 
 @dataclass(frozen=True, kw_only=True)
