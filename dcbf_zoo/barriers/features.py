@@ -11,6 +11,8 @@ stay for the history to reveal, as in the paper.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 LEGACY = ("x", "y", "z", "tilt")
 """The paper's features: the object's state as stored."""
 GEOMETRY = ("x", "y", "dz", "tilt", "radius", "height", "push")
@@ -24,12 +26,14 @@ def uses_geometry(names: tuple[str, ...]) -> bool:
     return bool(USES_GEOMETRY & set(names))
 
 
+@dataclass(frozen=True)
 class ObjectInputs:
     """What a barrier config's `object_features` and `frame` say the barrier needs at run time:
-    one reading for every kind of config (the torch barrier's and the ONNX one's)."""
-
-    object_features: tuple[str, ...]
-    frame: str
+    one reading for every kind of config (the torch barrier's and the ONNX one's). The config
+    itself holds `object_features` (a tuple of names) and `frame`; the mixin declares no fields of
+    its own, and is itself a (field-less, frozen) dataclass, so that a config built on it is a pure
+    dataclass to LightningCLI's parser (a plain base class made jsonargparse read `BarrierConfig` as
+    a class to instantiate, and the recipe's link to `model.barrier.history` no longer parsed)."""
 
     @property
     def uses_geometry(self) -> bool:
