@@ -21,6 +21,8 @@ from dcbf_zoo.runtime.perception import Perception, PerceptionConfig
 from dcbf_zoo.runtime.wrappers import FilteredController
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.families import family
+from dcbf_zoo.sim.scene import SceneSpec
+from dcbf_zoo.sim.tasks import Task
 from dcbf_zoo.zoo.load import load_barrier
 
 DENSITY = 40.0
@@ -80,12 +82,16 @@ def make_perception(spec: str, seed: int = 0) -> Perception:
     return Perception(PerceptionConfig.parse(spec), seed, repeat=True)
 
 
-def filtered_episodes(barrier, config: SceneConfig, seeds: list[int], **filter_settings: Any) -> list[EpisodeResult]:
-    """Do Nothing behind `barrier` (a fresh filter each episode) on the task of each seed."""
+def filtered_episodes(
+    barrier, config: SceneConfig, seeds: list[int], scenes: list[tuple[SceneSpec, Task]] | None = None, **filter_settings: Any
+) -> list[EpisodeResult]:
+    """Do Nothing behind `barrier` (a fresh filter each episode) on the task of each seed; with
+    `scenes`, each seed's (spec, task) as the caller built it already (`make_episode`)."""
     results = []
-    for seed in seeds:
-        controller = filtered_nominal(scene_filter(barrier, config, **filter_settings), config)
-        results.append(run_episode(config, seed, controller, record_states=False)[0])
+    for seed, scene in zip(seeds, scenes or [None] * len(seeds), strict=True):
+        safety = scene_filter(barrier, config, **filter_settings)
+        controller = filtered_nominal(safety, config)
+        results.append(run_episode(config, seed, controller, record_states=False, scene=scene)[0])
     return results
 
 

@@ -54,7 +54,8 @@ class Yardstick:
     """The seeded scenes' config (`closed_loop.scene_for`)."""
     seeds: list[int]
     scenes: list[PushedScene]
-    """Each seed's scene after `EvalConfig.push_steps` Do Nothing steps."""
+    """Each seed's scene after `EvalConfig.push_steps` Do Nothing steps; its spec and task, built
+    here once, are also what that seed's closed-loop episodes run on."""
     grid: int
     """Value-map lattice for the conservativeness measure."""
     margin: float
@@ -97,7 +98,7 @@ def measure(reference: str, on: Yardstick) -> dict[str, float]:
     barrier = BarrierReference(str(reference)).barrier()
     metrics = sign_errors(barrier, on.boundary)
     metrics["conservativeness"] = free_ruled_out(barrier, on.scenes, on.config, on.grid)
-    metrics.update(rates(filtered_episodes(barrier, on.config, on.seeds, margin=on.margin)))
+    metrics.update(rates(filtered_episodes(barrier, on.config, on.seeds, [(s.spec, s.task) for s in on.scenes], margin=on.margin)))
     errors = [metrics[k] for k in ("false_safe", "false_unsafe") if not math.isnan(metrics[k])]
     metrics["boundary_balanced_acc"] = 1.0 - float(np.mean(errors)) if errors else 0.0
     return metrics

@@ -113,12 +113,14 @@ def run_episode(
     max_steps: int | None = None,
     record_states: bool = True,
     robot: str = "sphere",
+    scene: tuple[SceneSpec, Task] | None = None,
 ) -> tuple[EpisodeResult, EpisodeRecord]:
     """Run `controller` on the scene and task of `seed`, pushing with `robot` (`dcbf_zoo.sim.robots`),
-    and record the episode."""
-    spec, task = make_episode(config, seed)
-    world = _start(robot, spec, config, task, controller)
+    and record the episode. `scene`: that seed's (spec, task) (`make_episode`) where the caller has
+    built it already, so that it is not built again."""
+    spec, task = make_episode(config, seed) if scene is None else scene
     limit = default_max_steps(task, config) if max_steps is None else max_steps
+    world = _start(robot, spec, config, task, controller)
     started = time.perf_counter()
     trace = _drive(world, controller, task.goal, limit, record_states)
     wall = time.perf_counter() - started

@@ -82,3 +82,20 @@ def test_controllers_see_the_worlds_one_observation_and_the_record_keeps_it(smal
     assert len(controller.seen) == result.steps
     np.testing.assert_array_equal(np.array([o["robot"] for o in controller.seen]), record.robot[:-1])
     np.testing.assert_array_equal(np.array([o["objects"] for o in controller.seen]), record.objects[:-1])
+
+
+def test_an_episode_given_its_built_scene_builds_none_and_runs_the_same(small_config, monkeypatch):
+    """`run_episode(scene=)`: a caller that built the seed's scene already (the refinement loop's
+    yardstick) hands it over, and the episode neither builds it again nor runs otherwise."""
+    import dcbf_zoo.rollout.episode as episode
+
+    scene = make_episode(small_config, 2)
+    plain, plain_record = run_episode(small_config, seed=2, controller=DoNothing(), record_states=False)
+
+    def built_again(*args, **kwargs):
+        raise AssertionError("the scene was built again")
+
+    monkeypatch.setattr(episode, "make_episode", built_again)
+    given, given_record = run_episode(small_config, seed=2, controller=DoNothing(), record_states=False, scene=scene)
+    assert (given.steps, given.reached, given.safe) == (plain.steps, plain.reached, plain.safe)
+    np.testing.assert_array_equal(given_record.objects, plain_record.objects)
