@@ -1,4 +1,4 @@
-"""Whole-file operations the package's writers share: write a file or nothing, hash a file."""
+"""Whole-file operations the package's writers share: write a file or nothing, make a name durable, hash a file."""
 
 from __future__ import annotations
 
@@ -25,6 +25,15 @@ def atomic_write_bytes(path: Path, data: bytes, durable: bool = True) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def fsync_path(path: Path) -> None:
+    """fsync one file or folder (a folder's fsync makes the names in it durable)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -52,7 +52,7 @@ from dcbf_zoo.data.format import (
     ManifestError,
 )
 from dcbf_zoo.data.verify import manifest_problems, tree_checksum
-from dcbf_zoo.files import atomic_write_text, crash_point
+from dcbf_zoo.files import atomic_write_text, crash_point, fsync_path
 from dcbf_zoo.jobs import Staging, StagingError
 from dcbf_zoo.rollout.episode import EpisodeRecord
 from dcbf_zoo.sim.config import SceneConfig
@@ -280,15 +280,6 @@ def fsync_tree(root: Path) -> None:
         for name in files:
             fsync_path(Path(folder) / name)
         fsync_path(Path(folder))
-
-
-def fsync_path(path: Path) -> None:
-    """fsync one file or folder (a folder's fsync makes the names in it durable)."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def write_part_store(path: Path, part: PartArrays, attrs: dict[str, Any]) -> None:

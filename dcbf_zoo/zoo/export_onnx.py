@@ -56,7 +56,7 @@ from dcbf_zoo.barriers.inference import torch_threads
 from dcbf_zoo.barriers.modeling_onnx import EXPORT_VERSION, FILES, MANIFEST, META, onnxruntime, read_metadata, require_onnx, session
 from dcbf_zoo.barriers.onnx_graphs import GRAPHS, OPSET, barrier_graph
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
-from dcbf_zoo.files import crash_point, file_sha256
+from dcbf_zoo.files import crash_point, file_sha256, fsync_path
 from dcbf_zoo.places import CARDS, DATASETS, SHIPPED, checkout_root, find, is_path, shipped_dir
 from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
 from dcbf_zoo.zoo.publish import write_published
@@ -335,21 +335,13 @@ def write_folder(out: Path, contents: dict[str, bytes]) -> None:
                 handle.flush()
                 os.fsync(handle.fileno())
             crash_point("onnx-graph-staged")
-        _fsync_folder(stage)
+        fsync_path(stage)
         crash_point("onnx-export-staged")
         _swap(stage, out)  # the stage now holds the old folder, or nothing
-        _fsync_folder(out.parent)
+        fsync_path(out.parent)
         crash_point("onnx-export-swapped")
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-
-
-def _fsync_folder(path: Path) -> None:
-    handle = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(handle)
-    finally:
-        os.close(handle)
 
 
 def _swap(new: Path, out: Path) -> None:
