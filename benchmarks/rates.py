@@ -45,8 +45,8 @@ from dcbf_zoo.sim.tasks import make_episode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # run as a script from the repository root
 from harness import Suite, arg, one_torch_thread, take_turns  # noqa: E402
-from user_loop import USER_CELL, run_user_scenes, user_cell  # noqa: E402
-from user_world import FAMILIES, HEADINGS  # noqa: E402
+from user_loop import HEADINGS, USER_CELL, run_user_scenes, user_cell  # noqa: E402
+from user_world import FAMILIES  # noqa: E402
 
 suite = Suite(__doc__)
 BARRIER = "bottles4-hold10-refined-s0.01"

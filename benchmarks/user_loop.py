@@ -24,7 +24,8 @@ from typing import Any, Protocol
 
 import mujoco
 import numpy as np
-from user_world import FAMILIES, UserFamily, UserTask, make_task, task_heading, task_mjcf, user_family
+from user_world import FAMILIES, UserFamily, UserTask, heading_degrees, make_task, task_mjcf, user_family
+from user_world import HEADINGS as FIXED_HEADINGS
 
 from dcbf_zoo.evaluation.benchmark import wilson
 from dcbf_zoo.evaluation.closed_loop import published_barrier
@@ -33,7 +34,22 @@ from dcbf_zoo.jobs import run_jobs
 from dcbf_zoo.rollout.episode import REST_SPEED, STALL_MOTION, STALL_WINDOW
 from dcbf_zoo.runtime.envelope import EnvelopeWarning
 from dcbf_zoo.runtime.mujoco_filter import MujocoSafetyFilter
+from dcbf_zoo.sim.heading import FULL_CIRCLE, RANDOM, episode_heading
 from dcbf_zoo.sim.tasks import REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, step_budget
+
+HEADINGS = {**FIXED_HEADINGS, RANDOM: RANDOM}
+"""The heading settings a run names: the writer's fixed ones (degrees) and "random"."""
+
+
+def task_heading(heading: float | str, seed: int) -> float:
+    """The degrees `user_world.make_task` turns the task of `seed` by: for "random" the package's
+    heading of episode `seed` (`dcbf_zoo.sim.heading.episode_heading` over the full circle, its
+    own stream, so a user task and a package task of one seed share a heading), else the degrees
+    given or named (`user_world.heading_degrees`)."""
+    if isinstance(heading, str) and heading.strip().lower() == RANDOM:
+        return math.degrees(episode_heading(FULL_CIRCLE, seed))
+    return heading_degrees(heading)
+
 
 SUBSTEPS = 20  # MuJoCo steps per control step: a 40 ms control period
 MAX_STEP = 0.01  # longest pusher waypoint move per control step, m (1 cm per 40 ms)
@@ -193,7 +209,7 @@ def run_user_task(
     safe_and_reach, frozen, max_tilt_deg, tipped, start_distance, final_distance (to the goal),
     path_length, steps, fallbacks, nominal_kept, untrusted, envelope (the filter's ways outside the
     barrier's envelope), with the family, seed, heading asked for and heading_deg taken."""
-    row = run_task(barrier, make_task(family, seed, heading), perception, max_steps)
+    row = run_task(barrier, make_task(family, seed, task_heading(heading, seed)), perception, max_steps)
     return {**row, "heading": heading}
 
 

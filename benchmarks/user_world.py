@@ -4,8 +4,9 @@ Objects `item0`, `item1`, ... (cylinders, boxes, bottles with a neck), a 2.5 cm 
 `pusher`, a table off the origin. Only the writing: `benchmarks/user_loop.py` runs the filter.
 
 A task is laid out with the travel along +x (start left of the objects, goal right of them, the
-straight path through them), then turned about the table's centre by the task's heading. "random"
-draws the heading from the seed, from a stream of the writer's own (`LAYOUT_TURN_STREAM`).
+straight path through them), then turned about the table's centre by the task's heading, given in
+degrees (or a name of `HEADINGS`). The writer draws no heading: a "random" one is the runner's
+(`user_loop.task_heading`, the package's heading stream), passed here in degrees.
 """
 
 from __future__ import annotations
@@ -21,8 +22,7 @@ TABLE_FRICTION = 0.3  # Below every object's: MuJoCo takes the larger of two geo
 START_MARGIN = 0.1  # The start and the goal lie this far outside the object area's ends, m.
 PATH_FRACTION = 0.6  # Start and goal lie across the middle 60% of the area's width.
 PLACEMENT_GAP = 0.005  # Least clearance between two objects as placed, m.
-HEADINGS = {"+x": 0.0, "+y": 90.0, "45": 45.0, "-x": 180.0, "random": "random"}  # the issue tables' names
-LAYOUT_TURN_STREAM = 23  # a "random" task's turn: from default_rng((seed, 23)), as the committed figures were drawn
+HEADINGS = {"+x": 0.0, "+y": 90.0, "45": 45.0, "-x": 180.0}  # the issue tables' names, degrees ("random": the runner's)
 
 SHAPES = ("cylinder", "box", "necked")
 NECK_RADIUS = 0.38  # A necked bottle's neck radius, as a share of its body's radius.
@@ -131,11 +131,10 @@ def turned(task: UserTask, degrees: float) -> UserTask:
     return replace(task, heading_deg=task.heading_deg + degrees, positions=about(task.positions), yaw=task.yaw + a, start=about(task.start), goal=about(task.goal))
 
 
-def task_heading(heading: float | str, seed: int) -> float:
-    """Degrees: those given (or named in `HEADINGS`), or for "random" drawn uniformly over the circle from the seed."""
+def heading_degrees(heading: float | str) -> float:
+    """Degrees: those given, or those named in `HEADINGS`. ValueError for anything else ("random" too:
+    the writer draws nothing; the runner resolves it to degrees)."""
     heading = HEADINGS.get(heading, heading) if isinstance(heading, str) else heading
-    if heading == "random":
-        return float(np.random.default_rng([seed, LAYOUT_TURN_STREAM]).uniform(0.0, 360.0))
     try:
         degrees = float(heading)
     except (TypeError, ValueError):
@@ -146,7 +145,8 @@ def task_heading(heading: float | str, seed: int) -> float:
 
 
 def make_task(family: str | UserFamily, seed: int, heading: float | str = 0.0) -> UserTask:
-    """The task of `seed` in `family` (the same layout at every heading), turned to `heading` (`task_heading`)."""
+    """The task of `seed` in `family` (the same layout at every heading), turned by `heading`
+    degrees counter-clockwise (or a name of `HEADINGS`: `heading_degrees`)."""
     fam = user_family(family)
     rng = np.random.default_rng(seed)
     shares = np.array([k.share for k in fam.kinds], dtype=np.float64)
@@ -159,7 +159,7 @@ def make_task(family: str | UserFamily, seed: int, heading: float | str = 0.0) -
     start, goal = _path(local, _footprint(shape, size), fam, rng)
     centre = np.array(fam.centre, dtype=np.float64)
     task = UserTask(fam, seed, 0.0, shape, size, mass, friction, local + centre, yaw, start + centre, goal + centre, centre)
-    return turned(task, task_heading(heading, seed))
+    return turned(task, heading_degrees(heading))
 
 
 def _draw_sizes(fam: UserFamily, which: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -20,11 +20,11 @@ from toy_barriers import DiscBarrier
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 sys.path.insert(0, str(BENCHMARKS))
-from user_loop import USER_CELL, _Scene, run_task, run_user_scenes, run_user_task, summarise, user_cell  # noqa: E402
-from user_world import FAMILIES, UserTask, make_task, task_heading, task_mjcf, turned  # noqa: E402
+from user_loop import USER_CELL, _Scene, run_task, run_user_scenes, run_user_task, summarise, task_heading, user_cell  # noqa: E402
+from user_world import FAMILIES, UserTask, make_task, task_mjcf, turned  # noqa: E402
 
 from dcbf_zoo.evaluation.suite import suite_table
-from dcbf_zoo.sim.heading import rotation
+from dcbf_zoo.sim.heading import FULL_CIRCLE, episode_heading, rotation
 from dcbf_zoo.sim.tasks import SAFETY_THRESHOLD_DEG
 from dcbf_zoo.runtime.mujoco_filter import object_geometry
 from dcbf_zoo.zoo.load import load_barrier
@@ -49,7 +49,7 @@ def one_bottle(offset: float, heading: float = 0.0) -> UserTask:
 
 @pytest.mark.parametrize("name", sorted(FAMILIES))
 def test_every_family_compiles_and_stands_upright(name):
-    task = make_task(name, 50_000, heading="random")
+    task = make_task(name, 50_000, heading=task_heading("random", 50_000))
     scene = _Scene(task)
     assert scene.model.nbody == task.n_objects + 2  # world, pusher, item0..
     scene.settle()
@@ -93,12 +93,14 @@ def test_heading_zero_travels_along_x_and_random_is_drawn_from_the_seed():
     task = make_task("four-sizes", 50_001)
     travel = task.goal - task.start
     assert travel[0] > 1.0 and abs(travel[1]) < 0.6 * FAMILIES["four-sizes"].area[1]
-    drawn = task_heading("random", 50_001)
-    assert drawn == task_heading("random", 50_001) != task_heading("random", 50_002) and 0 <= drawn < 360
-    randomly = make_task("four-sizes", 50_001, "random")
-    np.testing.assert_allclose(randomly.positions, make_task("four-sizes", 50_001, drawn).positions, atol=1e-12)
+    drawn = task_heading("random", 50_001)  # the runner's: the package's heading of the seed, in degrees
+    assert drawn == task_heading("random", 50_001) != task_heading("random", 50_002) and -180 <= drawn < 180
+    assert drawn == math.degrees(episode_heading(FULL_CIRCLE, 50_001))
+    assert task_heading("+y", 50_001) == task_heading(90.0, 50_002) == 90.0  # a fixed heading whatever the seed
     with pytest.raises(ValueError, match="heading"):
         make_task("four-sizes", 1, "north")
+    with pytest.raises(ValueError, match="heading"):
+        make_task("four-sizes", 1, "random")  # the writer draws nothing: it takes degrees
     with pytest.raises(ValueError, match="expected one of"):
         make_task("marbles", 1)
 
