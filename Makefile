@@ -19,7 +19,7 @@ $(BIN)/.installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet "$(TORCH_SPEC)"
-	$(BIN)/pip install --quiet -c $(CONSTRAINTS) -e ".[dev,ray,viewer,onnx]"
+	$(BIN)/pip install --quiet -c $(CONSTRAINTS) -e ".[dev,ray,viewer,onnx,household,household-test]"
 	touch $@
 
 setup: $(BIN)/.installed
