@@ -34,15 +34,17 @@ nav:
   - Develop and test: develop.md
   - API reference: api.md
 
-# The result folders (docs/benchmark*, docs/latency, docs/panda, ...) are written by the commands
-# that made them and read by code and cards: they are part of the site as they are, linked from
-# the pages, never in the navigation.
+# The result folders, one per kind of result (docs/rates/<variant>, docs/latency, docs/throughput,
+# docs/physics, docs/examples/<example>, docs/families), are written by the commands that made them
+# and read by code, cards and tests: they are part of the site as they are, linked from the pages,
+# never in the navigation.
 not_in_nav: |
-  /benchmark*/
+  /rates/
   /latency/
-  /panda/
+  /throughput/
+  /physics/
+  /examples/
   /families/
-  /import-example/
 exclude_docs: |
   *.jsonl
   *.py

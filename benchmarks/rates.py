@@ -105,7 +105,7 @@ def fingerprint_rows(out: Path, episodes: int = 4, objects: tuple[int, ...] = (4
     counts = [str(n) for n in objects]
     dcbf("benchmark", "--episodes", str(episodes), "--objects", *counts, "--oracle-episodes", str(oracle_episodes),
          "--out", str(out), "--quiet", "--workers", "2")
-    committed = {row_key(r): r for r in map(json.loads, open("docs/benchmark/results.jsonl"))}
+    committed = {row_key(r): r for r in map(json.loads, open("docs/rates/paper/results.jsonl"))}
     rows = [json.loads(line) for line in open(out / "results.jsonl")]
     # every field the committed row has, but timings (rows may gain fields older ones lack)
     differ = [row_key(r) for r in rows if any(r.get(k) != v for k, v in committed[row_key(r)].items() if k not in TIMINGS)]
@@ -143,7 +143,7 @@ def behaviour_fingerprint(args) -> None:
 
 Run from the repository root. Three pieces: a small benchmark (4 episodes per cell, every
 default method, the oracle on 1) whose rows are compared with the committed
-docs/benchmark/results.jsonl on every field but timings; a small calibration sweep; and
+docs/rates/paper/results.jsonl on every field but timings; a small calibration sweep; and
 collect -> relabel -> refine into OUT/ds. Writes OUT/fingerprint.json. Run it on two
 checkouts, compare the fingerprints, and the datasets with
 `python tools/compare_datasets.py A/ds B/ds`.
@@ -168,7 +168,7 @@ checkouts, compare the fingerprints, and the datasets with
 
 @suite.command(
     "committed",
-    arg("--results", type=Path, default=Path("docs/benchmark"), help="the committed benchmark folder"),
+    arg("--results", type=Path, default=Path("docs/rates/paper"), help="the committed benchmark folder"),
     arg("--objects", type=int, nargs="+", default=[4, 10, 20, 40]),
     arg("--episodes", type=int, default=30, help="tasks rerun per cell (the first of the committed ones)"),
     arg("--methods", nargs="+", default=None, help="default: every committed method but the oracle"),
@@ -180,7 +180,7 @@ def committed_rates(args) -> int:
     python benchmarks/rates.py committed                      # every committed method but the oracle, 4-40 bottles, 30 tasks
     python benchmarks/rates.py committed --objects 4 --episodes 10 --methods do_nothing   # a quick look
 
-Run from the repository root. Reruns the first --episodes tasks of docs/benchmark's cells (or
+Run from the repository root. Reruns the first --episodes tasks of docs/rates/paper's cells (or
 --results) on this stack and prints, for every cell, the committed safe-and-reach and safe rates
 beside the rerun's 99% Wilson interval, then the versions on both sides. Exits 1 when a rate moved
 outside its interval, naming it. On the pinned stack (`make setup`) the rerun's rows are the
@@ -708,7 +708,7 @@ from the goal, hardly moving) and how many tipped something:
 
 With `--cell FOLDER`, instead: one cell per family in the generalisation suite's schema, Do Nothing
 and each of `--methods` at the one heading of `--headings` (the `user-mjcf` cells committed
-beside the suite, e.g. `docs/benchmark-headings/heading-random/user-mjcf`, came from
+beside the suite, e.g. `docs/rates/headings/heading-random/user-mjcf`, came from
 `--cell FOLDER --methods do_nothing ours:mixed-canonical-refined ours:mixed-refined --tasks 20 --headings random --workers 2`).
 """
     args.seeds = list(range(args.seed, args.seed + args.tasks))

@@ -111,7 +111,7 @@ def test_the_subcommand_runs_with_tiny_arguments(command, tmp_path, dataset):
     if command in NEEDS_ONNXRUNTIME and importlib.util.find_spec("onnxruntime") is None:
         pytest.skip('it times the onnxruntime backend: needs the onnx extra, pip install "dcbf_zoo[onnx]"')
     if command == "rates.py fingerprint":  # it compares benchmark rows with the committed ones, field by field
-        exact_on_pinned_stack("the behaviour fingerprint", recorded_versions(ROOT / "docs" / "benchmark"))
+        exact_on_pinned_stack("the behaviour fingerprint", recorded_versions(ROOT / "docs" / "rates" / "paper"))
     twin = tmp_path / "twin"
     shutil.copytree(dataset, twin)
     arguments, expected = TINY[command]

@@ -242,13 +242,13 @@ def committed(path: Path) -> dict[tuple[str, int], dict]:
 
 
 def test_the_benchmark_table_is_docs_benchmark_results():
-    results = committed(ROOT / "docs" / "benchmark" / "results.csv")
+    results = committed(ROOT / "docs" / "rates" / "paper" / "results.csv")
     method = {
         "Do Nothing": "do_nothing", "Back-stepping": "backstep", "APF": "apf", "Initial (margin 0.1)": "initial",
         "**Ours (σ = 0.01, margin 0.08)**": "ours:bottles4-hold10-refined-s0.01", "Ours (σ = 0.02, margin 0.08)": "ours:bottles4-hold10-refined-s0.02",
         "Oracle (20 tasks)": "oracle",
     }
-    rows = table_rows(page("docs/results/benchmark.md"), "Measured ([`docs/benchmark/results.md`]")
+    rows = table_rows(page("docs/results/benchmark.md"), "Measured ([`docs/rates/paper/results.md`]")
     assert [r[0] for r in rows] == list(method)
     for row in rows:
         for cell, n in zip(row[1:5], (4, 10, 20, 40)):
@@ -260,7 +260,7 @@ def test_the_control_period_table_is_docs_benchmark_periods():
     assert len(rows) == 4
     for row in rows:
         ms = re.match(r"(\d+) ms", row[0]).group(1)
-        results = committed(ROOT / "docs" / "benchmark-periods" / f"{ms}ms" / "results.csv")
+        results = committed(ROOT / "docs" / "rates" / "periods" / f"{ms}ms" / "results.csv")
         nothing = results[("do_nothing", 40)]
         ours = results[("ours:bottles4-hold10-refined-s0.01", 40)]
         wilson = lambda r, key: f"{percent(float(r[key]))} [{100 * float(r[key + '_lo']):.0f}–{100 * float(r[key + '_hi']):.0f}]"
@@ -294,9 +294,9 @@ def test_the_relabelling_counts_are_the_manifests():
 
 def test_the_panda_table_is_docs_panda_results():
     method = {"Do Nothing": "do_nothing", "Ours (σ = 0.01)": "ours:bottles4-hold10-refined-s0.01", "Oracle": "oracle"}
-    rows = table_rows(page("docs/panda.md"), "Measured on the benchmark's tasks ([`docs/panda/`]")
+    rows = table_rows(page("docs/panda.md"), "Measured on the benchmark's tasks ([`docs/rates/panda/`]")
     assert len(rows) == 6
     for row in rows:
-        results = committed(ROOT / "docs" / "panda" / row[1] / "results.csv")
+        results = committed(ROOT / "docs" / "rates" / "panda" / row[1] / "results.csv")
         for cell, n in zip(row[2:6], (4, 10, 20, 40)):
             assert cell.strip("*") == percent(float(results[(method[row[0]], n)]["safe_and_reach"])), (row[0], row[1], n)

@@ -43,7 +43,7 @@ def test_the_zoo_table_is_the_cards():
 
 
 def test_the_headline_rates_are_docs_benchmark_results():
-    rates = {(r["method"], int(r["objects"])): r for r in csv.DictReader((ROOT / "docs" / "benchmark" / "results.csv").open())}
+    rates = {(r["method"], int(r["objects"])): r for r in csv.DictReader((ROOT / "docs" / "rates" / "paper" / "results.csv").open())}
     text = " ".join(README.split())
     for method, words in (
         ("ours:bottles4-hold10-refined-s0.01", "to the goal in {} of tasks"),
@@ -52,7 +52,7 @@ def test_the_headline_rates_are_docs_benchmark_results():
     ):
         cells = " / ".join(f"{100 * float(rates[(method, n)]['safe_and_reach']):.0f}" for n in (4, 10, 20, 40)) + "%"
         assert words.format(cells) in text, (method, cells)
-    canonical = {(r["method"], int(r["objects"])): r for r in csv.DictReader((ROOT / "docs" / "benchmark-canonical" / "results.csv").open())}
+    canonical = {(r["method"], int(r["objects"])): r for r in csv.DictReader((ROOT / "docs" / "rates" / "canonical" / "results.csv").open())}
     cells = " / ".join(f"{100 * float(canonical[('ours:mixed-canonical-refined', n)]['safe_and_reach']):.0f}" for n in (4, 10, 20, 40))
     assert f"The recommended barrier: {cells}%" in text
 

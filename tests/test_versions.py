@@ -37,7 +37,7 @@ def test_every_committed_benchmark_records_the_pinned_versions(folder):
 
 
 def test_the_committed_suite_records_the_pinned_versions():
-    suite = ROOT / "docs" / "benchmark-generalisation"
+    suite = ROOT / "docs" / "rates" / "generalisation"
     assert same_release(json.loads((suite / "versions.json").read_text()), pinned_versions())
     recorded = json.loads((suite / "versions.json").read_text())
     assert f"Made with {describe(recorded)}." in (suite / "suite.md").read_text()
@@ -76,10 +76,10 @@ def test_differences_name_the_package_and_both_versions():
 
 def _shipped_elsewhere(tmp_path: Path, mujoco: str) -> Path:
     """A folder laid out as a checkout whose committed benchmark another MuJoCo made."""
-    shipped = tmp_path / "checkout" / "docs" / "benchmark"
+    shipped = tmp_path / "checkout" / bench.SHIPPED_RESULTS
     shipped.mkdir(parents=True)
     (shipped / "versions.json").write_text(json.dumps({**stack_versions(), "mujoco": mujoco}))
-    return shipped.parents[1]
+    return tmp_path / "checkout"
 
 
 def test_dcbf_benchmark_says_when_the_shipped_results_were_made_with_another_mujoco(tmp_path):
@@ -87,10 +87,10 @@ def test_dcbf_benchmark_says_when_the_shipped_results_were_made_with_another_muj
     args = ["--objects", "4", "--episodes", "1", "--methods", "do_nothing", "--out", str(tmp_path / "run"), "--quiet", "--workers", "1"]
     done = subprocess.run([sys.executable, "-m", "dcbf_zoo.cli", "benchmark", *args], cwd=checkout, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert f"note: the shipped results in docs/benchmark were made with other versions (mujoco 3.9.0 there, {stack_versions()['mujoco']} here)" in done.stdout
+    assert f"note: the shipped results in docs/rates/paper were made with other versions (mujoco 3.9.0 there, {stack_versions()['mujoco']} here)" in done.stdout
     assert json.loads((tmp_path / "run" / "versions.json").read_text()) == stack_versions()
     # and a pinned checkout's run says nothing of it
-    (checkout / "docs" / "benchmark" / "versions.json").write_text(json.dumps(stack_versions()))
+    (checkout / bench.SHIPPED_RESULTS / "versions.json").write_text(json.dumps(stack_versions()))
     again = subprocess.run([sys.executable, "-m", "dcbf_zoo.cli", "benchmark", *args], cwd=checkout, capture_output=True, text=True)
     assert again.returncode == 0 and "note:" not in again.stdout
 

@@ -793,7 +793,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
 class BenchmarkOptions:
     out: str | None = None
     """results.jsonl (resumable: rerun with the same --out), tables and plots go here (default: a new
-    runs/benchmark/<UTC time>/; the shipped results are --out docs/benchmark)."""
+    runs/benchmark/<UTC time>/; the shipped results are --out docs/rates/paper)."""
     update_cards: bool = False
     """Write each barrier's cells into its card (sphere benchmarks only: the cards report the zoo's own robot)."""
     suite: str | None = option(None, choices=tuple(SUITES))

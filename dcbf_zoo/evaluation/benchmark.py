@@ -232,8 +232,8 @@ class BenchmarkConfig:
 
 
 RUNS_DIR = Path("runs") / "benchmark"
-"""Where a benchmark goes unless told: never the shipped docs/benchmark, which only an explicit
-`--out docs/benchmark` rewrites."""
+"""Where a benchmark goes unless told: never the shipped docs/rates/paper, which only an explicit
+`--out docs/rates/paper` rewrites."""
 
 
 def fresh_run_folder(runs_dir: Path = RUNS_DIR, now: datetime | None = None) -> Path:
@@ -248,7 +248,7 @@ def fresh_run_folder(runs_dir: Path = RUNS_DIR, now: datetime | None = None) -> 
 
 VERSIONS = "versions.json"
 """Beside a run's results.jsonl: the MuJoCo, torch and NumPy its rows were made with."""
-SHIPPED_RESULTS = Path("docs") / "benchmark"
+SHIPPED_RESULTS = Path("docs") / "rates" / "paper"
 """The repository's committed benchmark (seen from a checkout's root), which a run is compared with."""
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 from dcbf_zoo._version import describe, stack_versions
 from dcbf_zoo.evaluation.reproduce import check_rates
 
-SHIPPED = Path(__file__).resolve().parents[2] / "docs" / "benchmark"
+SHIPPED = Path(__file__).resolve().parents[2] / "docs" / "rates" / "paper"
 
 
 def test_every_committed_rate_at_4_and_10_bottles_holds_in_a_rerun(tmp_path):
