@@ -728,5 +728,92 @@ beside the suite, e.g. `docs/rates/headings/heading-random/user-mjcf`, came from
     print(f"\nMade with {describe(stack_versions())}, in {time.perf_counter() - started:.0f} s.")
 
 
+# -- household ---------------------------------------------------------------------------------------
+
+
+def household_jobs(args, out: Path) -> tuple[list[dict], list[tuple]]:
+    """The rows already in out/rows.jsonl (a rerun resumes) and the episodes still to run."""
+    from household_loop import plan
+
+    done = rows_of(out / "rows.jsonl") if (out / "rows.jsonl").is_file() else []
+    have = {(r["table"], r["controller"], r["seed"]) for r in done}
+    todo = [key for key in plan(args.tables, args.controllers, args.tasks, args.oracle_tasks, args.seed) if key not in have]
+    packs = household_packs(args.packs)
+    return done, [(t, c, s, packs, args.barrier, args.objects, args.max_steps) for t, c, s in todo]
+
+
+def household_packs(name: str) -> tuple[int, ...]:
+    from household_world import TEST_PACKS, VALIDATION_PACKS
+
+    return {"test": TEST_PACKS, "validation": VALIDATION_PACKS}[name]
+
+
+def run_household_jobs(jobs: list[tuple], workers: int, out: Path) -> list[dict]:
+    """Run `jobs` in `workers` processes, each finished row appended to out/rows.jsonl and reported."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from household_loop import episode_job
+
+    rows, started = [], time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers) as pool, open(out / "rows.jsonl", "a") as log:
+        for k, row in enumerate(pool.map(episode_job, jobs), start=1):
+            log.write(json.dumps(row, sort_keys=True) + "\n")
+            log.flush()
+            rows.append(row)
+            print(f"[{k}/{len(jobs)} {time.perf_counter() - started:.0f} s] {row['table']} {row['controller']} seed {row['seed']} "
+                  f"({row['n_objects']} items, {row['heading_deg']:.0f} deg): safe {row['safe']} reached {row['reached']} "
+                  f"frozen {row['frozen']} max tilt {row['max_tilt_deg']:.1f} fallbacks {row['fallbacks']}/{row['steps']}", flush=True)
+    return rows
+
+
+@suite.command(
+    "household",
+    arg("--tables", nargs="+", default=None, help="default: every table of benchmarks/household_world.py"),
+    arg("--tasks", type=int, default=6, help="seeded tasks per table for going straight and the filter"),
+    arg("--oracle-tasks", type=int, default=3, help="the first tasks of each table, for the oracle"),
+    arg("--seed", type=int, default=10_000, help="the first task's seed (10000+: the figures; below 10000: choosing things)"),
+    arg("--packs", default="test", choices=["test", "validation"], help="test: LIBERO packs 1, 4, 5; validation: 2, 3"),
+    arg("--controllers", nargs="+", default=["straight", "filter", "oracle"], choices=["straight", "filter", "oracle"]),
+    arg("--barrier", default="recommended", help="the published barrier the filter loads"),
+    arg("--objects", type=int, default=None, help="items per table instead of each table's own (quick runs)"),
+    arg("--max-steps", type=int, default=None, help="control steps per task (default: the package's step budget)"),
+    arg("--workers", type=int, default=1),
+    arg("--out", type=Path, default=Path("docs/rates/household")),
+)
+def household(args) -> None:
+    """Household tables of LIBERO's object models at a heading drawn per task, as a user builds them (issue 33).
+
+    python benchmarks/rates.py household [--tables groceries bottles ...] [--tasks 6] [--oracle-tasks 3]
+        [--seed 10000] [--packs test] [--workers 1] [--out docs/rates/household]
+
+The world is `benchmarks/household_world.py` (raw MJCF around the installed packs'
+models, nothing from dcbf_zoo.sim), run by `benchmarks/household_loop.py` through
+`from dcbf_zoo import load_barrier, MujocoSafetyFilter, PhysicsOracleFilter`: going straight,
+the filter given only end_effector and objects, and the physics oracle on the first tasks.
+Rows in OUT/rows.jsonl (a rerun with the same OUT resumes), the table in OUT/results.md,
+the versions in OUT/versions.json. A cell is safe-and-reached/tasks with how many froze,
+tipped something past 15 degrees from its settled pose, or ended farther from the goal than it started.
+"""
+    from household_loop import results_table, versions
+    from household_world import TABLES
+
+    args.tables = args.tables or list(TABLES)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    stamp = versions(args.barrier)
+    (out / "versions.json").write_text(json.dumps(stamp, indent=1) + "\n")
+    done, jobs = household_jobs(args, out)
+    print(f"household: {len(done)} rows in {out}, {len(jobs)} to run; dcbf_zoo from {stamp['dcbf_zoo_path']} at {stamp['dcbf_zoo_commit'][:10]}", flush=True)
+    rows = done + run_household_jobs(jobs, args.workers, out)
+    table = results_table(rows, args.tables, args.controllers)
+    seeds = sorted({r["seed"] for r in rows})
+    note = (f"Safe and reached of {args.tasks} tasks per table ({args.oracle_tasks} for the oracle), seeds {seeds[0]}-{seeds[-1]}, "
+            f"LIBERO packs {', '.join(map(str, household_packs(args.packs)))}, a heading drawn per task; "
+            f"{stamp['barrier']} through MujocoSafetyFilter; dcbf_zoo {stamp['dcbf_zoo_commit'][:10]}"
+            f"{' (with uncommitted changes)' if stamp['dcbf_zoo_dirty'] else ''}; {describe(stamp)}.")
+    (out / "results.md").write_text(f"{note}\n\n{table}\n")
+    print(f"\n{note}\n\n{table}")
+
+
 if __name__ == "__main__":
     sys.exit(suite.main())
