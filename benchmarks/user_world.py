@@ -57,29 +57,24 @@ class UserFamily:
     centre: tuple[float, float] = (0.6, -0.1)  # the table's centre in the world, m
 
 
-THIN_TALL = ItemKind("cylinder", radius=(0.035, 0.035), height=(0.28, 0.28), mass=(0.6, 0.9))
-SLIM = ItemKind("cylinder", radius=(0.030, 0.035), height=(0.26, 0.29), mass=(0.5, 0.9))
-STANDARD = ItemKind("cylinder", radius=(0.048, 0.052), height=(0.19, 0.21), mass=(1.2, 1.8))
-SQUAT = ItemKind("cylinder", radius=(0.042, 0.048), height=(0.125, 0.145), mass=(0.8, 1.3))
-WIDE = ItemKind("cylinder", radius=(0.055, 0.060), height=(0.21, 0.23), mass=(1.5, 2.0))
-JAR = ItemKind("cylinder", radius=(0.04, 0.04), height=(0.14, 0.14), mass=(0.8, 1.2))
-CARTON = ItemKind("box", radius=(0.033, 0.045), height=(0.18, 0.25), mass=(0.5, 1.0))
-PLASTIC = ItemKind("cylinder", radius=(0.035, 0.045), height=(0.20, 0.26), mass=(0.15, 0.3))
-CAN = ItemKind("cylinder", radius=(0.033, 0.033), height=(0.122, 0.122), mass=(0.36, 0.40))
-TRAINING_SIZE = ItemKind("cylinder", radius=(0.05, 0.05), height=(0.20, 0.20), mass=(1.3, 2.0))
-BORDEAUX = ItemKind("necked", radius=(0.036, 0.038), height=(0.29, 0.30), mass=(1.2, 1.4))
-BURGUNDY = ItemKind("necked", radius=(0.039, 0.041), height=(0.28, 0.29), mass=(1.3, 1.5))
-SPARKLING = ItemKind("necked", radius=(0.043, 0.045), height=(0.29, 0.30), mass=(1.5, 1.8))
-
 FAMILIES: dict[str, UserFamily] = {f.name: f for f in (
-    UserFamily("thin-tall-bottles", (THIN_TALL,), 30, (1.0, 0.8), push_height=0.12),
-    UserFamily("four-sizes", (SLIM, STANDARD, SQUAT, WIDE), 30, (1.0, 0.9), push_height=0.12),
-    UserFamily("short-jars", (JAR,), 24, (0.9, 0.8), push_height=0.10),
-    UserFamily("cartons", (CARTON,), 26, (1.0, 0.8), push_height=0.10),
-    UserFamily("light-plastic", (PLASTIC,), 24, (0.9, 0.8), push_height=0.10),
-    UserFamily("soda-cans", (CAN,), 30, (0.9, 0.8), push_height=0.06),
-    UserFamily("wine-cluster", (BORDEAUX, BURGUNDY, SPARKLING), 20, (1.0, 0.8), push_height=0.11, layout="clusters"),
-    UserFamily("training-size-bottles", (TRAINING_SIZE,), 20, (1.0, 0.8), push_height=0.12),
+    UserFamily("thin-tall-bottles", (ItemKind(radius=(0.035, 0.035), height=(0.28, 0.28), mass=(0.6, 0.9)),), 30, (1.0, 0.8), push_height=0.12),
+    UserFamily("four-sizes", (
+        ItemKind(radius=(0.030, 0.035), height=(0.26, 0.29), mass=(0.5, 0.9)),  # slim
+        ItemKind(radius=(0.048, 0.052), height=(0.19, 0.21), mass=(1.2, 1.8)),  # standard
+        ItemKind(radius=(0.042, 0.048), height=(0.125, 0.145), mass=(0.8, 1.3)),  # squat
+        ItemKind(radius=(0.055, 0.060), height=(0.21, 0.23), mass=(1.5, 2.0)),  # wide
+    ), 30, (1.0, 0.9), push_height=0.12),
+    UserFamily("short-jars", (ItemKind(radius=(0.04, 0.04), height=(0.14, 0.14), mass=(0.8, 1.2)),), 24, (0.9, 0.8), push_height=0.10),
+    UserFamily("cartons", (ItemKind("box", radius=(0.033, 0.045), height=(0.18, 0.25), mass=(0.5, 1.0)),), 26, (1.0, 0.8), push_height=0.10),
+    UserFamily("light-plastic", (ItemKind(radius=(0.035, 0.045), height=(0.20, 0.26), mass=(0.15, 0.3)),), 24, (0.9, 0.8), push_height=0.10),
+    UserFamily("soda-cans", (ItemKind(radius=(0.033, 0.033), height=(0.122, 0.122), mass=(0.36, 0.40)),), 30, (0.9, 0.8), push_height=0.06),
+    UserFamily("wine-cluster", (
+        ItemKind("necked", radius=(0.036, 0.038), height=(0.29, 0.30), mass=(1.2, 1.4)),  # bordeaux
+        ItemKind("necked", radius=(0.039, 0.041), height=(0.28, 0.29), mass=(1.3, 1.5)),  # burgundy
+        ItemKind("necked", radius=(0.043, 0.045), height=(0.29, 0.30), mass=(1.5, 1.8)),  # sparkling
+    ), 20, (1.0, 0.8), push_height=0.11, layout="clusters"),
+    UserFamily("training-size-bottles", (ItemKind(radius=(0.05, 0.05), height=(0.20, 0.20), mass=(1.3, 2.0)),), 20, (1.0, 0.8), push_height=0.12),
 )}
 """The families of the issue tables (issue 23's seven; issue 24's training-size bottles, the paper's
 bottle written as a user would). Sizes in metres, masses in kg."""

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dcbf_zoo.configs import at_least, check_fields, positive
 from dcbf_zoo.control.base import Controller, Observation, step_towards
 from dcbf_zoo.sim.config import SceneConfig
 from dcbf_zoo.sim.heading import turn_points
@@ -62,28 +63,21 @@ class BackStepping:
 class APFConfig:
     """Artificial potential field settings, with the paper's tuning (Sec. VI) as defaults."""
 
-    attractive_gain: float = 5.0
+    attractive_gain: float = positive(5.0)
     """K_P: the attractive potential is 0.5 K_P |r - goal| (conic, so its pull is the same everywhere)."""
-    repulsive_gain: float = 50.0
+    repulsive_gain: float = positive(50.0)
     """eta: the repulsive potential is 0.5 eta (1/d - 1/d_0)^2 for the closest bottle, d <= d_0."""
-    area: float = 1.2
+    area: float = positive(1.2)
     """Side of the square (centred on the table, turned with it) the potential is defined on; moves leaving it are refused."""
-    oscillation_length: int = 3
+    oscillation_length: int = at_least(1, 3)
     """A move back to any of the last `oscillation_length` positions is an oscillation: APF stops there."""
-    clearance: float = 0.02
+    clearance: float = positive(0.02)
     """d_0 is contact distance (bottle radius + end-effector radius) plus this clearance, m."""
-    directions: int = 8
+    directions: int = at_least(3, 8)
     """Candidate moves per step, evenly spaced headings at full step length."""
 
     def __post_init__(self) -> None:
-        for name in ("attractive_gain", "repulsive_gain", "area", "clearance"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"APFConfig.{name}={value!r}: expected a positive number")
-        if self.oscillation_length < 1:
-            raise ValueError(f"APFConfig.oscillation_length={self.oscillation_length}: expected >= 1")
-        if self.directions < 3:
-            raise ValueError(f"APFConfig.directions={self.directions}: expected >= 3")
+        check_fields(self)
 
 
 class ArtificialPotentialField:

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from dcbf_zoo.barriers.inference import transition_values
+from dcbf_zoo.configs import at_least, check_fields
 from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
 from dcbf_zoo.evaluation.value_map import PushedScene, free_ruled_out, pushed_scene
@@ -28,18 +29,24 @@ from dcbf_zoo.zoo.reference import BarrierReference
 
 @dataclass(frozen=True)
 class EvalConfig:
-    objects: int = 40
+    """What every round of a refinement loop is measured on (`yardstick`): how many seeded scenes of
+    which size and family, and the value-map lattice of the conservativeness measure."""
+
+    objects: int = at_least(1, 40)
     """Bottles in the loop's own closed-loop scenes."""
-    episodes: int = 10
+    episodes: int = at_least(1, 10)
     """How many seeded scenes (their seeds lie apart from the benchmark's)."""
-    seed: int = 1000
+    seed: int = at_least(0, 1000)
     """Scene k is task seed + k."""
-    grid: int = 41
+    grid: int = at_least(2, 41)
     """Value-map lattice (grid x grid) for the conservativeness measure."""
-    push_steps: int = 30
+    push_steps: int = at_least(0, 30)
     """Conservativeness is measured after this many Do Nothing steps, so bottles are in contact."""
     family: str = "bottles"
     """The scene family of those scenes (`dcbf_zoo.sim.families`)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self)
 
 
 @dataclass(frozen=True)

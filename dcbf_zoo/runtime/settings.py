@@ -10,7 +10,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
-from dcbf_zoo.configs import from_known_fields
+from dcbf_zoo.configs import at_least, check_fields, from_known_fields, positive
 from dcbf_zoo.runtime.candidates import FALLBACKS, TIES
 
 
@@ -18,17 +18,17 @@ from dcbf_zoo.runtime.candidates import FALLBACKS, TIES
 class FilterConfig:
     """What a barrier's card fixes; `SafetyFilter` takes the card's `filter_defaults` for any not given."""
 
-    radius: float = 0.3
+    radius: float = positive(0.3)
     """Objects whose centre is within this of the robot are evaluated, m."""
-    motion_tolerance: float = 0.002
+    motion_tolerance: float = positive(0.002)
     """Objects that moved farther than this within their history are evaluated too, m."""
-    tilt_tolerance_deg: float = 1.0
+    tilt_tolerance_deg: float = positive(1.0)
     """... or whose tilt changed by more than this within their history, degrees."""
     candidates: int = 64
     """Size of the candidate grid (directions x lengths) scored when u_nom is rejected."""
-    lengths: int = 4
+    lengths: int = at_least(1, 4)
     """Step lengths in the grid, evenly spaced up to max_step; directions = candidates / lengths."""
-    max_step: float = 0.01
+    max_step: float = positive(0.01)
     """Longest action, m."""
     margin: float = 0.0
     """An action is safe when B_global(f(r, u)) >= margin. 0 is the paper's test; a small positive
@@ -69,12 +69,7 @@ class FilterConfig:
             raise ValueError(f"FilterConfig.margin={self.margin!r}: expected a non-negative number")
         if not (isinstance(self.lead, (int, float)) and math.isfinite(self.lead) and 0 <= self.lead <= 5):
             raise ValueError(f"FilterConfig.lead={self.lead!r}: expected a number in [0, 5] (a fraction of the move)")
-        for name in ("radius", "motion_tolerance", "tilt_tolerance_deg", "max_step"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"FilterConfig.{name}={value!r}: expected a positive number")
-        if not (isinstance(self.lengths, int) and self.lengths >= 1):
-            raise ValueError(f"FilterConfig.lengths={self.lengths!r}: expected an integer >= 1")
+        check_fields(self)  # the fields' own rules: radius, tolerances, lengths, max_step
         if not (isinstance(self.candidates, int) and self.candidates >= self.lengths and self.candidates % self.lengths == 0):
             raise ValueError(f"FilterConfig.candidates={self.candidates!r}: expected a multiple of lengths={self.lengths}")
         period = self.control_period
