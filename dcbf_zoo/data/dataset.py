@@ -23,6 +23,7 @@ import numpy as np
 from dcbf_zoo.data.card import version_counts
 from dcbf_zoo.data.format import (
     FORMAT_NAME,
+    LIBRARY_DEFAULTS,
     MANIFEST,
     READABLE_VERSIONS,
     DatasetError,
@@ -140,7 +141,15 @@ class Part:
         self.require_states("its episodes cannot be rebuilt in our scene")
         heading = self.scene_config.heading
         turned = 0.0 if heading == NO_TURN else episode_heading(heading, self.seed(episode))
-        return SceneSpec(**{name: self.group[f"episodes/{name}"][episode] for name in SPEC_FIELDS}, heading=turned)
+        return SceneSpec(**{name: self._episode_param(name, episode) for name in SPEC_FIELDS}, heading=turned)
+
+    def _episode_param(self, name: str, episode: int) -> np.ndarray:
+        """One episode's per-object `name`; a part older than format 4 has no library arrays (its
+        objects are generated cylinders: `format.LIBRARY_DEFAULTS`)."""
+        key = f"episodes/{name}"
+        if key in LIBRARY_DEFAULTS and key not in self.group:
+            return np.full(int(self._take("episodes/n_objects", episode)), LIBRARY_DEFAULTS[key])
+        return self.group[key][episode]
 
     def task(self, episode: int) -> Task:
         return Task(start=self.group["episodes/start"][episode], goal=self.group["episodes/goal"][episode])

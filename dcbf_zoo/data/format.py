@@ -21,7 +21,11 @@ Each part's group carries its metadata in its attributes and holds these arrays
     episodes/n_objects (E,)       int64
     episodes/start, episodes/goal          (E, 2)    float64
     episodes/positions                     (E, N, 2) float64  initial bottle positions
-    episodes/{mass,friction,static_friction,dynamic_friction,radius,height}  (E, N) float64
+    episodes/{mass,friction,static_friction,dynamic_friction,radius,height,yaw}  (E, N) float64
+    episodes/model     (E, N)     int64    each object's model: an index into the part's scene config's
+                                           object_names (the library objects its objects_from holds when
+                                           none are named, sorted by name); -1 for a generated cylinder
+                                           (format 4; yaw: its turn about its up, rad)
     episodes/origin_part, episodes/origin_step  (E,) int64  where a re-simulated episode's first
                                                 state came from (-1 for episodes started at reset)
     episodes/context   (E,)       int64    leading rows that only give history: no transition
@@ -59,11 +63,12 @@ from __future__ import annotations
 import re
 
 FORMAT_NAME = "dcbf_zoo.dataset"
-FORMAT_VERSION = 3
-READABLE_VERSIONS = (1, 2, 3)
+FORMAT_VERSION = 4
+READABLE_VERSIONS = (1, 2, 3, 4)
 """Version 2 added `episodes/context` (a version-1 part reads as if every context were 0);
 version 3 added `steps/push_height` and imported parts (an older part reads its scene's
-end-effector height there)."""
+end-effector height there); version 4 added `episodes/model` and `episodes/yaw`, the library
+model and turn of each object (an older part's objects are all generated cylinders: -1 and 0)."""
 STATE_SPEC = "mjSTATE_INTEGRATION"
 MANIFEST = "manifest.json"
 CARD = "README.md"
@@ -73,7 +78,7 @@ STAGING_DIR = ".staging"
 TMP_DIR = ".tmp"
 BASE_ID = "base"
 
-EPISODE_PARAMS = ("mass", "friction", "static_friction", "dynamic_friction", "radius", "height")
+EPISODE_PARAMS = ("mass", "friction", "static_friction", "dynamic_friction", "radius", "height", "yaw", "model")
 
 # name -> (dtype, shape as symbols); symbols: S steps, E episodes, N objects, K state, M overrides
 SCHEMA: dict[str, tuple[str, tuple[str | int, ...]]] = {
@@ -88,7 +93,7 @@ SCHEMA: dict[str, tuple[str, tuple[str | int, ...]]] = {
     "episodes/start": ("float64", ("E", 2)),
     "episodes/goal": ("float64", ("E", 2)),
     "episodes/positions": ("float64", ("E", "N", 2)),
-    **{f"episodes/{name}": ("float64", ("E", "N")) for name in EPISODE_PARAMS},
+    **{f"episodes/{name}": ("int64" if name == "model" else "float64", ("E", "N")) for name in EPISODE_PARAMS},
     "episodes/origin_part": ("int64", ("E",)),
     "episodes/origin_step": ("int64", ("E",)),
     "episodes/context": ("int64", ("E",)),
@@ -98,7 +103,9 @@ SCHEMA: dict[str, tuple[str, tuple[str | int, ...]]] = {
     "overrides/label": ("int8", ("M",)),
 }
 
-ADDED_IN = {"episodes/context": 2, "steps/push_height": 3}
+ADDED_IN = {"episodes/context": 2, "steps/push_height": 3, "episodes/yaw": 4, "episodes/model": 4}
+LIBRARY_DEFAULTS = {"episodes/model": -1, "episodes/yaw": 0.0}
+"""What a part older than version 4 holds in the library arrays: every object generated, unturned."""
 """Arrays a part of an older format version does not have."""
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dcbf_zoo.data.format import DEFAULT_CONTROL_PERIOD, EPISODE_PARAMS, STEPS_COLUMNS, DatasetError
+from dcbf_zoo.data.format import DEFAULT_CONTROL_PERIOD, EPISODE_PARAMS, LIBRARY_DEFAULTS, STEPS_COLUMNS, DatasetError
 from dcbf_zoo.data.store import PartArrays, empty_overrides, transition_rows
 from dcbf_zoo.data.transitions import label_grid
 from dcbf_zoo.data.validate import BOUND_M
@@ -448,6 +448,7 @@ def _part(table: StepsTable, mine: np.ndarray, n: int, part_index: int, offsets:
         "episodes/origin_step": np.full(len(first), -1, np.int64),
         "episodes/context": context.astype(np.int64),
         **{f"episodes/{name}": np.full((len(first), n), np.nan) for name in EPISODE_PARAMS if name not in ("radius", "height")},
+        **{name: np.full((len(first), n), value) for name, value in LIBRARY_DEFAULTS.items()},  # no library model: generated, unturned
     }
     arrays.update(_overrides(table, rows, objects, ends, context, part_index, object_entries, n))
     return PartArrays(arrays)

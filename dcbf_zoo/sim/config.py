@@ -72,7 +72,10 @@ class ObjectKind:
         return from_known_fields(cls, values, SceneConfigError)
 
 
-FAMILY_DEFAULTS: dict[str, Any] = {"kinds": (), "layout": "uniform", "row_gap": (0.005, 0.03), "row_spacing": (0.02, 0.04), "clusters": 3, "cluster_spread": 0.08}
+FAMILY_DEFAULTS: dict[str, Any] = {
+    "kinds": (), "layout": "uniform", "row_gap": (0.005, 0.03), "row_spacing": (0.02, 0.04), "clusters": 3, "cluster_spread": 0.08,
+    "objects_from": (), "object_names": (), "object_up": (),
+}
 """The scene-family fields and their defaults. A config at these defaults is the paper's scene,
 and its dict leaves them out, so that every config written before they existed reads, hashes
 and collects as it did."""
@@ -133,6 +136,15 @@ class SceneConfig:
     """clusters: how many cluster centres, drawn uniformly in the area."""
     cluster_spread: float = 0.08
     """clusters: standard deviation of an object's position about its cluster's centre, m."""
+    objects_from: tuple[str, ...] = ()
+    """Object models to draw the objects from instead of `kinds`: folders of MJCF files or installed
+    packages of them (e.g. libero:2), read by `dcbf_zoo.sim.object_library`; each object is one of
+    them, drawn uniformly, with its geometry, mass and friction as modelled."""
+    object_names: tuple[str, ...] = ()
+    """With objects_from: the models to draw from, by name (default: every object the sources hold)."""
+    object_up: tuple[str, ...] = ()
+    """With objects_from: up axes stated per model, NAME=x,y,z in the model's frame (a pattern on the
+    name or file may stand for NAME); otherwise each stands as it rests from its modelled pose."""
     heading: tuple[float, float] = NO_TURN
     """Range (low, high) of the heading a task is travelled at, degrees in [-360, 360]: the whole
     world turned about the table's centre, drawn per episode from its seed (`dcbf_zoo.sim.heading`);
@@ -177,7 +189,7 @@ class SceneConfig:
                 f"SceneConfig.table_margin={self.table_margin} is too small: start and goal lie in the middle of "
                 f"the margin, so it must be at least 2 * ee_radius + 0.01 = {2 * self.ee_radius + 0.01:.3f} m"
             )
-        capacity = self.capacity()
+        capacity = self.capacity() if not self.objects_from else MAX_OBJECTS  # a library's sizes: placement says when they do not fit
         if not 1 <= self.n_objects <= min(capacity, MAX_OBJECTS):
             needed = math.sqrt(self.n_objects * self._footprint() / MAX_COVERAGE)
             raise SceneConfigError(
@@ -204,16 +216,59 @@ class SceneConfig:
         if isinstance(self.clusters, bool) or not isinstance(self.clusters, int) or not 1 <= self.clusters <= 100:
             raise SceneConfigError(f"SceneConfig.clusters={self.clusters!r} is out of range: expected an integer in [1, 100]")
         _check_range("cluster_spread", self.cluster_spread, 0.001, 10.0)
+        self._check_library()
+
+    def _check_library(self) -> None:
+        """objects_from, object_names and object_up: tuples of non-empty strings, names once each,
+        ups parseable; a library instead of kinds, never both."""
+        for name in ("objects_from", "object_names", "object_up"):
+            value = getattr(self, name)
+            value = (value,) if isinstance(value, str) else value
+            if not isinstance(value, (tuple, list)) or not all(isinstance(v, str) and v.strip() for v in value):
+                raise SceneConfigError(f"SceneConfig.{name}={value!r}: expected a list of non-empty strings")
+            object.__setattr__(self, name, tuple(value))
+        if (self.object_names or self.object_up) and not self.objects_from:
+            raise SceneConfigError("SceneConfig.object_names and object_up name models of a library: set SceneConfig.objects_from too")
+        if self.objects_from and self.kinds:
+            raise SceneConfigError("SceneConfig.objects_from and SceneConfig.kinds both say what the objects are: give one of them")
+        if len(set(self.object_names)) != len(self.object_names):
+            raise SceneConfigError(f"SceneConfig.object_names={self.object_names!r}: a name appears twice")
+        from dcbf_zoo.sim.object_library import LibraryError, parse_up
+
+        try:
+            parse_up(self.object_up)
+        except LibraryError as error:
+            raise SceneConfigError(f"SceneConfig.object_up: {error}") from None
 
     @property
     def largest_radius(self) -> float:
         """The largest radius an object of this family can have, m."""
+        if self.objects_from:
+            return max(o.radius for o in self.library_objects())
         return max((kind.radius[1] for kind in self.kinds), default=self.bottle_radius)
 
     @property
     def tallest(self) -> float:
         """The largest height an object of this family can have, m."""
+        if self.objects_from:
+            return max(o.height for o in self.library_objects())
         return max((kind.height[1] for kind in self.kinds), default=self.bottle_height)
+
+    @property
+    def shortest(self) -> float:
+        """The smallest height an object of this family can have, m."""
+        if self.objects_from:
+            return min(o.height for o in self.library_objects())
+        return min((kind.height[0] for kind in self.kinds), default=self.bottle_height)
+
+    def library_objects(self) -> tuple:
+        """The object models this family draws from (`objects_from`, `object_names`), in the order a
+        scene's model index counts them; () without a library. Reads the library (once per process)."""
+        if not self.objects_from:
+            return ()
+        from dcbf_zoo.sim.object_library import library_objects
+
+        return library_objects(self.objects_from, self.object_names, self.object_up)
 
     def _footprint(self) -> float:
         """The expected area an object takes with half the placement gap around it, m^2 (over the

@@ -4,7 +4,8 @@ Each is a `SceneConfig` template (`family(name, n_objects=..., area=...)` makes 
 object kinds, layout and the end effector's height, chosen so that the pusher meets every
 object between 0.3 and 0.8 of its height. `bottles` is the paper's scene; the others cover the
 envelope that geometry-aware barriers are to be trained and tested on: radius 3-6 cm, height
-12-30 cm, mass 0.5-2 kg.
+12-30 cm, mass 0.5-2 kg. `household` and `household-dense` (rows 2 mm apart) draw LIBERO's object
+models (`HOUSEHOLD`, `dcbf_zoo.sim.object_library`): 2-25 cm tall, 20-550 g, pushed at 5 cm.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ WIDE = ObjectKind(radius=(0.055, 0.06), height=(0.18, 0.24), mass=(1.5, 2.0))
 MEDIUM = ObjectKind(radius=(0.038, 0.045), height=(0.16, 0.24), mass=(0.8, 1.6))
 """Held out: sizes inside the envelope of the others, between them; no shipped dataset collects it."""
 
+HOUSEHOLD = ("libero:2", "libero:3")
+"""The package's household library: LIBERO's object models, packs 2 and 3 (the `household` extra),
+the only packs training and validation data are drawn from; packs 1, 4 and 5 are held out for tests."""
+
 FAMILIES: dict[str, dict[str, Any]] = {
     "bottles": {},
     "thin-tall": {"kinds": (THIN_TALL,), "ee_height": 0.12},
@@ -29,6 +34,11 @@ FAMILIES: dict[str, dict[str, Any]] = {
     "shelf": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09, "layout": "rows"},
     "clusters": {"kinds": (THIN_TALL, BOTTLE, SHORT_JAR, WIDE), "ee_height": 0.09, "layout": "clusters"},
     "medium": {"kinds": (MEDIUM,), "ee_height": 0.10},
+    "household": {"objects_from": HOUSEHOLD, "ee_height": 0.05},
+    "household-dense": {
+        "objects_from": HOUSEHOLD, "ee_height": 0.05, "layout": "rows", "placement_gap": 0.002,
+        "row_gap": (0.002, 0.002), "row_spacing": (0.002, 0.002),
+    },
 }
 """Each family's fields that differ from `SceneConfig`'s defaults."""
 
@@ -43,5 +53,4 @@ def family(name: str, **overrides: Any) -> SceneConfig:
 def push_fraction(config: SceneConfig) -> tuple[float, float]:
     """The range of heights, as a fraction of an object's height, at which the pusher meets the
     objects of `config`: (ee_height / tallest, ee_height / shortest)."""
-    shortest = min((kind.height[0] for kind in config.kinds), default=config.bottle_height)
-    return config.ee_height / config.tallest, config.ee_height / shortest
+    return config.ee_height / config.tallest, config.ee_height / config.shortest

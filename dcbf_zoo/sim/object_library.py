@@ -33,6 +33,7 @@ from typing import Any, Iterable
 import mujoco
 import numpy as np
 
+from dcbf_zoo.sim.config import SceneConfigError
 from dcbf_zoo.sim.model_geometry import body_geometry, collision_geoms
 
 MAX_HEIGHT = 0.30
@@ -52,8 +53,9 @@ LIBERO_UP = (("*/stable_hope_objects/*", (0.0, 1.0, 0.0)),)
 """LIBERO models its HOPE grocery items lying and stands them up by +90 degrees about x: +y up."""
 
 
-class LibraryError(ValueError):
-    """An object library that cannot be read as asked (missing, empty, a broken model)."""
+class LibraryError(SceneConfigError):
+    """An object library that cannot be read as asked (missing, empty, a broken model): a scene
+    setting that cannot be met, so a SceneConfigError."""
 
 
 @dataclass(frozen=True)
@@ -400,7 +402,7 @@ def _first_reasons(skipped: list[tuple[str, str]]) -> str:
     return "" if not skipped else " (" + "; ".join(f"{p}: {r}" for p, r in skipped[:3]) + (", ..." if len(skipped) > 3 else "") + ")"
 
 
-def load_libraries(sources: Iterable[str], up: Any = ()) -> tuple[LibraryObject, ...]:
+def load_libraries(sources: tuple[str, ...], up: Any = ()) -> tuple[LibraryObject, ...]:
     """The objects of several sources together, in sorted order of name; a name in two sources
     is the first source's."""
     objects: dict[str, LibraryObject] = {}
@@ -408,3 +410,19 @@ def load_libraries(sources: Iterable[str], up: Any = ()) -> tuple[LibraryObject,
         for found in load_library(source, up).objects:
             objects.setdefault(found.name, found)
     return tuple(objects[n] for n in sorted(objects))
+
+
+def library_objects(sources: Iterable[str], names: Iterable[str] = (), up: Iterable[str] = ()) -> tuple[LibraryObject, ...]:
+    """What a scene family of `SceneConfig.objects_from` draws from: the objects `names` in that
+    order, or every object of the sources in sorted order of name."""
+    found = load_libraries(tuple(sources), tuple(up))
+    if not names:
+        return found
+    by_name = {o.name: o for o in found}
+    missing = [n for n in names if n not in by_name]
+    if missing:
+        raise LibraryError(
+            f"SceneConfig.object_names: {', '.join(map(repr, missing))} not among the objects of {', '.join(sources)} "
+            f"(they hold {', '.join(sorted(by_name))})"
+        )
+    return tuple(by_name[n] for n in names)

@@ -36,6 +36,11 @@ class SceneSpec:
     """(N,) the paper's static friction draws."""
     dynamic_friction: np.ndarray
     """(N,) the paper's dynamic friction draws."""
+    model: np.ndarray | None = None
+    """(N,) int: each object's model, an index into its config's `library_objects()`; -1 (the
+    default) for an object drawn by the package's own generator (a cylinder of radius and height)."""
+    yaw: np.ndarray | None = None
+    """(N,) radians each library object is turned by about its up (0, the default, for a cylinder)."""
     heading: float = 0.0
     """Radians the whole scene is turned by about the table's centre (`dcbf_zoo.sim.heading`): the
     table and each object's yaw (the positions above are already turned); 0 for the paper's scene."""
@@ -45,14 +50,24 @@ class SceneSpec:
             raise ValueError(f"SceneSpec.heading={self.heading!r}: expected a finite angle in radians")
         object.__setattr__(self, "heading", float(self.heading))
         n = len(self.positions)
+        for name, missing in (("model", -1), ("yaw", 0.0)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(n, missing))
         for name in SPEC_FIELDS:
-            value = np.asarray(getattr(self, name), dtype=np.float64)
+            value = np.asarray(getattr(self, name), dtype=np.int64 if name == "model" else np.float64)
             expected = (n, 2) if name == "positions" else (n,)
             if value.shape != expected:
                 raise ValueError(f"SceneSpec.{name} has shape {value.shape}, expected {expected}")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"SceneSpec.{name} has non-finite values")
             object.__setattr__(self, name, value)
+        if np.any(self.model < -1):
+            raise ValueError(f"SceneSpec.model={self.model!r}: expected -1 (a generated cylinder) or a library object's index")
+
+    @property
+    def from_library(self) -> bool:
+        """Whether any object is a library model (else every object is a generated cylinder)."""
+        return bool(np.any(self.model >= 0))
 
     @property
     def n_objects(self) -> int:
@@ -122,6 +137,10 @@ def place_discs(n: int, radius: float, gap: float, area: tuple[float, float], rn
 
 def sample_scene(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
     """Draw bottle positions, masses and frictions for one episode."""
+    if config.objects_from:
+        from dcbf_zoo.sim.library_scene import sample_library_scene
+
+        return sample_library_scene(config, rng)
     if config.kinds or config.layout != "uniform":
         return _sample_family(config, rng)
     n = config.n_objects
@@ -145,13 +164,17 @@ def _sample_family(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
     radius, height, mass = draw_objects(config, rng)
     static = rng.uniform(*config.static_friction_range, size=n)
     dynamic = rng.uniform(*config.dynamic_friction_range, size=n)
-    if config.layout == "rows":
-        positions = place_rows(radius, config, rng)
-    elif config.layout == "clusters":
-        positions = place_clusters(radius, config, rng)
-    else:
-        positions = place_sized_discs(radius, config.placement_gap, config.area, rng)
+    positions = place_layout(radius, config, rng)
     return SceneSpec(positions=positions, radius=radius, height=height, mass=mass, static_friction=static, dynamic_friction=dynamic)
+
+
+def place_layout(radius: np.ndarray, config: SceneConfig, rng: np.random.Generator) -> np.ndarray:
+    """(N, 2) centres of discs of `radius` (N,) placed as `config.layout` asks."""
+    if config.layout == "rows":
+        return place_rows(radius, config, rng)
+    if config.layout == "clusters":
+        return place_clusters(radius, config, rng)
+    return place_sized_discs(radius, config.placement_gap, config.area, rng)
 
 
 def draw_objects(config: SceneConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -256,7 +279,13 @@ _TABLE_FRICTION = 0.05
 
 def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, float] = (0.0, 0.0), end_effector: bool = True) -> str:
     """MJCF text for a table, a kinematic (mocap) spherical end effector and the spec's bottles;
-    without the end effector when `end_effector` is False (a scene another robot is added to)."""
+    without the end effector when `end_effector` is False (a scene another robot is added to).
+    A spec of library objects (`SceneSpec.model`) gets each model attached in its own body
+    (`dcbf_zoo.sim.library_scene`)."""
+    if spec.from_library:
+        from dcbf_zoo.sim.library_scene import library_mjcf
+
+        return library_mjcf(spec, config, robot_xy, end_effector)
     tx, ty = (s / 2 for s in config.table_size)
     sleep_flag = '<flag sleep="enable"/>' if config.sleep else ""
     cone = f' cone="{config.friction_cone}"' if config.friction_cone != "pyramidal" else ""  # MuJoCo's default, written as before: not at all

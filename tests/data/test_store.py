@@ -90,12 +90,12 @@ def test_label_override_delta(dataset):
 def test_unknown_format_version_is_refused_naming_both(dataset):
     group = zarr.open_group(str(dataset / "parts" / "base.zarr"), mode="r+")
     group.attrs["format_version"] = 99
-    with pytest.raises(FormatVersionError, match="has format_version 99; this dcbf_zoo reads format_version 1, 2, 3"):
+    with pytest.raises(FormatVersionError, match="has format_version 99; this dcbf_zoo reads format_version 1, 2, 3, 4"):
         open_dataset(dataset)
     manifest = json.loads((dataset / "manifest.json").read_text())
     manifest["format_version"] = 7
     (dataset / "manifest.json").write_text(json.dumps(manifest))
-    with pytest.raises(FormatVersionError, match="format_version 7; this dcbf_zoo reads format_version 1, 2, 3"):
+    with pytest.raises(FormatVersionError, match="format_version 7; this dcbf_zoo reads format_version 1, 2, 3, 4"):
         open_dataset(dataset)
 
 
