@@ -60,7 +60,9 @@ class Envelope:
     objects: tuple[int, int] | None = None
     """Objects per training scene (the barrier composes over any number at run time)."""
     mass: Range | None = None
-    """Object masses drawn in training, kg (unseen at run time: for the card only)."""
+    """Object masses drawn in training, kg; None: not recorded (no check). Unseen by the barrier,
+    which reads them from the history; `MujocoSafetyFilter` reads them from the model (or its
+    `masses=`) and warns beyond this range."""
     density: Range | None = None
     """Objects per square metre of the training scenes' areas (for the card only); None: not recorded."""
     layouts: tuple[str, ...] | None = None
@@ -193,6 +195,27 @@ def geometry_problem(envelope: Envelope, sizes: np.ndarray) -> str | None:
                 f"trained on {plural} of {_centimetres(bounds)}"
             )
     return "; ".join(found) or None
+
+
+def mass_problem(envelope: Envelope, masses) -> str | None:
+    """masses (N,) kg: a line naming the first object outside the masses trained on (with
+    `TOLERANCE`) and how many are, or None. Masses not positive (a body the model gives no
+    inertia: a marker of a robot that is not simulated) are unknown and not checked."""
+    values = np.asarray(masses, dtype=np.float64).reshape(-1)
+    if envelope.mass is None or len(values) == 0:
+        return None
+    known = np.isfinite(values) & (values > 0)
+    low, high = envelope.mass[0] * (1 - TOLERANCE), envelope.mass[1] * (1 + TOLERANCE)
+    bad = np.flatnonzero(known & ((values < low) | (values > high)))
+    if len(bad) == 0:
+        return None
+    i = int(bad[0])
+    trained = f"{envelope.mass[0]:g} kg" if envelope.mass[0] == envelope.mass[1] else f"{envelope.mass[0]:g}-{envelope.mass[1]:g} kg"
+    return f"object {i} has mass {_grams(values[i])} ({len(bad)} object(s) outside); the barrier was trained on masses of {trained}"
+
+
+def _grams(kg: float) -> str:
+    return f"{kg * 1e3:.0f} g" if kg < 1 else f"{kg:.2f} kg"
 
 
 def _centimetres(bounds: Range) -> str:

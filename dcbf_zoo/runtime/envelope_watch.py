@@ -1,6 +1,6 @@
 """One episode's watch over the barrier's operating envelope: each step's ways outside it, each
 kind warned once per episode (or raised, when strict). The kinds: period, speed, geometry, push
-height, and the noise measured on the objects' states."""
+height, the noise measured on the objects' states, and the masses (where the caller can read them)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from dcbf_zoo.runtime.envelope import (
     EnvelopeWarning,
     geometry_problem,
     is_close,
+    mass_problem,
     noise_problem,
     period_problem,
     push_height_problem,
@@ -49,6 +50,18 @@ class EnvelopeWatch:
         if kind not in self._warned:
             self._warned.add(kind)
             warnings.warn(f"dcbf_zoo filter: {text}", InputWarning, stacklevel=4)
+
+    def check_masses(self, masses) -> str | None:
+        """The masses' (N,) kg way outside the envelope, warned once per episode (raised when
+        strict); None inside or where the envelope states no masses. Called once per episode by a
+        filter that reads masses (`MujocoSafetyFilter`): the warning names the line that called it."""
+        problem = mass_problem(self.envelope, masses)
+        if problem and self.strict:
+            raise EnvelopeError(f"outside the barrier's envelope: {problem}")
+        if problem and "mass" not in self._warned:
+            self._warned.add("mass")
+            warnings.warn(f"dcbf_zoo filter outside the barrier's envelope: {problem}", EnvelopeWarning, stacklevel=3)
+        return problem
 
     def _geometry(self, sizes: np.ndarray) -> str | None:
         """The sizes' verdict, kept while the same sizes come back (they rarely change in an episode)."""

@@ -1,29 +1,37 @@
 """`MujocoSafetyFilter`: the learned filter attached to any MuJoCo model.
 
-It reads the end effector's planar position (a body or a site) and the objects' states (x,
-y of each object's centre, the centre's height above the table, wherever the table stands and
-wherever the body's origin lies, and its tilt, the angle between its z axis and world z) from `MjData`,
-which must be up to date (after `mj_forward` or `mj_step`), as the package's one `Observation`
-(`dcbf_zoo.sim.world`), then filters the nominal action.
-The time of each call (`data.time`) gives the control period the filter adapts to; each
-object's geometry (`object_sizes`: from its collision geoms) and the end effector's height
-above the table (the lowest object bottom at the episode's first call) are checked against
-the barrier's envelope. Given a `perception` (`runtime.perception.Perception`), the filter sees
-the objects through it (noisy, late, missing), as a robot would through its camera; `observation()`
-stays the world as it is.
+It reads the end effector's planar position (a body or a site) and the objects' states from
+`MjData`, which must be up to date (after `mj_forward` or `mj_step`), as the package's one
+`Observation` (`dcbf_zoo.sim.world`), then filters the nominal action. Each object's state is
+the x, y of its centre, the centre's height above the table and its tilt: the angle between
+world z and the object's up as it stood at the episode's first call (`runtime.model_reader`:
+whatever its body frame, so an item modelled lying and stood up by its pose reads upright).
+Its geometry comes from its collision geoms with every pose applied, the table from what the
+objects stand on, masses from the model; each can be stated instead (`sizes=`, `table_height=`,
+`masses=`, `up=`) for a robot that is not simulated or a model that is wrong.
+The time of each call (`data.time`) gives the control period the filter adapts to; the sizes,
+the end effector's height above the table and the masses are checked against the barrier's
+envelope. Given a `perception` (`runtime.perception.Perception`), the filter sees the objects
+through it (noisy, late, missing), as a robot would through its camera; `observation()` stays
+the world as it is.
 """
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import mujoco
 import numpy as np
 
+from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
 from dcbf_zoo.runtime.filter import FilterConfig, SafetyFilter
+from dcbf_zoo.runtime.model_reader import TABLE_SNAP, ModelReadWarning, Standing, centres, check_given, object_geometry, stand, tilts
 from dcbf_zoo.runtime.perception import Perception
 from dcbf_zoo.runtime.wrappers import filter_step
-from dcbf_zoo.sim.world import Observation, tilt_from_quat
+from dcbf_zoo.sim.world import Observation
+
+__all__ = ["TABLE_SNAP", "ModelReadWarning", "MujocoSafetyFilter", "object_geometry", "resolve_objects"]
 
 
 def resolve_objects(model, objects: str | list[str]) -> list[int]:
@@ -41,12 +49,12 @@ def resolve_objects(model, objects: str | list[str]) -> list[int]:
     return [names.index(n) for n in objects]
 
 
-TABLE_SNAP = 0.002
-"""m: a table top found this near z = 0 is the plane z = 0."""
-
-
 class MujocoSafetyFilter:
-    """filter(u_nom) once per control step, reading the state from `data`."""
+    """filter(u_nom) once per control step, reading the state from `data`.
+
+    `sizes` (N, 2) radius and height (m), `table_height` (world z of the table top, m), `masses`
+    (N,) kg and `up` ((3,) for every object or (N, 3): each object's up in its body's frame)
+    replace what would be read from the model; rows follow `objects`."""
 
     def __init__(
         self,
@@ -58,6 +66,9 @@ class MujocoSafetyFilter:
         config: FilterConfig | None = None,
         perception: Perception | None = None,
         table_height: float | None = None,
+        sizes: Any = None,
+        masses: Any = None,
+        up: Any = None,
         **overrides: Any,
     ) -> None:
         self.model, self.data = model, data
@@ -69,36 +80,51 @@ class MujocoSafetyFilter:
         self._ee = ("site", site) if site >= 0 else ("body", body)
         # integer ids even when the list is empty: np.array([]) is float and cannot index xpos
         self.object_ids = np.array(resolve_objects(model, objects), dtype=np.intp)
-        self.sizes, self._bottoms = object_geometry(model, self.object_ids)
+        self.given = check_given(len(self.object_ids), sizes, table_height, masses, up)
         self.safety = SafetyFilter(barrier, config, **overrides)
-        self._given_table = None if table_height is None else float(table_height)
-        self._table = self._given_table
+        # the masses are read once per episode: their own watch, warned once per episode as the rest
+        self._mass_watch = EnvelopeWatch(self.safety.envelope, self.safety.config.max_step, self.safety.config.strict)
+        self._standing: Standing | None = None
+        self._mass_problem: str | None | bool = False  # False: not checked yet this episode
 
     def reset(self) -> None:
+        """Start an episode: the objects are read again as they stand at the next call."""
         self.safety.reset()
-        self._table = self._given_table
+        self._mass_watch.reset()
+        self._standing, self._mass_problem = None, False
         if self.perception is not None:
             self.perception.reset()
 
+    def standing(self) -> Standing:
+        """The objects as they stood at this episode's first call (read then, warned of once)."""
+        if self._standing is None:
+            self._standing = stand(self.model, self.data, self.object_ids, self.given)
+            for note in self._standing.notes:
+                warnings.warn(f"dcbf_zoo filter reading the model: {note}", ModelReadWarning, stacklevel=3)
+        return self._standing
+
+    @property
+    def sizes(self) -> np.ndarray:
+        """(N, 2) radius (the footprint's larger half-extent) and height of each object, m."""
+        return self.standing().sizes
+
+    @property
+    def masses(self) -> np.ndarray:
+        """(N,) each object's mass, kg: the model's (`body_subtreemass`) or `masses=`."""
+        return self.standing().masses
+
     def table_height(self) -> float:
-        """The table's top: given (`table_height=`), or the lowest object bottom at the first call
-        of an episode (the objects stand on it then), taken as z = 0 within `TABLE_SNAP` of it
-        (resting objects sink a fraction of a millimetre into what they stand on); 0 without objects."""
-        if self._table is None:
-            if len(self.object_ids) == 0:
-                return 0.0
-            lowest = float(np.min(self.data.xpos[self.object_ids, 2] + self._bottoms))
-            self._table = 0.0 if abs(lowest) <= TABLE_SNAP else lowest
-        return self._table
+        """The table top's world z: `table_height=`, or what the objects stand on at the episode's
+        first call (`runtime.model_reader`); 0 without objects."""
+        return self.standing().table
 
     def push_height(self) -> float | None:
         """The end effector's height above the table (`table_height`). None without objects."""
         if len(self.object_ids) == 0:
             return None
-        self.table_height()
         kind, index = self._ee
         z = self.data.site_xpos[index, 2] if kind == "site" else self.data.xpos[index, 2]
-        return float(z) - self._table
+        return float(z) - self.table_height()
 
     def robot_xy(self) -> np.ndarray:
         kind, index = self._ee
@@ -107,16 +133,14 @@ class MujocoSafetyFilter:
 
     def object_states(self) -> np.ndarray:
         """(N, 4) x, y, z, tilt of the objects as the package's world gives them: the position of
-        each object's centre (the middle of its geoms' extent along its own axis, wherever the
-        body's origin lies), its height above the table's top (`table_height`, wherever the
-        table stands), and the angle between its axis and world z."""
-        ids = self.object_ids
-        out = np.empty((len(ids), 4))
-        axis = self.data.xmat[ids].reshape(-1, 3, 3)[:, :, 2]  # each body's own z axis, in the world
-        offset = self._bottoms + self.sizes[:, 1] / 2  # the centre, along that axis from the origin
-        out[:, :3] = self.data.xpos[ids] + axis * offset[:, None]
-        out[:, 2] -= self.table_height()
-        out[:, 3] = tilt_from_quat(self.data.xquat[ids])
+        each object's centre (the middle of its collision geoms' extent, wherever the body's origin
+        lies), its height above the table's top (`table_height`), and the angle between world z
+        and the object's up as it stood at the episode's first call."""
+        standing = self.standing()
+        out = np.empty((len(self.object_ids), 4))
+        out[:, :3] = centres(self.data, self.object_ids, standing.centres)
+        out[:, 2] -= standing.table
+        out[:, 3] = tilts(self.data, self.object_ids, standing.up)
         return out
 
     def observation(self) -> Observation:
@@ -124,27 +148,12 @@ class MujocoSafetyFilter:
         return {"robot": self.robot_xy(), "objects": self.object_states(), "object_sizes": self.sizes, "push_height": self.push_height()}
 
     def filter(self, u_nom: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """The safe planar action for this control step, and the filter's info."""
+        """The safe planar action for this control step, and the filter's info (its `envelope`
+        names the masses too, when they lie outside the barrier's)."""
         seen = self.observation() if self.perception is None else self.perception.observe(self.observation())
-        return filter_step(self.safety, seen, u_nom, time=float(self.data.time))
-
-
-def object_geometry(model, body_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each body's size from its collision geoms, upright as at rest: (N, 2) horizontal half-extent
-    (the radius of a cylinder) and vertical extent (its height) in metres, and (N,) the height of
-    its bottom relative to the body's origin. Any geom type: MuJoCo's bounding box of each geom
-    (`geom_aabb`), offset by its position in the body (its rotation in the body is not applied)."""
-    sizes = np.zeros((len(body_ids), 2))
-    bottoms = np.zeros(len(body_ids))
-    colliding = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
-    for k, body in enumerate(body_ids):
-        geoms = np.flatnonzero((model.geom_bodyid == body) & colliding)
-        if len(geoms) == 0:
-            continue
-        centre = model.geom_pos[geoms] + model.geom_aabb[geoms, :3]
-        half = model.geom_aabb[geoms, 3:]
-        sizes[k, 0] = float(np.max(np.hypot(centre[:, 0], centre[:, 1]) + np.max(half[:, :2], axis=1)))
-        top, bottom = np.max(centre[:, 2] + half[:, 2]), np.min(centre[:, 2] - half[:, 2])
-        sizes[k, 1] = float(top - bottom)
-        bottoms[k] = float(bottom)
-    return sizes, bottoms
+        if self._mass_problem is False:  # once per episode: the masses do not change
+            self._mass_problem = self._mass_watch.check_masses(self.masses)
+        u, info = filter_step(self.safety, seen, u_nom, time=float(self.data.time))
+        if self._mass_problem:
+            info["envelope"] = [*info.get("envelope", []), self._mass_problem]
+        return u, info

@@ -8,7 +8,7 @@ from toy_barriers import DiscBarrier
 
 import dcbf_zoo
 from dcbf_zoo.runtime import SafetyFilter, SafetyFilterWrapper
-from dcbf_zoo.runtime.mujoco_filter import MujocoSafetyFilter
+from dcbf_zoo.runtime.mujoco_filter import ModelReadWarning, MujocoSafetyFilter
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
 from dcbf_zoo.sim import ClutterWorld, SceneConfig, SceneSpec
 
@@ -44,12 +44,17 @@ def foreign():
 
 def test_mujoco_filter_reads_a_foreign_model(foreign):
     model, data = foreign
-    mf = MujocoSafetyFilter(DiscBarrier(clearance=0.05), model, data, end_effector="tool_tip", objects="crate_")
+    # crate_left starts tipped 0.2 rad (in the air above the shelf): stated as up=, it reads so
+    mf = MujocoSafetyFilter(DiscBarrier(clearance=0.05), model, data, end_effector="tool_tip", objects="crate_", up=(0, 0, 1))
     np.testing.assert_allclose(mf.robot_xy(), [0.35, -0.2])
     states = mf.object_states()
     assert states.shape == (2, 4)
     np.testing.assert_allclose(states[:, :2], [[0.45, 0.0], [-0.4, 0.3]])
     assert states[0, 3] == pytest.approx(0.2) and states[1, 3] == pytest.approx(0.0, abs=1e-9)
+    # not stated, its up is how it stood at the first call (tilt 0), and the filter says why
+    read = MujocoSafetyFilter(DiscBarrier(clearance=0.05), model, data, end_effector="tool_tip", objects="crate_")
+    with pytest.warns(ModelReadWarning, match=r"crate_left \(11 deg\).*give up="):
+        assert read.object_states()[0, 3] == pytest.approx(0.0, abs=1e-9)
     u, info = mf.filter(np.array([0.01, 0.0]))
     reference = SafetyFilter(DiscBarrier(clearance=0.05)).step(mf.robot_xy(), states, [0.01, 0.0])
     np.testing.assert_array_equal(u, reference[0])
