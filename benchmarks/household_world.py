@@ -15,7 +15,7 @@ popcorn and pudding, LIBERO keeps on their broad face, model +z up). The item is
 world z by a drawn yaw and dropped to the table by its collision geometry's lowest point.
 
 A task is laid out with the travel along +x (start left of the items, goal right of them, the
-straight path through them), then the whole table is turned about its centre by the task's heading
+straight path through an item tall enough for the pusher to meet), then the whole table is turned about its centre by the task's heading
 (degrees; a "random" one is the runner's, `benchmarks/household_loop.py`).
 """
 
@@ -165,7 +165,8 @@ def make_task(table: HouseholdTable, seed: int, heading_deg: float, packs: tuple
     radius = np.array([i.radius for i in items])
     family = UserFamily(table.name, (), n, table.area, table.push_height)
     local = _rows(radius, table, rng) if table.layout == "rows" else _place(radius, family, rng)
-    start, goal = _path(local, radius, family, rng)
+    touched = np.array([i.height > table.push_height - PUSHER_RADIUS for i in items])  # the pusher passes over the rest
+    start, goal = _path(local[touched], radius[touched], family, rng) if touched.any() else _path(local, radius, family, rng)
     a, centre = math.radians(heading_deg), np.array(table.centre)
     turn = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
     yaw = rng.uniform(0.0, 2 * math.pi, size=n) + a
