@@ -418,18 +418,37 @@ class CollectOptions:
 def add_collect(commands: Subparsers) -> None:
     parser = _command(commands, "collect", run_collect, CollectOptions, help="collect episodes into a dataset (its base, or a new delta)")
     add_fields(
-        parser, SceneConfig, only=("area", "heading", "friction_cone"),
+        parser, SceneConfig, only=("area", "heading", "friction_cone", *LIBRARY_FIELDS),
         parsers={"heading": _degrees}, choices={"friction_cone": FRICTION_CONES},
     )
     add_fields(parser, CollectRequest, skip=("scene",), choices={"policy": CONTROLLERS}, parsers={"episodes": COUNT})
     _workers(parser, collect)
 
 
+LIBRARY_FIELDS = ("objects_from", "object_names", "object_up")
+"""The scene options that say which object models a family draws (`SceneConfig.objects_from`)."""
+
+
+def _family_fields(name: str, args: argparse.Namespace) -> dict:
+    """Family `name`'s fields, with the library the command names (--objects-from and its
+    companions) in place of the family's own; --objects-from with the default family takes the
+    household family's push height and layout for the named models."""
+    fields = dict(FAMILIES["household" if args.objects_from and name == "bottles" else name])
+    if args.objects_from:
+        fields.update({k: tuple(getattr(args, k)) for k in LIBRARY_FIELDS})
+    return fields
+
+
+def _library_flags(config: SceneConfig, args: argparse.Namespace) -> str:
+    """The library options of the command line that made `config`, as given."""
+    return "".join(f"--{k.replace('_', '-')} {' '.join(getattr(args, k))} " for k in LIBRARY_FIELDS if getattr(args, k))
+
+
 def run_collect(args: argparse.Namespace) -> int:
     families, counts = list(dict.fromkeys(args.family)), list(dict.fromkeys(args.objects))
     parts = [(name, n) for name in families for n in counts]  # the k-th part is collected with seed + k
     requests = [
-        from_args(CollectRequest, args, scene=from_args(SceneConfig, args, n_objects=n, **FAMILIES[name]).to_dict(), seed=args.seed + k)
+        from_args(CollectRequest, args, scene=from_args(SceneConfig, args, n_objects=n, **_family_fields(name, args)).to_dict(), seed=args.seed + k)
         for k, (name, n) in enumerate(parts)
     ]
     config, request = requests[0].config, requests[0]
@@ -437,7 +456,8 @@ def run_collect(args: argparse.Namespace) -> int:
     turned = f"--heading {config.heading[0]:g} {config.heading[1]:g} " if config.heading != NO_TURN else ""
     cone = f"--friction-cone {config.friction_cone} " if config.friction_cone != "pyramidal" else ""
     made_with = (
-        f"dcbf collect --out {args.out} {family}--objects {' '.join(map(str, counts))} --area {config.area[0]:g} {config.area[1]:g} {turned}{cone}"
+        f"dcbf collect --out {args.out} {family}{_library_flags(config, args)}--objects {' '.join(map(str, counts))} "
+        f"--area {config.area[0]:g} {config.area[1]:g} {turned}{cone}"
         f"--episodes {request.episodes} --policy {request.policy} --workers {args.workers} --seed {request.seed}"
     )
     paper_scale = made_with.replace(f"--out {args.out} ", f"--out {args.out.rstrip('/')}-paper ").replace(

@@ -50,10 +50,22 @@ class CollectRequest:
     def __post_init__(self) -> None:
         if self.episodes < 1:
             raise ValueError(f"episodes={self.episodes}: expected at least 1")
+        object.__setattr__(self, "scene", named_models(self.scene))
 
     @property
     def config(self) -> SceneConfig:
         return SceneConfig.from_dict(self.scene)
+
+
+def named_models(scene: dict[str, Any]) -> dict[str, Any]:
+    """`scene` (a SceneConfig's dict) with the models of its library named: a scene of
+    `objects_from` without `object_names` gets the names of every object the library holds, so the
+    dataset records which model each object is (`episodes/model` indexes these names) and a
+    rebuild finds the same models even if the library gains some."""
+    if not scene.get("objects_from") or scene.get("object_names"):
+        return scene
+    config = SceneConfig.from_dict(scene)
+    return {**scene, "object_names": tuple(o.name for o in config.library_objects())}
 
 
 def _run_one(job: tuple[dict[str, Any], str, int, int, str]) -> EpisodeRecord:

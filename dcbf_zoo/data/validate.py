@@ -105,6 +105,7 @@ def _check_part(root: Path, index: int, entry: dict[str, Any], sizes: list[tuple
         return problems + shape_problems
     problems += _check_origin(where, attrs, symbols)
     problems += _check_values(where, arrays, symbols, index, sizes, unrecorded=UNRECORDED if attrs.get("restorable") is False else ())
+    problems += library_problems(where, attrs.get("scene_config") or {}, arrays.get("episodes/model"))
     counts = count_part(PartArrays(arrays))
     if counts != entry["counts"]:
         differ = {k: (entry["counts"].get(k), v) for k, v in counts.items() if entry["counts"].get(k) != v}
@@ -271,4 +272,26 @@ def _check_card(root: Path, manifest: dict[str, Any]) -> list[str]:
     for key in ("name", "counts", "object_counts", "format_version", "license", "lineage"):
         if fields[key] != expected[key]:
             problems.append(f"README.md: field {key} is {json.dumps(fields[key])}, the manifest says {json.dumps(expected[key])}")
+    return problems
+
+
+def library_problems(where: str, scene: dict[str, Any], model: np.ndarray | None) -> list[str]:
+    """A part whose objects are library models (`scene_config.objects_from`): each `episodes/model`
+    names one of its `object_names`, and the library is here to rebuild its scenes from (refining,
+    replaying); a missing library is a problem that says so, since no episode can be re-simulated."""
+    names = scene.get("object_names") or ()
+    problems = []
+    if model is not None and len(model) and np.any(model >= 0):
+        if not scene.get("objects_from"):
+            return [f"{where}, array episodes/model: names library models, but its scene_config has no objects_from"]
+        if names and int(model.max()) >= len(names):
+            problems.append(f"{where}, array episodes/model: index {int(model.max())}, expected below {len(names)} (its scene_config's object_names)")
+    if not scene.get("objects_from"):
+        return problems
+    from dcbf_zoo.sim.config import SceneConfig, SceneConfigError
+
+    try:
+        SceneConfig.from_dict(scene).library_objects()
+    except SceneConfigError as error:
+        problems.append(f"{where}: its objects are models of {', '.join(scene['objects_from'])}, which cannot be read here, so its scenes cannot be rebuilt: {error}")
     return problems
