@@ -4,6 +4,7 @@ The scenes here are written for these tests (a pantry row of jars, a sphere push
 body, names of our own), not the package's.
 """
 
+import math
 import warnings
 
 import mujoco
@@ -212,3 +213,20 @@ def test_the_step_by_step_window_resumes_after_an_irregular_stamp():
         history._window = None  # recomputed from the stamps, the window must be the same
         np.testing.assert_array_equal(shifted, history.window())
     assert history._window is not None
+
+
+def test_masses_outside_the_trained_range_are_named_and_unknown_ones_are_not_checked():
+    from dcbf_zoo.runtime.envelope import mass_problem
+
+    envelope = Envelope(mass=(0.5, 2.0))
+    assert mass_problem(envelope, [0.5, 1.0, 2.0, 2.09]) is None  # 5% tolerance
+    assert mass_problem(envelope, [1.0, 0.01, 0.124]) == "object 1 has mass 10 g (2 object(s) outside); the barrier was trained on masses of 0.5-2 kg"
+    assert mass_problem(envelope, [3.0]) == "object 0 has mass 3.00 kg (1 object(s) outside); the barrier was trained on masses of 0.5-2 kg"
+    assert mass_problem(envelope, [0.0, math.nan]) is None  # a body with no inertia: its mass is unknown
+    assert mass_problem(Envelope(), [0.01]) is None  # a record without masses: nothing to check against
+
+
+def test_every_shipped_barrier_states_the_masses_of_its_training_scenes():
+    for name in ("bottles4-hold10-refined-s0.01", "mixed-refined", "recommended"):
+        mass = Envelope.from_dict(dcbf_zoo.load_barrier(name).record.envelope).mass
+        assert mass is not None and 0.4 <= mass[0] < mass[1] <= 2.0
