@@ -152,7 +152,7 @@ CONTRIBUTING = [
     "## Contributing a dataset",
     "",
     "Collect it with `dcbf collect`, or import steps recorded elsewhere with `dcbf dataset import` "
-    "(`datasets/README.md` in the repository says how), run `dcbf dataset validate PATH` "
+    "(`datasets/README.md` in the repository says how), run `dcbf dataset validate --dataset PATH` "
     "until it prints `valid`, and send the folder with its card. Every contributed dataset goes through the "
     "same validator.",
 ]

@@ -16,6 +16,7 @@ from dcbf_zoo.barriers import BarrierSpec, barrier_config
 from dcbf_zoo.runtime.envelope import Envelope, describe
 from dcbf_zoo.runtime.settings import Deployment, FilterConfig
 from dcbf_zoo.zoo.names import NAME_RULE, alias_problem, is_name
+from dcbf_zoo.zoo.renamed import current
 
 RECORD_FORMAT = 1
 METADATA_KEY = "dcbf.record"
@@ -206,7 +207,7 @@ class BarrierRecord:
 
     def card(self, weights_sha256: str) -> str:
         """The model card: front matter, then intended use, training, results, pictures, exported
-        graphs, limitations."""
+        graphs, limitations; the paths and commands it cites by today's names (`renamed`)."""
         fm = yaml.safe_dump(self.front_matter(weights_sha256), sort_keys=False).rstrip()
         lines = ["---", fm, "---", "", f"# {self.name}", ""]
         lines += [self.summary or "A Dense Contact Barrier Function for pushing through bottles on a table.", ""]
@@ -221,7 +222,7 @@ class BarrierRecord:
             lines += self._exports()
         lines += ["", "## Limitations", ""]
         lines += [f"- {item}" for item in self.limitations] or ["- Not yet evaluated in closed loop."]
-        return "\n".join(lines) + "\n"
+        return current("\n".join(lines) + "\n")  # what the record cites, under today's names
 
     def _intended_use(self) -> list[str]:
         margin = self.filter_defaults.get("margin")
