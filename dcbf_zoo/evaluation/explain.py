@@ -377,7 +377,23 @@ def _counts(story: Story) -> str:
         f"the nominal kept on {verdicts['kept']} steps, replaced on {verdicts['replaced'] + verdicts['fallback']} "
         f"({verdicts['fallback']} of them fallbacks)" + (f", untrusted on {verdicts['untrusted']}" if verdicts["untrusted"] else "")
     )
-    return line + f"; {np.mean(evaluated) if evaluated else 0:.1f} objects evaluated per step" + (f" (why: {reasons})" if reasons else "")
+    line += f"; {np.mean(evaluated) if evaluated else 0:.1f} objects evaluated per step" + (f" (why: {reasons})" if reasons else "")
+    return line + _out_of_reach(story)
+
+
+def _out_of_reach(story: Story) -> str:
+    """The objects beyond the robot's reach, not asked about (`runtime.reach`): per step, and the
+    moving ones among them by index (what the reach rule set aside)."""
+    explained = [info for info in story.infos if "out_of_reach" in info]
+    if not explained:
+        return ""
+    beyond = np.mean([len(info["out_of_reach"]) for info in explained])
+    moving = Counter(int(i) for info in explained for i in info["out_of_reach_moving"])
+    text = f"; {beyond:.1f} out of reach per step, not asked about"
+    if moving:
+        named = ", ".join(f"{i} ({n} step{'s' if n != 1 else ''})" for i, n in sorted(moving.items())[:10])
+        text += f", moving beyond reach: object {named}" + (" ..." if len(moving) > 10 else "")
+    return text
 
 
 def format_summary(summary: Summary) -> str:

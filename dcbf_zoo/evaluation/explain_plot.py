@@ -5,7 +5,8 @@ filter chose against its margin (frozen spells shaded, fallbacks ticked, tips as
 and below it the binding object of every step, the objects that tipped in red. `plot_step_map`
 draws B_global around the robot at one step, from the objects the filter evaluated there
 (`value_map.value_map`, the picture of `dcbf value-map`), with the step's candidate fan
-coloured by B and the binding object outlined.
+coloured by B, the binding object outlined, and the objects moving beyond the robot's reach (not
+asked about, `runtime.reach`) edged in orange.
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ def plot_step_map(story: Story, barrier, step: int, out: str | Path, extent: flo
         raise ValueError(f"step {step}: the episode has steps 0 to {story.steps - 1}")
     info, robot = story.infos[step], story.robot[step]
     evaluated = np.asarray(info.get("evaluated", ()), dtype=np.int64)
-    whose = f"the {len(evaluated)} evaluated objects"
+    whose = f"the {len(evaluated)} evaluated objects" + (f", {len(info['out_of_reach'])} out of reach" if len(info.get("out_of_reach", ())) else "")
     if len(evaluated) == 0:  # nothing near or moving: the map of them all says how far the robot was from any
         evaluated, whose = np.arange(story.objects.shape[1]), "every object (the filter evaluated none here)"
     window = step_window(story, step, barrier.config.history)[:, evaluated].copy()
@@ -145,9 +146,11 @@ def plot_step_map(story: Story, barrier, step: int, out: str | Path, extent: flo
         ax.contour(xs, ys, values, levels=[story.margin], colors="k", linewidths=1.0)
     radius = story.sizes[:, 0] if story.sizes is not None else np.full(story.objects.shape[1], 0.05)
     binding = int(info.get("binding_object", -1))
+    set_aside = set(np.asarray(info.get("out_of_reach_moving", ()), dtype=np.int64).tolist())
     for i, (x, y, _, _) in enumerate(story.objects[step]):
         seen = i in set(evaluated.tolist())
-        ax.add_patch(Circle((x, y), radius[i], fill=False, edgecolor="k" if seen else "#999999", linewidth=0.7, linestyle="-" if seen else ":"))
+        edge = "k" if seen else "#ff8c00" if i in set_aside else "#999999"  # orange: moving, beyond reach, not asked about
+        ax.add_patch(Circle((x, y), radius[i], fill=False, edgecolor=edge, linewidth=0.7, linestyle="-" if seen else ":"))
     if binding >= 0:
         ring = Circle(story.objects[step, binding, :2], radius[binding] + 0.012, fill=False, edgecolor="#ffd400", linewidth=2.2)
         ring.set_label(f"binding object {binding}")

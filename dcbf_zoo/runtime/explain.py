@@ -15,6 +15,8 @@ Keys added to info (C candidates scored, M objects evaluated):
     evaluated      (M,)    indices of the objects the barrier looked at
     evaluated_why  M str   why each was: "near", "moved", "tilted" (or "moving": above the measured noise), several joined by "+", or "unknown" (missing too long, near)
     object_b       (M,)    each evaluated object's B of the chosen move (its min is b_global)
+    out_of_reach   (K,)    indices of the objects beyond the robot's reach (`runtime.reach`): not asked about
+    out_of_reach_moving (K',) those of them that moved within their window: what the reach rule set aside
 
 A step whose input could not be trusted (`info["untrusted"]` says why) adds none of these.
 """
@@ -26,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-EXPLAIN_KEYS = ("candidates", "candidate_b", "chosen", "margin", "evaluated", "evaluated_why", "object_b")
+EXPLAIN_KEYS = ("candidates", "candidate_b", "chosen", "margin", "evaluated", "evaluated_why", "object_b", "out_of_reach", "out_of_reach_moving")
 """What `explain=True` adds to a step's info."""
 
 
@@ -72,6 +74,13 @@ def explanation(
 def nothing_evaluated(config, u: np.ndarray) -> dict[str, Any]:
     """The explain keys of a step that evaluated no object: the nominal `u` (2,), kept, with B = inf."""
     return explanation(config, None, np.zeros(2), np.zeros(0, dtype=np.int64), u[None], np.zeros((0, 1)), 0)
+
+
+def out_of_reach_keys(beyond: np.ndarray, moving: np.ndarray) -> dict[str, Any]:
+    """The explain keys of the objects a step did not ask about for being beyond reach: `beyond` (K,)
+    their indices, `moving` (K,) bool which of them moved within their window."""
+    beyond = np.asarray(beyond, dtype=np.int64)
+    return {"out_of_reach": beyond, "out_of_reach_moving": beyond[np.asarray(moving, dtype=bool)]}
 
 
 class Explaining:

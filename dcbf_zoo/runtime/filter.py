@@ -6,8 +6,12 @@ a candidate set around u_nom (always holding u_nom and the zero action, none lon
 `max_step`) and return the safe candidate nearest to u_nom; when none is safe, return the
 safest one and say so (`fallback`). B_global is the min of B over the *evaluated* objects:
 those within `radius` of the robot, or whose state moved within their history by more than
-a tolerance. Each evaluated object's history is encoded once per step and shared by every
-candidate; all (object, candidate) pairs are scored in one batched call.
+a tolerance within the robot's reach. An object whose surface lies farther from the end
+effector's than (1 + hold) max_step (0.26 m for the recommended barrier: its labels look 25 steps
+ahead) cannot be touched by any move within the barrier's horizon, and is not asked about however
+it moves (`runtime.reach`; issue 34); info's `n_out_of_reach` counts them. Each
+evaluated object's history is encoded once per step and shared by every candidate; all
+(object, candidate) pairs are scored in one batched call.
 
 Anything that cannot be trusted or read (an input of the wrong shape or type, a non-finite
 robot position or object state, a barrier that returns NaN) gives the zero action and, in
@@ -53,9 +57,10 @@ from dcbf_zoo.barriers.scoring import StepScorer
 from dcbf_zoo.runtime.candidates import BATCHES, candidate_actions, clip_to, decide, score_nearest_first
 from dcbf_zoo.runtime.envelope import Envelope, is_close
 from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
-from dcbf_zoo.runtime.explain import explanation, nothing_evaluated
+from dcbf_zoo.runtime.explain import explanation, nothing_evaluated, out_of_reach_keys
 from dcbf_zoo.runtime.inputs import missing_geometry, read_extras, read_input, read_inputs
 from dcbf_zoo.runtime.observed import ObservedObjects
+from dcbf_zoo.runtime.reach import Reach
 from dcbf_zoo.runtime.settings import Deployment, FilterConfig, settings
 from dcbf_zoo.runtime.tracks import approach
 
@@ -83,12 +88,14 @@ class SafetyFilter:
         self.envelope = Envelope.from_dict(getattr(record, "envelope", None))
         self.history_length = barrier.config.history
         self._uses_geometry = bool(getattr(barrier.config, "uses_geometry", False))
-        self.observed = ObservedObjects(self.config, self.history_length, self.envelope.control_period)
+        self.reach = Reach.of(self.config.max_step, None if self.envelope.radius is None else self.envelope.radius[1])
+        """How far the robot can reach within the barrier's horizon (`runtime.reach`): objects beyond it are not asked about."""
+        self.observed = ObservedObjects(self.config, self.history_length, self.envelope.control_period, self.reach)
         self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
         # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
         d = self.deployment
         self._scorer = StepScorer(barrier, d.backend, d.threads, d.keep_still, d.traced)
-        self.reset()
+        self._fell_back = False  # the parts above start fresh: `reset` is for the next episode
 
     def reset(self) -> None:
         """Forget every object's history and every envelope warning (call at the start of an episode)."""
@@ -111,6 +118,7 @@ class SafetyFilter:
             "fallback": False,
             "binding_object": -1,
             "n_objects_evaluated": 0,
+            "n_out_of_reach": 0,
             "n_candidates": 0,
             "untrusted": None,
             "history_reset": False,
@@ -170,9 +178,11 @@ class SafetyFilter:
         else:
             with self._threads():  # set once for the step's encoding and both scorings
                 u_safe, info = self._decide(robot, u, which, restarted, explain)
-        info.update(control_period=period, envelope=envelope)
-        if explain and scale != 1.0 and "candidates" in info:
-            info["candidates"] = info["candidates"] / scale  # in the caller's units, as the returned move
+        info.update(control_period=period, envelope=envelope, n_out_of_reach=len(seen.beyond))
+        if explain and "candidates" in info:
+            info.update(out_of_reach_keys(*seen.out_of_reach()))
+            if scale != 1.0:
+                info["candidates"] = info["candidates"] / scale  # in the caller's units, as the returned move
         return (u_safe / scale if scale != 1.0 else u_safe), info
 
     def global_b(self, robot_xy: Any, actions: Any) -> np.ndarray:

@@ -4,9 +4,10 @@
 at the barrier's period P (`runtime.history`); which were seen, held or lost (`runtime.tracks`); the
 noise measured on those at rest (`runtime.estimate`), sampled on observations one P apart; the
 period measured from the stamps; the sizes last read. From it a step asks which objects the barrier
-must look at (`evaluated`: near the robot or moving, then the unknown ones near it) and the window it
-reads for them (`read`: as observed, or, under measured noise, along a fitted line for those at
-rest). It decides nothing: the choice is `SafetyFilter`'s.
+must look at (`evaluated`: of those within the robot's reach, `runtime.reach`, the ones near it or
+moving, then the unknown ones near it) and the window it reads for them (`read`: as observed, or,
+under measured noise, along a fitted line for those at rest). It decides nothing: the choice is
+`SafetyFilter`'s.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import numpy as np
 from dcbf_zoo.runtime.estimate import NoiseMeter, line_fit, moving
 from dcbf_zoo.runtime.history import MATCH, ObjectHistory
 from dcbf_zoo.runtime.inputs import geometry_of
+from dcbf_zoo.runtime.reach import Reach
 from dcbf_zoo.runtime.settings import FilterConfig
 from dcbf_zoo.runtime.tracks import ObjectTracks, backfill
 
@@ -27,8 +29,8 @@ class ObservedObjects:
     """The objects' states as the filter has seen them, at the barrier's period `period` (s) over
     windows of `length` states, under the settings of `config` (radius, tolerances, hold)."""
 
-    def __init__(self, config: FilterConfig, length: int, period: float) -> None:
-        self.config, self.period = config, period
+    def __init__(self, config: FilterConfig, length: int, period: float, reach: Reach | None = None) -> None:
+        self.config, self.period, self.reach = config, period, reach
         self._objects = ObjectHistory(length, period)
         self.tracks = ObjectTracks(config.hold_missing)
         self.noise = NoiseMeter(length)
@@ -50,6 +52,8 @@ class ObservedObjects:
         self._geometry_key: tuple | None = None  # (sizes, push height, geometry) last read
         self.lost = np.zeros(0, dtype=np.intp)
         """Unknown objects near the robot, judged by `tracks.approach` (set by `evaluated`)."""
+        self.beyond = np.zeros(0, dtype=np.intp)
+        """Objects beyond the robot's reach, not asked about (set by `evaluated`)."""
         self._resting: np.ndarray | None = None  # (N,) read along a fitted line, under measured noise
 
     @property
@@ -137,25 +141,53 @@ class ObservedObjects:
 
     def evaluated(self, robot: np.ndarray) -> np.ndarray:
         """Indices of the objects the barrier must look at this step: the known ones (seen, or held)
-        near the robot or moving, then the unknown ones near it (judged by `tracks.approach` alone)."""
+        near the robot, or moving within its reach (`runtime.reach`; anywhere without a reach), then
+        the unknown ones near it (judged by `tracks.approach` alone). An object beyond reach and the
+        card's radius is not asked about, however it moves, and is not unknown for it either: it is
+        `beyond` (its motion is not even tested, so a long table costs the objects within reach).
+        The card's radius (0.3 m in every zoo card) lies inside the reach of every object of their
+        envelopes; a larger one, a caller's choice, has every object within it asked about."""
         h, cfg = self.history, self.config
-        near = np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1]) <= cfg.radius
-        level = self.noise.level
-        if level.seen:  # motion above the measured noise, not above the exact-state tolerances
-            motion = moving(h, level, cfg.motion_tolerance, cfg.tilt_tolerance_deg)
-            self._resting = ~motion if cfg.smooth_resting else None
-            self._reasons = (near, motion, None)  # why each was looked at, for `why` (references, no work)
-        else:
-            change = h - h[0]  # every state against the window's oldest
-            moved = np.hypot(change[:, :, 0], change[:, :, 1]).max(axis=0) > cfg.motion_tolerance
-            tilted = np.abs(change[:, :, 3]).max(axis=0) > math.radians(cfg.tilt_tolerance_deg)
-            motion, self._resting = moved | tilted, None
-            self._reasons = (near, moved, tilted)
+        distance = np.hypot(h[-1, :, 0] - robot[0], h[-1, :, 1] - robot[1])
+        near = distance <= cfg.radius
+        inside = self._within_reach(distance) | near
+        self.beyond = np.flatnonzero(~inside & np.isfinite(distance))
+        motion = self._motion(h, inside, near)
+        asked = near | motion  # motion is tested within reach only
         if self.tracks.complete:
             self.lost = np.zeros(0, dtype=np.intp)
-            return np.flatnonzero(near | motion)
+            return np.flatnonzero(asked)
         self.lost = np.flatnonzero(near & self.tracks.unknown)
-        return np.concatenate([np.flatnonzero((near | motion) & self.tracks.known), self.lost])
+        return np.concatenate([np.flatnonzero(asked & self.tracks.known), self.lost])
+
+    def _within_reach(self, distance: np.ndarray) -> np.ndarray:
+        """(N,) whether each object, its centre `distance` (N,) from the robot, lies within reach
+        (every object when the filter was given no reach)."""
+        if self.reach is None:
+            return np.ones(len(distance), bool)
+        return self.reach.within(distance, None if self.geometry is None else self.geometry[:, 0])
+
+    def _motion(self, h: np.ndarray, inside: np.ndarray, near: np.ndarray) -> np.ndarray:
+        """(N,) whether each object within reach (`inside`) moved within its window (T, N, 4): above
+        the measured noise once there is noise to act on, else above the exact-state tolerances.
+        Keeps why (`why`) and which to read along a fitted line (`read`); beyond reach, False."""
+        part = None if inside.all() else np.flatnonzero(inside)
+        moved, tilted, resting = _motion_tests(h if part is None else h[:, part], self.noise.level, self.config)
+        if part is not None:
+            moved, tilted, resting = (_scatter(v, part, len(inside)) for v in (moved, tilted, resting))
+        self._resting = resting
+        self._reasons = (near, moved, tilted)  # why each was looked at, for `why` (references, no work)
+        return moved if tilted is None else moved | tilted
+
+    def out_of_reach(self) -> tuple[np.ndarray, np.ndarray]:
+        """The objects beyond reach at the last `evaluated` (K,), and which of them (K,) bool moved
+        within their window by the test an object within reach is asked about by (for `explain`:
+        what the reach rule set aside; only computed when asked)."""
+        beyond = self.beyond
+        if not len(beyond):
+            return beyond, np.zeros(0, bool)
+        moved, tilted, _ = _motion_tests(self.history[:, beyond], self.noise.level, self.config)
+        return beyond, moved if tilted is None else moved | tilted
 
     def why(self, which: np.ndarray) -> list[str]:
         """Why each object of `which` was evaluated this step, as `evaluated` decided: near, moved,
@@ -196,3 +228,26 @@ class ObservedObjects:
                 "n_unseen": int(np.count_nonzero(unseen)),
             }
         return {"noise_pos_estimate": level.position, "noise_tilt_estimate_deg": math.degrees(level.tilt), **seen}
+
+
+def _motion_tests(window: np.ndarray, level, cfg: FilterConfig) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(moved, tilted, resting), each (M,) or None, of the objects of `window` (T, M, 4): under
+    measured noise `level`, moving above it (`estimate.moving`; tilted None) and, when the card
+    smooths them, the rest to be read along a fitted line; on exact states, moved farther than the
+    motion tolerance and tilted more than the tilt tolerance from the window's oldest state."""
+    if level.seen:  # motion above the measured noise, not above the exact-state tolerances
+        motion = moving(window, level, cfg.motion_tolerance, cfg.tilt_tolerance_deg)
+        return motion, None, (~motion if cfg.smooth_resting else None)
+    change = window - window[0]  # every state against the window's oldest
+    moved = np.hypot(change[:, :, 0], change[:, :, 1]).max(axis=0) > cfg.motion_tolerance
+    tilted = np.abs(change[:, :, 3]).max(axis=0) > math.radians(cfg.tilt_tolerance_deg)
+    return moved, tilted, None
+
+
+def _scatter(values: np.ndarray | None, where: np.ndarray, n: int) -> np.ndarray | None:
+    """(n,) bool: `values` (M,) at the indices `where` (M,), False elsewhere (None stays None)."""
+    if values is None:
+        return None
+    out = np.zeros(n, bool)
+    out[where] = values
+    return out

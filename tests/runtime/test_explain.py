@@ -60,12 +60,15 @@ def test_fallbacks_are_explained_too():
 
 def test_why_an_object_was_evaluated_near_moved_or_tilted():
     f = SafetyFilter(DiscBarrier(clearance=0.01))
-    objects = np.array([UPRIGHT(0.1, 0), UPRIGHT(1.0, 0), UPRIGHT(2.0, 0), UPRIGHT(3.0, 0)])
+    # within reach (a 5 cm object's centre within 0.33 m: `runtime.reach`), beyond the 0.3 m radius, and beyond reach
+    objects = np.array([UPRIGHT(0.1, 0), UPRIGHT(0.31, 0), UPRIGHT(0, 0.325), UPRIGHT(1.0, 0), UPRIGHT(3.0, 0)])
     f.step([0, 0], objects, [0.01, 0])
-    objects[1, 0] += 0.01  # moved 1 cm
+    objects[[1, 3], 0] += 0.01  # moved 1 cm
     objects[2, 3] = math.radians(3)  # tilted 3 deg
     _, info = f.step([0, 0], objects, [0.01, 0], explain=True)
     assert dict(zip(info["evaluated"].tolist(), info["evaluated_why"])) == {0: "near", 1: "moved", 2: "tilted"}
+    # beyond reach: not asked about, moving or not, and named as such
+    assert info["n_out_of_reach"] == 2 and info["out_of_reach"].tolist() == [3, 4] and info["out_of_reach_moving"].tolist() == [3]
     history = np.array([objects, objects])
     history[0, 0, 0] -= 0.01
     assert evaluation_reasons(history, np.zeros(2), np.array([0]), 0.3, 0.002, 1.0) == ["near+moved"]

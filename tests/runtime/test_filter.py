@@ -76,15 +76,19 @@ def test_by_default_a_fallback_never_retreats_from_the_nominals_intent():
 
 def test_evaluates_only_near_or_moving_objects_and_ignores_jitter():
     f = SafetyFilter(DiscBarrier(clearance=0.01), FilterConfig(radius=0.3, motion_tolerance=0.002))
-    objects = np.array([UPRIGHT(0.1, 0), UPRIGHT(1.0, 0), UPRIGHT(2.0, 0)])
+    # near; beyond the radius but within reach (a 5 cm object's centre within 0.33 m, `runtime.reach`); beyond reach
+    objects = np.array([UPRIGHT(0.1, 0), UPRIGHT(0.31, 0), UPRIGHT(2.0, 0)])
     _, info = f.step([0, 0], objects, [0.01, 0])
     assert info["n_objects_evaluated"] == 1
-    objects[2, 0] += 0.0005  # physics jitter, below the tolerance
+    objects[1, 0] += 0.0005  # physics jitter, below the tolerance
     _, info = f.step([0, 0], objects, [0.01, 0])
     assert info["n_objects_evaluated"] == 1
-    objects[1, 0] += 0.01  # a far object that moved
+    objects[1, 0] += 0.01  # an object beyond the radius that moved
     _, info = f.step([0, 0], objects, [0.01, 0])
     assert info["n_objects_evaluated"] == 2
+    objects[2, 0] += 0.01  # one beyond reach that moved: not asked about
+    _, info = f.step([0, 0], objects, [0.01, 0])
+    assert info["n_objects_evaluated"] == 2 and info["n_out_of_reach"] == 1
     f.reset()
     _, info = f.step([0, 0], objects, [0.01, 0])
     assert info["n_objects_evaluated"] == 1 and info["history_reset"]

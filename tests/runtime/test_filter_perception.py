@@ -51,14 +51,14 @@ def test_an_unknown_object_beyond_the_radius_holds_nothing_back():
 
 def test_histories_go_on_when_an_object_goes_missing():
     f = SafetyFilter(DiscBarrier(clearance=0.01, history=4))
-    still, pushed = UPRIGHT(2.0, 0.0), UPRIGHT(1.0, 0.0)
+    still, pushed = UPRIGHT(0.1, 0.3), UPRIGHT(0.31, 0.0)  # beyond the 0.3 m radius, within reach (`runtime.reach`)
     f.step([0, 0], [still, pushed], [0.01, 0], time=0.0)
-    _, info = f.step([0, 0], [still, UPRIGHT(1.01, 0.0)], [0.01, 0], time=P)
-    assert info["n_objects_evaluated"] == 1  # the far object that moved
-    _, info = f.step([0, 0], [GONE, UPRIGHT(1.01, 0.0)], [0.01, 0], time=2 * P)
+    _, info = f.step([0, 0], [still, UPRIGHT(0.32, 0.0)], [0.01, 0], time=P)
+    assert info["n_objects_evaluated"] == 1  # the object beyond the radius that moved
+    _, info = f.step([0, 0], [GONE, UPRIGHT(0.32, 0.0)], [0.01, 0], time=2 * P)
     # had the history started over, the moved object's window would hold its new state alone
     assert not info["history_reset"] and info["n_objects_evaluated"] == 1 and info["n_missing"] == 1
-    _, info = f.step([0, 0], [still, UPRIGHT(1.01, 0.0)], [0.01, 0], time=3 * P)
+    _, info = f.step([0, 0], [still, UPRIGHT(0.32, 0.0)], [0.01, 0], time=3 * P)
     assert not info["history_reset"] and info["n_objects_evaluated"] == 1
 
 
