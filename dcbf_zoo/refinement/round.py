@@ -257,7 +257,9 @@ def refine(
             raise DatasetError(f"{root}@{ds_version.version}: no sample within the band {config.band} (mode {config.mode})")
         staging = tx.staging(run, RESIM_FILE, what="refinement round")
         source = (str(root.absolute()), ds_version.version, str(barrier_ref), asdict(config))
-        _resimulate_all(staging, source, selected, config, workers, progress, executor, desc=f"refine {tx.part_id}")
+        jobs, done = _round_jobs(staging, source, selected, config.branches)
+        for _ in run_jobs(_job, jobs, workers, progress, desc=f"refine {tx.part_id}", done=done, executor=executor, stage=_stage):
+            pass  # each finished re-simulation is staged as it arrives (`_stage`)
         records, contexts, origins, overrides = _staged_round(staging, len(selected) * config.branches, config, tx.part_index)
         producer = {
             "type": "barrier",
@@ -275,17 +277,13 @@ def refine(
         )
 
 
-def _resimulate_all(
-    staging: Staging, source: tuple, selected: list[tuple[int, int, int]], config: RefineConfig, workers: int, progress: bool, executor, desc: str
-) -> None:
-    """Run and stage the round's re-simulations not staged yet. `source`: (dataset folder, version,
-    barrier, settings) that every job reads; job k re-simulates selected state k // branches,
-    branch k % branches."""
-    done = open_staging(staging, resume=True)  # a rerun of the same round finishes it
-    total = len(selected) * config.branches
-    jobs = [(*source, k, *selected[k // config.branches], str(staging.path(k))) for k in range(total) if k not in done]
-    for _ in run_jobs(_job, jobs, workers, progress, desc=desc, done=len(done), executor=executor, stage=_stage):
-        pass
+def _round_jobs(staging: Staging, source: tuple, selected: list[tuple[int, int, int]], branches: int) -> tuple[list[tuple], int]:
+    """The round's re-simulations not staged yet, as jobs, and how many are staged already (a rerun
+    of the same round finishes it). `source`: (dataset folder, version, barrier, settings) that every
+    job reads; job k re-simulates selected state k // branches, branch k % branches."""
+    done = open_staging(staging, resume=True)
+    total = len(selected) * branches
+    return [(*source, k, *selected[k // branches], str(staging.path(k))) for k in range(total) if k not in done], len(done)
 
 
 def _staged_round(staging: Staging, total: int, config: RefineConfig, part_index: int):
