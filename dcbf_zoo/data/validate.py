@@ -34,6 +34,7 @@ from dcbf_zoo.data.format import (
     ManifestError,
 )
 from dcbf_zoo.data.store import PartArrays, count_part, read_manifest
+from dcbf_zoo.sim.config import SceneConfig, SceneConfigError
 from dcbf_zoo.data.verify import absent_hint, lineage_problems, link_problems, tree_checksum, value_problems
 
 FLOAT32_MAX = float(np.finfo(np.float32).max)
@@ -288,8 +289,6 @@ def library_problems(where: str, scene: dict[str, Any], model: np.ndarray | None
             problems.append(f"{where}, array episodes/model: index {int(model.max())}, expected below {len(names)} (its scene_config's object_names)")
     if not scene.get("objects_from"):
         return problems
-    from dcbf_zoo.sim.config import SceneConfig, SceneConfigError
-
     try:
         SceneConfig.from_dict(scene).library_objects()
     except SceneConfigError as error:

@@ -12,6 +12,7 @@ from typing import Any
 
 from dcbf_zoo.configs import from_known_fields
 from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN
+from dcbf_zoo.sim.object_library import LibraryError, library_objects, parse_up
 
 # Random sequential placement of equal discs stalls well before the jamming limit (~0.547 of
 # the area covered); 0.40 is reached in a few hundred tries per bottle at any N we allow.
@@ -233,8 +234,6 @@ class SceneConfig:
             raise SceneConfigError("SceneConfig.objects_from and SceneConfig.kinds both say what the objects are: give one of them")
         if len(set(self.object_names)) != len(self.object_names):
             raise SceneConfigError(f"SceneConfig.object_names={self.object_names!r}: a name appears twice")
-        from dcbf_zoo.sim.object_library import LibraryError, parse_up
-
         try:
             parse_up(self.object_up)
         except LibraryError as error:
@@ -266,9 +265,10 @@ class SceneConfig:
         scene's model index counts them; () without a library. Reads the library (once per process)."""
         if not self.objects_from:
             return ()
-        from dcbf_zoo.sim.object_library import library_objects
-
-        return library_objects(self.objects_from, self.object_names, self.object_up)
+        try:
+            return library_objects(self.objects_from, self.object_names, self.object_up)
+        except LibraryError as error:
+            raise SceneConfigError(str(error)) from None
 
     def _footprint(self) -> float:
         """The expected area an object takes with half the placement gap around it, m^2 (over the

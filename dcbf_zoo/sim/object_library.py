@@ -33,7 +33,6 @@ from typing import Any, Iterable
 import mujoco
 import numpy as np
 
-from dcbf_zoo.sim.config import SceneConfigError
 from dcbf_zoo.sim.model_geometry import body_geometry, collision_geoms
 
 MAX_HEIGHT = 0.30
@@ -53,9 +52,9 @@ LIBERO_UP = (("*/stable_hope_objects/*", (0.0, 1.0, 0.0)),)
 """LIBERO models its HOPE grocery items lying and stands them up by +90 degrees about x: +y up."""
 
 
-class LibraryError(SceneConfigError):
-    """An object library that cannot be read as asked (missing, empty, a broken model): a scene
-    setting that cannot be met, so a SceneConfigError."""
+class LibraryError(ValueError):
+    """An object library that cannot be read as asked (missing, empty, a broken model); a scene
+    config that names one raises it as a SceneConfigError (`SceneConfig.library_objects`)."""
 
 
 @dataclass(frozen=True)

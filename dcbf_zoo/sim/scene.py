@@ -9,12 +9,14 @@ scalar, a dataset recovers from the episode's seed and scene config: `dcbf_zoo.s
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
+import mujoco
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig, SceneConfigError, friction_coefficient
 from dcbf_zoo.sim.heading import yaw_quat
+from dcbf_zoo.sim.object_library import mount
 
 PLACEMENT_TRIES_PER_OBJECT = 400
 _BATCH = 256
@@ -138,8 +140,6 @@ def place_discs(n: int, radius: float, gap: float, area: tuple[float, float], rn
 def sample_scene(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
     """Draw bottle positions, masses and frictions for one episode."""
     if config.objects_from:
-        from dcbf_zoo.sim.library_scene import sample_library_scene
-
         return sample_library_scene(config, rng)
     if config.kinds or config.layout != "uniform":
         return _sample_family(config, rng)
@@ -281,10 +281,8 @@ def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, floa
     """MJCF text for a table, a kinematic (mocap) spherical end effector and the spec's bottles;
     without the end effector when `end_effector` is False (a scene another robot is added to).
     A spec of library objects (`SceneSpec.model`) gets each model attached in its own body
-    (`dcbf_zoo.sim.library_scene`)."""
+    (`library_spec` below)."""
     if spec.from_library:
-        from dcbf_zoo.sim.library_scene import library_mjcf
-
         return library_mjcf(spec, config, robot_xy, end_effector)
     tx, ty = (s / 2 for s in config.table_size)
     sleep_flag = '<flag sleep="enable"/>' if config.sleep else ""
@@ -321,3 +319,65 @@ def _sphere_pusher(config: SceneConfig, robot_xy: tuple[float, float]) -> str:
       <geom name="end_effector" type="sphere" size="{config.ee_radius:.17g}" condim="1" priority="1"
             rgba="0.9 0.2 0.2 1"/>
     </body>"""
+
+
+# -- scenes of library objects (`SceneConfig.objects_from`) ------------------------------
+#
+#
+# A scene draws each object's model uniformly from its config's `library_objects()`, a heading
+# about its up (uniform over the circle), and its place as the layout asks, from the disc that
+# holds its footprint (`LibraryObject.radius`, about the footprint's centre). Its `SceneSpec`
+# records the model (`model`, an index into `library_objects()`) and the turn (`yaw`) of each
+# object, with radius, height, mass and friction filled from the model as read, so every reader
+# of a spec keeps working.
+#
+# Its MJCF is the package's own table and end effector with one free body per object, named
+# `bottle_<i>` as the generated objects are (their free joints lead qpos, in object order), each
+# holding its model attached (MjSpec attach, prefix `bottle_<i>/`) so that the model's up lies
+# along the body's z and its footprint's centre, half way up, at the body's origin: the body's
+# tilt is the object's tilt from upright, and its height is the centre's. The models come as
+# modelled (collision geoms, masses and inertia, frictions, contact parameters); visual-only
+# geoms are dropped, so a rendered library scene draws the collision geoms.
+
+
+def sample_library_scene(config: SceneConfig, rng: np.random.Generator) -> SceneSpec:
+    """One episode's objects: models drawn uniformly, headings about their up, places by layout."""
+    objects = config.library_objects()
+    n = config.n_objects
+    which = rng.integers(len(objects), size=n)
+    drawn = [objects[k] for k in which]
+    radius = np.array([o.radius for o in drawn])
+    friction = np.array([o.friction for o in drawn])
+    yaw = rng.uniform(-np.pi, np.pi, size=n)
+    positions = place_layout(radius, config, rng)
+    return SceneSpec(
+        positions=positions, radius=radius, height=np.array([o.height for o in drawn]), mass=np.array([o.mass for o in drawn]),
+        static_friction=friction, dynamic_friction=friction.copy(), model=which, yaw=yaw,
+    )
+
+
+def library_spec(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, float] = (0.0, 0.0), end_effector: bool = True) -> mujoco.MjSpec:
+    """The MjSpec of a scene of library objects: the table and end effector of `scene_mjcf`, then
+    one free body per object with its model mounted upright in it."""
+    objects = config.library_objects()
+    if int(spec.model.max(initial=-1)) >= len(objects) or np.any(spec.model < 0):
+        raise ValueError(
+            f"SceneSpec.model={spec.model.tolist()}: expected indices 0..{len(objects) - 1} into the {len(objects)} objects of "
+            f"{', '.join(config.objects_from)}"
+        )
+    empty = replace(SceneSpec.uniform(np.zeros((0, 2)), config), heading=spec.heading)
+    scene = mujoco.MjSpec.from_string(scene_mjcf(empty, config, robot_xy, end_effector))
+    for i in range(spec.n_objects):
+        x, y = spec.positions[i]
+        body = scene.worldbody.add_body(
+            name=f"bottle_{i}", pos=[float(x), float(y), float(spec.height[i]) / 2], quat=yaw_quat(spec.heading + float(spec.yaw[i])),
+        )
+        body.add_freejoint()
+        found = objects[int(spec.model[i])]
+        mount(body, found.spec(), found, f"bottle_{i}/")
+    return scene
+
+
+def library_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, float] = (0.0, 0.0), end_effector: bool = True) -> str:
+    """`library_spec` as MJCF text (asset files by absolute path), what `scene_mjcf` returns for it."""
+    return library_spec(spec, config, robot_xy, end_effector).to_xml()
