@@ -83,23 +83,28 @@ def _settings(config: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in config.items() if k != "executor"}
 
 
-def _open_state(config: LoopConfig, state_path: Path) -> dict[str, Any]:
-    """The loop's state as a rerun finds it, or a fresh one; refused when other settings ran here."""
+def _open_state(config: LoopConfig, state_path: Path, newest: str) -> dict[str, Any]:
+    """The loop's state as a rerun finds it, or a fresh one that records `newest`, the dataset's
+    newest version as the loop begins (what its first round refines); refused when other settings
+    ran here."""
     state = json.loads(state_path.read_text()) if state_path.exists() else {}
     if state and _settings(state.get("config") or {}) != _settings(json.loads(json.dumps(asdict(config)))):
         raise ValueError(f"{state_path}: a loop with other settings ran here; use another name or out_dir")
-    return state or {"config": asdict(config), "start_version": BarrierReference(config.start).dataset_version(), "rounds": []}
+    state = state or {"config": asdict(config), "start_version": BarrierReference(config.start).dataset_version(), "rounds": []}
+    state.setdefault("source_version", newest)  # a state from before it was recorded: the newest now
+    return state
 
 
-def _round_source(state: dict[str, Any], state_path: Path, r: int, dataset: str) -> str:
-    """The version round r refines: the dataset's newest when the round first starts, kept in the
-    state so that a loop killed after the round's delta was committed resumes into a no-op
-    (`refine` recognises its own run) instead of refining that delta again."""
+def _round_source(state: dict[str, Any], r: int) -> str:
+    """The version round r refines: the one the round before it wrote, and for the first round the
+    dataset's newest as the loop began (`source_version`). It follows from the state alone, so a
+    loop killed after a round's delta was committed resumes into a no-op (`refine` recognises its
+    own run) instead of refining that delta again. A source that an older loop pinned (`pending`)
+    is honoured."""
     pending = state.get("pending")
-    if pending is None or pending["round"] != r:
-        state["pending"] = {"round": r, "source_version": open_dataset(dataset).version}
-        atomic_write_text(state_path, json.dumps(state, indent=2))
-    return state["pending"]["source_version"]
+    if pending is not None and pending["round"] == r:
+        return pending["source_version"]
+    return state["rounds"][-1]["version"] if state["rounds"] else state["source_version"]
 
 
 def _run_round(config: LoopConfig, r: int, previous: str, source: str, on: Yardstick, out: Path) -> dict[str, Any]:
@@ -123,11 +128,12 @@ def _run_round(config: LoopConfig, r: int, previous: str, source: str, on: Yards
 
 def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
     config.executor.check()  # before any work: Ray asked for and not installed is refused now
-    open_dataset(config.dataset).require_states("the refinement loop")  # it re-simulates every round
+    newest = open_dataset(config.dataset)
+    newest.require_states("the refinement loop")  # it re-simulates every round
     out = Path(config.out_dir) / config.name
     out.mkdir(parents=True, exist_ok=True)
     state_path = out / "state.json"
-    state = _open_state(config, state_path)
+    state = _open_state(config, state_path, newest.version)
     on = yardstick(config.dataset, state["start_version"], config.start, config.refine.band, config.evaluation, config.margin)
     if "round0" not in state:
         state["round0"] = measure(config.start, on)
@@ -135,7 +141,7 @@ def run_loop(config: LoopConfig, log=print) -> dict[str, Any]:
         log(f"round 0 (start): {state['round0']}")
     previous = state["rounds"][-1]["checkpoint"] if state["rounds"] else config.start
     for r in range(len(state["rounds"]) + 1, config.rounds + 1):
-        source = _round_source(state, state_path, r, config.dataset)
+        source = _round_source(state, r)
         record = _run_round(config, r, previous, source, on, out)
         state["rounds"].append(record)
         state.pop("pending", None)

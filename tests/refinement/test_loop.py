@@ -97,3 +97,19 @@ def test_the_loop_keeps_its_state_and_leaves_training_and_measuring_to_their_hom
     imported |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
     assert not {m for m in imported if m.split(".")[0] in ("lightning", "zarr") or m == "dcbf_zoo.evaluation.value_map"}
     assert loop.FinetuneConfig.__module__ == "dcbf_zoo.training.finetune" and loop.EvalConfig.__module__ == "dcbf_zoo.evaluation.rounds"
+
+
+def test_each_round_refines_the_version_the_round_before_it_wrote_read_from_the_state(tmp_path):
+    from dcbf_zoo.refinement.loop import LoopConfig, _open_state, _round_source
+
+    config = LoopConfig(name="x", dataset="unused", start="bottles4-initial")
+    fresh = _open_state(config, tmp_path / "state.json", "r004")
+    assert fresh["source_version"] == "r004" and fresh["rounds"] == []
+    assert _round_source(fresh, 1) == "r004"  # the first round: the dataset's newest as the loop began
+    fresh["rounds"].append({"round": 1, "version": "r005"})
+    assert _round_source(fresh, 2) == "r005"  # then the delta the round before wrote, whatever came after it
+    # a state an older loop left: its pinned source is honoured, and the newest now stands in for the rest
+    older = {"config": fresh["config"], "start_version": "base", "rounds": [], "pending": {"round": 1, "source_version": "r002"}}
+    (tmp_path / "state.json").write_text(json.dumps(older))
+    resumed = _open_state(config, tmp_path / "state.json", "r009")
+    assert _round_source(resumed, 1) == "r002" and resumed["source_version"] == "r009"
