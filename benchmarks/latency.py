@@ -1045,5 +1045,140 @@ Target (issue 26): the filter's p99 inside the 1 ms period.
             print(f"seed {seed}: {backends[0]} and {backends[1]} took the same moves: {same}")
 
 
+# -- long counters: the step's cost at N = 40 and N = 400 (issue 34.4) -------------------------------
+
+COUNTER_COUNTS = (40, 400)
+COUNTER_DENSITY = 25.0
+"""Objects per square metre of the long counter (the issue's: 150 on 3 m x 2 m)."""
+COUNTER_TARGET = 2.0
+"""The step at N = 400 within this many times the step at N = 40."""
+SLIDING = 0.05
+"""Share of the objects sliding on their own, 3 mm a step (moved by others: a hand, a second pusher)."""
+COUNTER_STEPS = 60
+"""Timed steps per episode: the robot walks 60 cm among the objects."""
+
+
+def counter_objects(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n objects of the recommended barrier's envelope (radius 3-6 cm, height 12-30 cm) scattered
+    5 mm apart over a 3:2 counter of COUNTER_DENSITY, a 12 cm disc about its centre (the robot's
+    start) and a 60 cm lane ahead of it kept clear: (n, 4) states, (n, 2) sizes, (n, 2) each one's
+    slide a step (zero for all but SLIDING of them)."""
+    rng = np.random.default_rng(seed)
+    width = math.sqrt(1.5 * n / COUNTER_DENSITY)
+    half = np.array([width, width / 1.5]) / 2
+    sizes = np.column_stack([rng.uniform(0.03, 0.06, n), rng.uniform(0.12, 0.3, n)])
+    placed: list[np.ndarray] = []
+    for radius in sizes[:, 0]:
+        while True:
+            xy = rng.uniform(-half + radius, half - radius)
+            clear_of_robot = np.hypot(*xy) > radius + 0.12 and not (0 < xy[0] < 0.7 and abs(xy[1]) < radius + 0.04)
+            if clear_of_robot and all(np.hypot(*(xy - q[:2])) > radius + q[2] + 0.005 for q in placed):
+                placed.append(np.array([*xy, radius]))
+                break
+    objects = np.column_stack([np.array(placed)[:, :2], sizes[:, 1] / 2, np.zeros(n)])
+    slide = np.zeros((n, 2))
+    movers = rng.choice(n, size=max(1, round(SLIDING * n)), replace=False)
+    heading = rng.uniform(0, 2 * math.pi, len(movers))
+    slide[movers] = 0.003 * np.column_stack([np.cos(heading), np.sin(heading)])
+    return objects, sizes, slide
+
+
+def counter_scenes(counts: tuple[int, ...], seed: int = 0) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The largest count's counter (`counter_objects`), and for each smaller count the objects of it
+    nearest the middle of the robot's 60 cm walk: the same neighbourhood of the robot at every count,
+    so the barrier is asked the same questions and what differs is the objects far away."""
+    objects, sizes, slide = counter_objects(max(counts), seed)
+    order = np.argsort(np.hypot(objects[:, 0] - 0.3, objects[:, 1]), kind="stable")
+    return {n: tuple(a[np.sort(order[:n])] for a in (objects, sizes, slide)) for n in counts}
+
+
+class CounterEpisode:
+    """A filter stepping the robot across a counter, one timed step a call: Do Nothing's 1 cm along +x
+    from the counter's centre, the returned move applied, the sliding objects moved; a new episode
+    (untimed reset) every COUNTER_STEPS steps."""
+
+    def __init__(self, barrier, n: int, scene: tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+        self.safety = SafetyFilter(barrier, threads=1)
+        self.objects, self.sizes, self.slide = scene
+        self.n, self.times, self.evaluated, self.beyond, self.kept = n, [], [], [], 0
+        self._restart()
+
+    def _restart(self) -> None:
+        self.safety.reset()
+        self.t, self.robot = 0, np.zeros(2)
+
+    def once(self) -> float:
+        if self.t == COUNTER_STEPS:
+            self._restart()
+        objects = self.objects.copy()
+        objects[:, :2] += self.t * self.slide
+        started = time.perf_counter()
+        u, info = self.safety.step(self.robot, objects, [0.01, 0.0], sizes=self.sizes, push_height=0.1)
+        seconds = time.perf_counter() - started
+        self.robot, self.t = self.robot + u, self.t + 1
+        self.times.append(seconds)
+        self.evaluated.append(info["n_objects_evaluated"])
+        self.beyond.append(info.get("n_out_of_reach", 0))  # 0 from a filter before the reach rule
+        self.kept += bool(info["nominal_kept"])
+        return seconds
+
+    def forget(self) -> None:
+        """Drop what was timed so far (the warm-up: the first step traces the barrier's graphs)."""
+        self.times, self.evaluated, self.beyond, self.kept = [], [], [], 0
+
+
+@suite.command(
+    "counter",
+    arg("--barrier", default="recommended"),
+    arg("--episodes", type=int, default=20, help="episodes of 60 steps per count, the counts taking turns step by step"),
+    arg("--no-busy-core", action="store_true", help="time on idle cores only"),
+)
+def counter_latency(args) -> None:
+    """The filter's step on a long counter at N = 40 and N = 400 objects: the cost of a bigger table.
+
+    python benchmarks/latency.py counter [--barrier recommended] [--episodes 20] [--no-busy-core]
+
+Objects of the recommended barrier's envelope stand 25 per square metre on a 3:2 counter of the size
+400 need (4.90 m x 3.27 m), 5% of them sliding on their own at 3 mm a step; N = 40 are the 40 of them
+nearest the robot's walk (a disc of about 0.7 m: the counter 40 need), so both counts put the same
+objects around the robot. The robot starts at the centre, among them, and Do Nothing walks it 60 cm along +x
+through the filter (the returned move applied), on one torch thread. The two counts step in turns,
+one step each, so a drift in the machine's load falls on both; every step is timed (the first
+episode of each is a warm-up, not counted). Then again with the other core busy (a process spinning
+beside it), unless --no-busy-core. The selective rule asks the barrier about the objects near the
+robot or moving within its reach (`runtime.reach`): at one density, as many at either count, so
+what grows with N is the filter's own work over every object (histories, noise meter, distances).
+Target (issue 34): the median step at N = 400 within 2x the step at N = 40.
+"""
+    one_torch_thread()
+    warnings.simplefilter("ignore", EnvelopeWarning)
+    barrier = load_barrier(args.barrier)
+    print(f"barrier {barrier.record.name}; {COUNTER_DENSITY:g} objects per m^2, {SLIDING:.0%} sliding 3 mm a step; "
+          f"{args.episodes} episodes of {COUNTER_STEPS} steps per count, alternating step by step; one torch thread; {utc_now()}")
+    print("| cores | N | counter (m) | evaluated per step | out of reach per step | nominal kept | median (ms) | p90 (ms) | p99 (ms) | N=400 / N=40 (median) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    loads = (("idle", nullcontext),) if args.no_busy_core else (("idle", nullcontext), ("other core busy", busy_core))
+    for load, context in loads:
+        episodes = {n: CounterEpisode(barrier, n, scene) for n, scene in counter_scenes(COUNTER_COUNTS).items()}
+        take_turns({n: e.once for n, e in episodes.items()}, COUNTER_STEPS)  # warm-up episode
+        for e in episodes.values():
+            e.forget()
+        with context():
+            take_turns({n: e.once for n, e in episodes.items()}, args.episodes * COUNTER_STEPS)
+        counter_rows(load, episodes)
+
+
+def counter_rows(load: str, episodes: dict) -> None:
+    """One row per count of a `counter` run, and the ratio of the largest count's median to the smallest's."""
+    small, large = (episodes[n] for n in (min(episodes), max(episodes)))
+    ratio = statistics.median(large.times) / statistics.median(small.times)
+    for n, e in episodes.items():
+        median, _, _ = summary_ms(e.times)
+        extent = np.ptp(e.objects[:, :2], axis=0) + 2 * e.sizes[:, 0].max()
+        cell = f"{ratio:.2f}x ({'met' if ratio <= COUNTER_TARGET else 'MISSED'}: <= {COUNTER_TARGET:g}x)" if e is large else ""
+        print(f"| {load} | {n} | {extent[0]:.2f} x {extent[1]:.2f} | {np.mean(e.evaluated):.1f} | {np.mean(e.beyond):.0f} | "
+              f"{e.kept / len(e.times):.0%} | {median:.3f} | {1e3 * np.percentile(e.times, 90):.3f} | {1e3 * np.percentile(e.times, 99):.3f} | {cell} |")
+
+
 if __name__ == "__main__":
     sys.exit(suite.main())

@@ -37,6 +37,7 @@ def subcommands(entry_point: str) -> list[str]:
 
 
 TINY = {
+    "latency.py counter": (["--episodes", "1", "--no-busy-core"], "N=400 / N=40"),
     "latency.py explain": (["--repeats", "3", "--runs", "0"], "explain=True / plain"),
     "latency.py filter": (["--repeats", "2"], "power-law exponent"),
     "latency.py frame": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),

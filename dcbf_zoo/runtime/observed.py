@@ -25,6 +25,20 @@ from dcbf_zoo.runtime.settings import FilterConfig
 from dcbf_zoo.runtime.tracks import ObjectTracks, backfill
 
 
+NOISE_OBJECTS = 100
+"""The noise meter samples at most this many objects: on a larger table every k-th (k the least that
+brings them under, fixed while N is). The noise is the sensor's, the same on every object, so 100
+objects over the meter's span of T steps give thousands of samples, plenty for its lower quartile;
+sampling all 400 of a long counter would make the meter's partition the step's largest cost after
+the barrier. At 100 objects or fewer every object is sampled, as before."""
+
+
+def noise_rows(n: int) -> slice:
+    """The rows of N objects the noise meter samples (`NOISE_OBJECTS`): all, or every k-th."""
+    stride = -(-n // NOISE_OBJECTS)
+    return slice(None) if stride <= 1 else slice(0, None, stride)
+
+
 class ObservedObjects:
     """The objects' states as the filter has seen them, at the barrier's period `period` (s) over
     windows of `length` states, under the settings of `config` (radius, tolerances, hold)."""
@@ -99,7 +113,7 @@ class ObservedObjects:
         # controller, a camera's frames held between updates) would otherwise see mostly repeats
         again = not restarted and abs(now - previous) <= MATCH
         if self._noise_at is None or (again and self._noise_at == previous) or now - self._noise_at >= self.period - MATCH:
-            self.noise.update(objects, robot, self.config.radius, again=again and self._noise_at == previous)
+            self.noise.update(objects[noise_rows(len(objects))], robot, self.config.radius, again=again and self._noise_at == previous)
             self._noise_at = now
         self.history = backfill(self._objects.window())
         self._steps += 1

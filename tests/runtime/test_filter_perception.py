@@ -231,3 +231,22 @@ def test_the_noise_is_measured_a_barrier_period_apart_whatever_the_loop_and_came
                 frame, shown_at = rest + np.c_[rng.normal(0, 0.003, (20, 3)), np.zeros(20)], now
             _, info = f.step([0.0, 0.0], frame, [0.01, 0.0], time=now)
     assert info["noise_pos_estimate"] == pytest.approx(0.003, rel=0.35)
+
+
+def test_on_a_long_counter_the_noise_is_measured_on_every_kth_object():
+    """400 objects at rest under 2 mm of noise: the meter samples at most NOISE_OBJECTS of them
+    (its partition would otherwise be the step's largest cost after the barrier), and still reads
+    2 mm, and still does not read the jitter as motion."""
+    from dcbf_zoo.runtime.observed import NOISE_OBJECTS, noise_rows
+
+    assert noise_rows(NOISE_OBJECTS) == slice(None) and len(range(400)[noise_rows(400)]) == 100 and len(range(401)[noise_rows(401)]) == 81
+    rng = np.random.default_rng(3)
+    exact = np.column_stack([rng.uniform(-2.4, 2.4, 400), rng.uniform(-1.6, 1.6, 400), np.full(400, 0.1), np.zeros(400)])
+    exact[np.hypot(exact[:, 0], exact[:, 1]) < 0.5, :2] += 1.0  # none near the robot
+    safety = SafetyFilter(DiscBarrier(clearance=0.01))
+    for k in range(15):
+        seen = exact + np.column_stack([rng.normal(0, 0.002, (400, 3)), np.zeros(400)])
+        u, info = safety.step([0, 0], seen, [0.01, 0], time=k * P)
+    assert safety.observed.noise.level.objects <= NOISE_OBJECTS
+    assert info["noise_pos_estimate"] == pytest.approx(0.002, rel=0.25)
+    assert info["n_objects_evaluated"] == 0 and info["nominal_kept"]
