@@ -157,3 +157,19 @@ def test_the_video_draws_the_candidate_fan_and_outlines_the_binding_object(froze
     yellow = lambda frame: int(np.sum((frame[..., 0] > 200) & (frame[..., 1] > 170) & (frame[..., 2] < 80)))  # noqa: E731
     assert np.abs(with_fan - without).sum(axis=2).astype(bool).sum() > 50  # the fan's arrows
     assert yellow(with_fan) > yellow(without) + 5  # the ring about bottle 2
+
+
+def test_the_summary_names_the_objects_moving_beyond_reach(tmp_path):
+    """A bottle sliding on its own 2 m away is not asked about: the summary says so, by index, and the
+    step map edges it apart (`runtime.reach`)."""
+    steps = 12
+    objects = np.zeros((steps, 2, 4))
+    objects[:, 0] = [0.2, 0.0, 0.1, 0.0]  # near the robot, at rest
+    objects[:, 1, 0], objects[:, 1, 1], objects[:, 1, 2] = 2.0 - 0.003 * np.arange(steps), 0.5, 0.1  # sliding on its own
+    recorded = RecordedSteps(robot=np.zeros((steps, 2)), nominal=np.tile([0.01, 0.0], (steps, 1)), objects=objects, control_period=0.04)
+    story = replay(DiscBarrier(clearance=0.1), recorded, "a sliding bottle")
+    assert all(info["out_of_reach"].tolist() == [1] for info in story.infos)
+    assert [info["out_of_reach_moving"].tolist() for info in story.infos] == [[]] + [[1]] * (steps - 1)  # moving from its second state
+    text = format_summary(summarise(story))
+    assert "1.0 out of reach per step, not asked about, moving beyond reach: object 1 (11 steps)" in text
+    assert plot_step_map(story, DiscBarrier(clearance=0.1), steps - 1, tmp_path / "map.png", grid=11).read_bytes()[:8] == PNG
