@@ -10,6 +10,7 @@ models (`HOUSEHOLD`, `dcbf_zoo.sim.object_library`): 2-25 cm tall, 20-550 g, pus
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import Any
 
@@ -54,3 +55,30 @@ def push_fraction(config: SceneConfig) -> tuple[float, float]:
     """The range of heights, as a fraction of an object's height, at which the pusher meets the
     objects of `config`: (ee_height / tallest, ee_height / shortest)."""
     return config.ee_height / config.tallest, config.ee_height / config.shortest
+
+
+DENSITY = 40.0
+"""Up to 40 objects stand in the default 1 m x 1 m area; beyond, the area grows to keep 40 per square metre."""
+
+
+PLACEABLE = 0.9
+"""A family whose largest objects cannot stand at 40 per square metre gets the area that holds
+them at this share of the placement's limit (`SceneConfig.capacity`)."""
+
+
+def scene_for(n_objects: int, control_period: float | None = None, family_name: str = "bottles") -> SceneConfig:
+    """The scene every closed-loop measurement uses for `n_objects` objects of a scene family
+    (`dcbf_zoo.sim.families`; default the paper's bottles); at another control period (s, a
+    multiple of the 2 ms timestep) than the default 40 ms, with as many fewer or more MuJoCo
+    steps per control step."""
+    side = max(1.0, math.sqrt(n_objects / DENSITY))
+    scene = family(family_name, n_objects=1, area=(side, side))
+    footprint = scene.area[0] * scene.area[1] / max(scene.capacity(), 1)  # m^2 per object at the limit
+    side = max(side, math.sqrt(n_objects * footprint / PLACEABLE))
+    scene = family(family_name, n_objects=n_objects, area=(side, side))
+    if control_period is None:
+        return scene
+    substeps = round(control_period / scene.timestep)
+    if substeps < 1 or abs(substeps * scene.timestep - control_period) > 1e-9:
+        raise ValueError(f"control_period={control_period!r}: expected a positive multiple of the {scene.timestep} s timestep")
+    return replace(scene, substeps=substeps)
