@@ -375,7 +375,17 @@ def library_spec(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, fl
         body.add_freejoint()
         found = objects[int(spec.model[i])]
         mount(body, found.spec(), found, f"bottle_{i}/")
+        pad_bodies(body, max(len(o.inertials) for o in objects) - len(found.inertials))
     return scene
+
+
+def pad_bodies(body: mujoco.MjsBody, count: int) -> None:
+    """Give `body` `count` empty children (no geoms, no mass, no joint: welded, inert). MuJoCo's
+    integration state holds an applied force per body, so a library whose models nest their geoms
+    in different numbers of bodies would give each episode another state size, and a dataset part
+    stores one; padded, every scene of n objects has the same."""
+    for _ in range(count):
+        body.add_body()
 
 
 def library_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, float] = (0.0, 0.0), end_effector: bool = True) -> str:
