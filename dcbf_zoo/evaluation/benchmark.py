@@ -44,6 +44,7 @@ from dcbf_zoo.rollout.episode import run_episode
 from dcbf_zoo.runtime.envelope import EnvelopeWarning
 from dcbf_zoo.runtime.oracle import PhysicsOracleFilter
 from dcbf_zoo.sim.config import FRICTION_CONES, SceneConfig
+from dcbf_zoo.sim.families import Library
 from dcbf_zoo.sim.heading import RANDOM, heading_setting, setting_range
 from dcbf_zoo.sim.robots import check_robot
 from dcbf_zoo.sim.tasks import REFERENCE_PERIOD
@@ -88,10 +89,14 @@ def make_method(method: str, config: SceneConfig, initial: str, perception: str 
     return filtered_nominal(scene_filter(published_barrier(name), config), config, name=method, perception=perceived)
 
 
-def benchmark_scene(n_objects: int, control_period: float, family: str, heading: float | str = 0.0, friction_cone: str = "pyramidal") -> SceneConfig:
-    """The scene of a benchmark cell (`scene_for`) at a heading setting (degrees or "random") and
-    with a friction cone; at heading 0 and the pyramidal cone, `scene_for`'s scene unchanged."""
-    return replace(scene_for(n_objects, control_period, family), heading=setting_range(heading), friction_cone=friction_cone)
+def benchmark_scene(
+    n_objects: int, control_period: float, family: str, heading: float | str = 0.0, friction_cone: str = "pyramidal", library: Library = Library()
+) -> SceneConfig:
+    """The scene of a benchmark cell (`scene_for`, its objects from `library` when it names models)
+    at a heading setting (degrees or "random") and with a friction cone; at heading 0 and the
+    pyramidal cone, `scene_for`'s scene unchanged."""
+    scene = scene_for(n_objects, control_period, family, Library(*library))
+    return replace(scene, heading=setting_range(heading), friction_cone=friction_cone)
 
 
 class Timed:
@@ -138,11 +143,13 @@ class Job(NamedTuple):
     """The learned filters' perception spec, or None (they see the exact states)."""
     friction_cone: str = "pyramidal"
     """MuJoCo's friction cone of the scene (`SceneConfig.friction_cone`)."""
+    library: Library = Library()
+    """The object models the scene draws instead of the family's own (`BenchmarkConfig.objects_from`)."""
 
 
 def run_job(job: Job) -> dict[str, Any]:
     """One episode of one method; a JSON-ready row."""
-    config = benchmark_scene(job.objects, job.control_period, job.family, job.heading, job.friction_cone)
+    config = benchmark_scene(job.objects, job.control_period, job.family, job.heading, job.friction_cone, job.library)
     controller = Timed(make_method(job.method, config, job.initial, job.perception, job.seed))
     started = time.perf_counter()
     with warnings.catch_warnings():  # a benchmark at another period is outside on purpose: say so once, in the README
@@ -167,6 +174,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "heading_deg": math.degrees(record.spec.heading),
         "perception": job.perception,
         "friction_cone": job.friction_cone,
+        **{key: list(value) for key, value in Library(*job.library).fields().items()},
         "arm_contact_steps": int(result.arm_contact_steps),
         "tracking_error_median": float(result.tracking_error_median),
         "tracking_error_max": float(result.tracking_error_max),
@@ -208,8 +216,20 @@ class BenchmarkConfig:
     friction_cone: str = "pyramidal"
     """MuJoCo's friction cone of every scene: pyramidal (the zoo's data; its friction depends on the
     heading, weaker along the diagonals) or elliptic (the same at every heading)."""
+    objects_from: tuple[str, ...] = ()
+    """Object models every task's objects are drawn from instead of the family's kinds: folders of
+    MJCF files or installed packages of them (e.g. libero:1), as `dcbf collect --objects-from` takes
+    them; with the default family, the household family's push height and layout."""
+    object_names: tuple[str, ...] = ()
+    """With objects_from: the models to draw from, by name (default: every object the sources hold)."""
+    object_up: tuple[str, ...] = ()
+    """With objects_from: up axes stated per model, NAME=x,y,z in the model's frame."""
 
     def __post_init__(self) -> None:
+        for name in ("objects_from", "object_names", "object_up"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if (self.object_names or self.object_up) and not self.objects_from:
+            raise ValueError("object_names and object_up name models of a library: give objects_from too")
         check_robot(self.robot)
         object.__setattr__(self, "heading", heading_setting(self.heading))
         if self.friction_cone not in FRICTION_CONES:
@@ -226,9 +246,17 @@ class BenchmarkConfig:
                     if method == ORACLE and k >= self.oracle_episodes:
                         continue
                     out.append(
-                        Job(method, n, self.seed + k, self.initial, self.control_period, self.family, self.robot, self.heading, self.perception, self.friction_cone)
+                        Job(
+                            method, n, self.seed + k, self.initial, self.control_period, self.family, self.robot, self.heading,
+                            self.perception, self.friction_cone, self.library,
+                        )
                     )
         return out
+
+    @property
+    def library(self) -> Library:
+        """The object models the tasks draw (`objects_from`, `object_names`, `object_up`)."""
+        return Library(self.objects_from, self.object_names, self.object_up)
 
 
 RUNS_DIR = Path("runs") / "benchmark"
@@ -326,7 +354,7 @@ def job_key(job: Job) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
     count, seed, control period, scene family, robot, heading and perception."""
     initial = job.initial if job.method == INITIAL else None
-    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot, *row_settings(job._asdict())
+    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot, *row_settings(job._asdict()), *library_key(Library(*job.library).fields())
 
 
 def row_key(row: dict[str, Any]) -> tuple:
@@ -335,7 +363,13 @@ def row_key(row: dict[str, Any]) -> tuple:
     # without a robot with the sphere
     barrier = (row.get("barrier") or "bottles4-initial") if row["method"] == INITIAL else None
     period = round(row.get("control_period", REFERENCE_PERIOD), 9)
-    return row["method"], row["objects"], row["seed"], barrier, period, row.get("family", "bottles"), row.get("robot", "sphere"), *row_settings(row)
+    return row["method"], row["objects"], row["seed"], barrier, period, row.get("family", "bottles"), row.get("robot", "sphere"), *row_settings(row), *library_key(row)
+
+
+def library_key(fields: dict[str, Any]) -> tuple[tuple[str, ...], ...]:
+    """The object models a row (or a job's library fields) drew, as a key: (objects_from, object_names,
+    object_up), each () when not given (rows written before libraries drew the family's own objects)."""
+    return tuple(tuple(fields.get(name, ())) for name in Library._fields)
 
 
 def row_settings(row: dict[str, Any]) -> tuple[float | str, str | None, str]:
@@ -526,11 +560,13 @@ def plot_traces(
     heading: float | str = 0.0,
     perception: str | None = None,
     friction_cone: str = "pyramidal",
+    library: Library = Library(),
 ) -> Path:
     """Top-down view and tilt traces of the touched bottles for two methods on one task, at the
-    benchmark's control period, scene family, heading, perception and cone, pushed by `robot`."""
+    benchmark's control period, scene family (its objects from `library`'s models when it names
+    some), heading, perception and cone, pushed by `robot`."""
     plt = _pyplot()
-    config = benchmark_scene(n_objects, control_period, family, heading, friction_cone)
+    config = benchmark_scene(n_objects, control_period, family, heading, friction_cone, library)
     fig, axes = plt.subplots(2, len(methods), figsize=(4.6 * len(methods), 8.0), squeeze=False)
     for col, method in enumerate(methods):
         with warnings.catch_warnings():  # as in run_job: another period is outside on purpose
@@ -563,6 +599,9 @@ def settings_line(config: BenchmarkConfig) -> str:
         said.append(f"The learned filters saw the objects through perception `{config.perception}`; the world, the baselines and the oracle stayed exact.")
     if config.friction_cone != "pyramidal":
         said.append(f"MuJoCo's {config.friction_cone} friction cone (the zoo's data: pyramidal).")
+    if config.objects_from:
+        names = f" ({', '.join(config.object_names)})" if config.object_names else ""
+        said.append(f"Objects drawn from the models of {', '.join(config.objects_from)}{names}.")
     return " ".join(said) + "\n\n" if said else ""
 
 
@@ -582,7 +621,7 @@ def write_results(cells: list[dict], rows: list[dict], config, out: Path) -> lis
         written.append(
             plot_traces(
                 pair, n, seed, config.initial, out, config.control_period, config.robot, config.family,
-                config.heading, config.perception, config.friction_cone,
+                config.heading, config.perception, config.friction_cone, config.library,
             )
         )
     return written

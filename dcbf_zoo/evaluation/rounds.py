@@ -24,6 +24,7 @@ from dcbf_zoo.data.transitions import TransitionSet
 from dcbf_zoo.evaluation.closed_loop import filtered_episodes, rates, scene_for
 from dcbf_zoo.evaluation.value_map import PushedScene, free_ruled_out, pushed_scene
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.families import Library
 from dcbf_zoo.zoo.reference import BarrierReference
 
 
@@ -44,6 +45,13 @@ class EvalConfig:
     """Conservativeness is measured after this many Do Nothing steps, so bottles are in contact."""
     family: str = "bottles"
     """The scene family of those scenes (`dcbf_zoo.sim.families`)."""
+    objects_from: tuple[str, ...] = ()
+    """Object models those scenes draw instead of the family's kinds (a loop on a dataset of your own
+    objects measures on them: the folders or packages `dcbf collect --objects-from` took)."""
+    object_names: tuple[str, ...] = ()
+    """With objects_from: the models to draw from, by name (default: every object the sources hold)."""
+    object_up: tuple[str, ...] = ()
+    """With objects_from: up axes stated per model, NAME=x,y,z in the model's frame."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -81,7 +89,8 @@ def yardstick(dataset: str, version: str, start: str, band: float, evaluation: E
     which = dm.val_idx[np.abs(transition_values(barrier, t)[dm.val_idx]) <= band]
     # the samples alone, scored in batches of their own (as every loop before scored them)
     boundary = TransitionSet(t.tracks, t.robot, t.index.take(which), t.config, {}, sizes=t.sizes, push=t.push)
-    config = scene_for(evaluation.objects, family_name=evaluation.family)
+    library = Library(tuple(evaluation.objects_from), tuple(evaluation.object_names), tuple(evaluation.object_up))
+    config = scene_for(evaluation.objects, family_name=evaluation.family, library=library)
     seeds = [evaluation.seed + k for k in range(evaluation.episodes)]
     scenes = [pushed_scene(config, seed, evaluation.push_steps) for seed in seeds]
     return Yardstick(boundary, config, seeds, scenes, evaluation.grid, margin)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from typing import Any
+from typing import Any, NamedTuple
 
 from dcbf_zoo.sim.config import ObjectKind, SceneConfig, SceneConfigError
 
@@ -44,6 +44,25 @@ FAMILIES: dict[str, dict[str, Any]] = {
 """Each family's fields that differ from `SceneConfig`'s defaults."""
 
 
+class Library(NamedTuple):
+    """Object models a family draws instead of its own kinds (`SceneConfig.objects_from`,
+    `object_names`, `object_up`), as `dcbf collect`, `dcbf benchmark` and the refinement loop's
+    measurements are told them by --objects-from and its companions. Empty: the family's own objects."""
+
+    objects_from: tuple[str, ...] = ()
+    object_names: tuple[str, ...] = ()
+    object_up: tuple[str, ...] = ()
+
+    def fields(self) -> dict[str, tuple[str, ...]]:
+        """The SceneConfig fields it sets ({} without a library)."""
+        return {k: tuple(v) for k, v in self._asdict().items()} if self.objects_from else {}
+
+    def base(self, name: str) -> str:
+        """The family whose layout and push height the models take: the household family's for the
+        default `bottles` (a pusher at a bottle's 10 cm passes over most household objects), else `name`'s."""
+        return "household" if self.objects_from and name == "bottles" else name
+
+
 def family(name: str, **overrides: Any) -> SceneConfig:
     """The scene config of family `name`, with `overrides` (e.g. n_objects, area) applied."""
     if name not in FAMILIES:
@@ -66,16 +85,18 @@ PLACEABLE = 0.9
 them at this share of the placement's limit (`SceneConfig.capacity`)."""
 
 
-def scene_for(n_objects: int, control_period: float | None = None, family_name: str = "bottles") -> SceneConfig:
+def scene_for(n_objects: int, control_period: float | None = None, family_name: str = "bottles", library: Library = Library()) -> SceneConfig:
     """The scene every closed-loop measurement uses for `n_objects` objects of a scene family
-    (`dcbf_zoo.sim.families`; default the paper's bottles); at another control period (s, a
-    multiple of the 2 ms timestep) than the default 40 ms, with as many fewer or more MuJoCo
+    (`dcbf_zoo.sim.families`; default the paper's bottles), its objects drawn from `library`'s
+    models when it names some (`Library.base`: the family they take); at another control period
+    (s, a multiple of the 2 ms timestep) than the default 40 ms, with as many fewer or more MuJoCo
     steps per control step."""
+    family_name, fields = library.base(family_name), library.fields()
     side = max(1.0, math.sqrt(n_objects / DENSITY))
-    scene = family(family_name, n_objects=1, area=(side, side))
+    scene = family(family_name, n_objects=1, area=(side, side), **fields)
     footprint = scene.area[0] * scene.area[1] / max(scene.capacity(), 1)  # m^2 per object at the limit
     side = max(side, math.sqrt(n_objects * footprint / PLACEABLE))
-    scene = family(family_name, n_objects=n_objects, area=(side, side))
+    scene = family(family_name, n_objects=n_objects, area=(side, side), **fields)
     if control_period is None:
         return scene
     substeps = round(control_period / scene.timestep)
