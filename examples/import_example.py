@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import subprocess
 import sys
 import time
@@ -204,8 +205,9 @@ def closed_loop(barrier, seed: int, max_steps: int = 200) -> tuple[bool, bool, f
 
 
 def dcbf(*args: str) -> str:
-    """Run a `dcbf` command as a user would, echoing it; its output is returned."""
-    print("$ dcbf " + " ".join(args), flush=True)
+    """Run a `dcbf` command as a user would, echoing it quoted as a shell takes it (so the echo can
+    be pasted); its output is returned."""
+    print("$ " + shlex.join(["dcbf", *args]), flush=True)
     result = subprocess.run([sys.executable, "-m", "dcbf_zoo.cli", *args], capture_output=True, text=True)
     if result.returncode != 0:
         raise SystemExit(result.stderr.strip())
