@@ -17,6 +17,7 @@ from torch.utils.data import DataLoader, Dataset
 from dcbf_zoo.data.dataset import open_dataset
 from dcbf_zoo.data.transitions import TransitionConfig, TransitionSet, build_transitions, concat_transitions
 from dcbf_zoo.training.augment import Perturbation
+from dcbf_zoo.training.geometry_inputs import ExtendedTransitionSet, version_extras
 
 
 def episode_keys(transitions: TransitionSet, version) -> np.ndarray:
@@ -154,6 +155,7 @@ class BarrierDataModule(L.LightningDataModule):
         delay_steps: int = 0,
         perturb_fraction: float = 0.5,
         turn: bool = False,
+        extra_geometry: bool = False,
     ) -> None:
         """
         Args:
@@ -170,6 +172,9 @@ class BarrierDataModule(L.LightningDataModule):
             delay_steps: ... and object histories late by up to this many steps.
             perturb_fraction: share of training samples seen through that noise and delay (the others exact).
             turn: turn and mirror every training sample by a random angle (exact; a no-op for a barrier in the canonical frame).
+            extra_geometry: give each sample's geometry mass, footprint extent along the push and
+                centre-of-mass height after radius, height and push height (B, 6), for a barrier that reads
+                `barriers.features.EXTRA`; rebuilds every episode's scene once (`training.geometry_inputs`).
         """
         super().__init__()
         self.save_hyperparameters()
@@ -185,6 +190,8 @@ class BarrierDataModule(L.LightningDataModule):
         self.versions = [open_dataset(dataset, version) for dataset, version in sources]
         sets = [build_transitions(version, config) for version in self.versions]
         self.transitions = sets[0] if len(sets) == 1 else concat_transitions(sets)
+        if hp.extra_geometry:
+            self.transitions = ExtendedTransitionSet(self.transitions, np.concatenate([version_extras(v) for v in self.versions]))
         # each dataset's episodes keep their own ids, apart from the others' (their split never depends on the mix)
         keys = np.concatenate([episode_keys(t, v) + (np.int64(k) << 48) for k, (t, v) in enumerate(zip(sets, self.versions))])
         self.train_idx, self.val_idx = split_by_episode(keys, hp.val_fraction, hp.seed)

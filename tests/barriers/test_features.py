@@ -41,8 +41,8 @@ def test_geometry_features_do_not_depend_on_an_upright_objects_size():
     assert a[0, 0, names.index("radius")] == pytest.approx(0.04) and b[0, 0, names.index("height")] == pytest.approx(0.28)
     with pytest.raises(ValueError, match="use each object's geometry"):
         object_features(short, None, GEOMETRY)
-    with pytest.raises(ValueError, match=r"unknown \['mass'\]"):
-        BarrierConfig(object_features=("x", "y", "z", "tilt", "mass"))
+    with pytest.raises(ValueError, match=r"unknown \['colour'\]"):
+        BarrierConfig(object_features=("x", "y", "z", "tilt", "colour"))
 
 
 @pytest.fixture(scope="module")
