@@ -15,6 +15,7 @@ from dcbf_zoo.barriers.onnx_graphs import OPSET, encoding_width
 from dcbf_zoo.runtime.candidates import NEAR
 from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.filter import FilterConfig
+from dcbf_zoo.runtime.reach import Reach
 
 GUIDE = "RUNTIME.md"
 
@@ -68,6 +69,7 @@ def _before(name: str) -> list[str]:
 
 def _states(settings: FilterConfig, period: float, t: int) -> list[str]:
     """Each step's states and which objects are asked about."""
+    reach = Reach.of(settings.max_step)
     return [
         "## Each step's states",
         "",
@@ -81,7 +83,9 @@ def _states(settings: FilterConfig, period: float, t: int) -> list[str]:
         "",
         f"An object is evaluated when its newest planar position lies within {settings.radius:g} m of r, or when some",
         f"state of its window lies farther than {settings.motion_tolerance:g} m (planar) from the window's oldest, or",
-        f"its tilt differs from the oldest's by more than {settings.tilt_tolerance_deg:g} deg. None evaluated: the move is u (below).",
+        f"its tilt differs from the oldest's by more than {settings.tilt_tolerance_deg:g} deg. A moving object beyond the",
+        f"radius is evaluated only while within reach: |o - r| - r_i - {reach.ee_radius:g} <= {reach.distance:g} m (its surface within",
+        "what the robot can travel over the barrier's horizon, `dcbf_zoo.runtime.reach`). None evaluated: the move is u (below).",
         "",
     ]
 
