@@ -2,12 +2,18 @@
 
 `dcbf benchmark --suite generalisation` runs the held-out families (`SUITES`): sizes inside the
 envelope but not the exact ones trained on (`medium`), a mix of sizes (`mixed`), rows with small
-gaps (`shelf`), and 80 and 160 objects at 40 per square metre. Each (family, counts) cell is an
-ordinary benchmark in its own folder (resumable, with its tables and pictures); the suite adds
-`suite.md`, `suite.csv` and `suite.png` over all of them. The base config's heading, perception
-and friction cone hold for every cell: `--heading random` runs every cell's tasks at headings
-drawn per task, so a suite at heading 0 and one at random headings (two --out folders) compare
-cell by cell.
+gaps (`shelf`), 80 and 160 objects at 40 per square metre, and household objects: `household`
+(sparse) and `household-dense` (rows 2 mm apart), LIBERO's validation packs 2 and 3 (the
+`household` extra; where it is not installed their cells are skipped, and the log says so), always
+at headings drawn per task. Each (family, counts) cell is an ordinary benchmark in its own folder
+(resumable, with its tables and pictures); the suite adds `suite.md`, `suite.csv` and `suite.png`
+over all of them. The base config's heading, perception and friction cone hold for every other
+cell: `--heading random` runs every cell's tasks at headings drawn per task, so a suite at heading
+0 and one at random headings (two --out folders) compare cell by cell.
+
+Cells run outside the package (the raw-MJCF worlds of `benchmarks/`, e.g. `python
+benchmarks/rates.py household --cell OUT/household-mjcf`) join the summary when their folder
+inside the suite's holds a `cells.jsonl` in the suite's schema (`OUTSIDE_CELLS`).
 """
 
 from __future__ import annotations
@@ -23,6 +29,8 @@ from dcbf_zoo._version import stack_versions
 from dcbf_zoo.evaluation.benchmark import BenchmarkConfig, _pyplot, label, run_benchmark, settings_line, summarise, write_results
 from dcbf_zoo.evaluation.closed_loop import scene_for
 from dcbf_zoo.jobs import Executor
+from dcbf_zoo.sim.config import SceneConfigError
+from dcbf_zoo.sim.families import family as scene_family
 from dcbf_zoo.zoo.load import list_barriers
 
 PERCEIVED = "mixed-perceived"
@@ -33,8 +41,14 @@ PERCEIVED_SPEC = "noise=0.005,tilt=1.5,delay=1"
 SUITES: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
     "generalisation": (
         ("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (PERCEIVED, (40,)),
+        ("household", (10, 25)), ("household-dense", (25, 30)),
     ),
 }
+HOUSEHOLD_CELLS = ("household", "household-dense")
+"""Cells of library objects: each object stands at its own random yaw, and the task is run at a
+heading drawn per task whatever the suite's (`household_cell`)."""
+OUTSIDE_CELLS = "cells.jsonl"
+"""The file, in a folder of a suite's own, by which a cell run outside the package joins its summary."""
 SUITE_METHODS = (
     "do_nothing",
     "ours:bottles4-hold10-refined-s0.01",
@@ -89,7 +103,23 @@ def perceived_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, fo
     return [{**cell, "family": name} for cell in cells]
 
 
-CELL_RUNNERS: dict[str, CellRunner] = {PERCEIVED: perceived_cell}
+def household_cell(name: str, counts: tuple[int, ...], base: BenchmarkConfig, folder: Path, **run: Any) -> list[dict[str, Any]]:
+    """A household family's cell at headings drawn per task ("random"), whatever the base's heading."""
+    return family_cell(name, counts, replace(base, heading="random"), folder, **run)
+
+
+def unavailable(name: str) -> str | None:
+    """Why the cell `name` cannot run here (its library is not installed), or None."""
+    if name not in HOUSEHOLD_CELLS:
+        return None
+    try:
+        scene_family(name, n_objects=1).library_objects()
+    except SceneConfigError as error:
+        return f"{error} (pip install 'dcbf_zoo[household]')"
+    return None
+
+
+CELL_RUNNERS: dict[str, CellRunner] = {PERCEIVED: perceived_cell, **{name: household_cell for name in HOUSEHOLD_CELLS}}
 """Cells that are not a scene family of the package, by the name a plan gives them (any other
 name is a family, run by `family_cell`)."""
 
@@ -110,12 +140,28 @@ def run_suite(
         raise ValueError(f"suite {suite!r}: expected one of {', '.join(SUITES)}")
     name, plan = (suite, SUITES[suite]) if isinstance(suite, str) else ("of your own", suite)
     cells = []
-    for family, counts in plan:
-        folder = cell_folder(out, family, counts)
-        log(f"suite {name}: {family} at {', '.join(map(str, counts))} objects -> {folder}")
-        run_cell = CELL_RUNNERS.get(family, family_cell)
-        cells += run_cell(family, counts, base, folder, workers=workers, progress=progress, executor=executor)
+    for cell, counts in plan:
+        if why := unavailable(cell):
+            log(f"suite {name}: {cell} skipped: {why}")
+            continue
+        folder = cell_folder(out, cell, counts)
+        log(f"suite {name}: {cell} at {', '.join(map(str, counts))} objects -> {folder}")
+        run_cell = CELL_RUNNERS.get(cell, family_cell)
+        cells += run_cell(cell, counts, base, folder, workers=workers, progress=progress, executor=executor)
     return cells
+
+
+def outside_cells(out: Path, cells: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The cells of `out/*/cells.jsonl` (written by `benchmarks/` scripts in the suite's schema) whose
+    family is not among `cells`, in folder order."""
+    have = {c["family"] for c in cells}
+    found = []
+    for path in sorted(Path(out).glob(f"*/{OUTSIDE_CELLS}")):
+        for line in path.read_text().splitlines():
+            cell = json.loads(line) if line.strip() else None
+            if cell is not None and cell["family"] not in have:
+                found.append(cell)
+    return found
 
 
 def suite_table(cells: list[dict[str, Any]]) -> str:
@@ -134,8 +180,10 @@ def suite_table(cells: list[dict[str, Any]]) -> str:
 
 def write_suite(cells: list[dict[str, Any]], out: Path, base: BenchmarkConfig | None = None) -> list[Path]:
     """suite.md, suite.csv and suite.png (safe-and-reach of each method in each family cell);
-    suite.md opens by saying the heading and perception of `base` where they are not the defaults."""
+    suite.md opens by saying the heading and perception of `base` where they are not the defaults.
+    Cells run outside the package into a folder of `out` (`OUTSIDE_CELLS`) are added after them."""
     out = Path(out)
+    cells = cells + outside_cells(out, cells)
     versions = stack_versions()  # one process ran every cell (each cell's folder records them too)
     (out / "versions.json").write_text(json.dumps(versions, indent=1) + "\n")
     said = settings_line(base) if base is not None else ""
