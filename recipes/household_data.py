@@ -8,7 +8,8 @@ in order, with seed `seed + k` for the k-th part. Objects come only from LIBERO 
 (the training packs, `families.HOUSEHOLD`) and from generated kinds; packs 1, 4 and 5 stay held out.
 
     python recipes/household_data.py --out runs/household --episodes 100 --objects 7 --area 0.6 0.6 --workers 2
-    python recipes/household_data.py --out datasets/household-sample --episodes 2   # the shipped sample
+    python recipes/household_data.py --out datasets/household-sample --episodes 2 \
+        --regenerate "python recipes/household_data.py --out runs/household --episodes 100 --objects 7 --area 0.6 0.6 --seed 0"
 """
 
 from __future__ import annotations
@@ -46,6 +47,13 @@ def part_configs(n_objects: int, area: tuple[float, float]) -> list[SceneConfig]
     return [family(name, **{"n_objects": n_objects, "area": area, "ee_height": push, **fields}) for name, push, fields in PARTS]
 
 
+def card_info(command: str, regenerate: str | None) -> dict:
+    """What the dataset card says regenerates the data: this command, or for a sample the full one."""
+    if regenerate is None:
+        return {"regenerate": command}
+    return {"regenerate": regenerate, "regenerate_label": "This is a sample; the full dataset comes from:"}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="the dataset folder to write (new, or one to add these parts to)")
@@ -54,12 +62,13 @@ def main() -> int:
     parser.add_argument("--area", type=float, nargs=2, default=(0.6, 0.6))
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0, help="seed of the first part; the k-th uses seed + k (keep below 10000)")
+    parser.add_argument("--regenerate", help="for a sample's card: the command that makes the full dataset (default: this one)")
     args = parser.parse_args()
     command = f"python recipes/household_data.py --out {args.out} --episodes {args.episodes} --objects {args.objects} --area {args.area[0]:g} {args.area[1]:g} --seed {args.seed}"
     for k, config in enumerate(part_configs(args.objects, tuple(args.area))):
         start = time.time()
         request = CollectRequest(scene=config.to_dict(), episodes=args.episodes, seed=args.seed + k)
-        entry = collect(args.out, request, workers=args.workers, progress=False, command=command, info={"regenerate": command})
+        entry = collect(args.out, request, workers=args.workers, progress=False, command=command, info=card_info(command, args.regenerate))
         c = entry["counts"]
         print(
             f"part {k + 1}/{len(PARTS)} {entry['id']} {PARTS[k][0]} push {config.ee_height:g} m: {c['episodes']} episodes, "
