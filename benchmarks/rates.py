@@ -766,6 +766,36 @@ def run_household_jobs(jobs: list[tuple], workers: int, out: Path) -> list[dict]
     return rows
 
 
+HOUSEHOLD_CELL = "household-mjcf"
+"""The folder, inside a generalisation suite's, of the raw-MJCF household cells (`household --cell`)."""
+
+
+def household_suite_cells(rows: list[dict]) -> list[dict]:
+    """The household rows as the generalisation suite's cells, one per table and controller, named
+    `household-mjcf:<table>` (`user_loop.summarise`: rates with 95% intervals, a frozen episode the
+    suite's stall): going straight is Do Nothing, the filter `ours:<barrier>`, the oracle `oracle`."""
+    from household_world import TABLES
+    from user_loop import summarise
+
+    def as_user_row(row: dict) -> dict:
+        barrier = {"straight": "none", "oracle": "oracle"}.get(row["controller"], row.get("barrier") or "recommended")
+        area = TABLES[row["table"]].area
+        return {**row, "family": f"{HOUSEHOLD_CELL}:{row['table']}", "barrier": barrier, "heading": "random", "density": row["n_objects"] / (area[0] * area[1])}
+
+    cells = summarise([as_user_row(r) for r in rows])
+    return [{**c, "method": "oracle" if c["method"] == "ours:oracle" else c["method"]} for c in cells]
+
+
+def write_household_cells(rows: list[dict], out: Path) -> list[dict]:
+    """out/cells.jsonl (what a suite's summary reads, `dcbf_zoo.evaluation.suite.OUTSIDE_CELLS`) and out/cells.md."""
+    from dcbf_zoo.evaluation.suite import OUTSIDE_CELLS
+
+    cells = household_suite_cells(rows)
+    (out / OUTSIDE_CELLS).write_text("".join(json.dumps(c, sort_keys=True, default=float) + "\n" for c in cells))
+    (out / "cells.md").write_text(suite_table(cells) + "\n")
+    return cells
+
+
 @suite.command(
     "household",
     arg("--tables", nargs="+", default=None, help="default: every table of benchmarks/household_world.py"),
@@ -779,6 +809,7 @@ def run_household_jobs(jobs: list[tuple], workers: int, out: Path) -> list[dict]
     arg("--max-steps", type=int, default=None, help="control steps per task (default: the package's step budget)"),
     arg("--workers", type=int, default=1),
     arg("--out", type=Path, default=Path("docs/rates/household")),
+    arg("--cell", action="store_true", help=f"also write OUT/cells.jsonl and cells.md in the generalisation suite's schema (OUT: SUITE/{HOUSEHOLD_CELL})"),
 )
 def household(args) -> None:
     """Household tables of LIBERO's object models at a heading drawn per task, as a user builds them (issue 33).
@@ -791,7 +822,9 @@ models, nothing from dcbf_zoo.sim), run by `benchmarks/household_loop.py` throug
 `from dcbf_zoo import load_barrier, MujocoSafetyFilter, PhysicsOracleFilter`: going straight,
 the filter given only end_effector and objects, and the physics oracle on the first tasks.
 Rows in OUT/rows.jsonl (a rerun with the same OUT resumes), the table in OUT/results.md,
-the versions in OUT/versions.json. A cell is safe-and-reached/tasks with how many froze,
+the versions in OUT/versions.json. With --cell, the generalisation suite's raw-MJCF household cells
+too (`household-mjcf:<table>`, OUT/cells.jsonl, which `write_suite` adds to a suite's summary when
+OUT is a folder of the suite's: `--packs validation --cell --out SUITE/household-mjcf`). A cell is safe-and-reached/tasks with how many froze,
 tipped something past 15 degrees from its settled pose, or ended farther from the goal than it started.
 """
     from household_loop import results_table, versions
@@ -813,6 +846,9 @@ tipped something past 15 degrees from its settled pose, or ended farther from th
             f"{' (with uncommitted changes)' if stamp['dcbf_zoo_dirty'] else ''}; {describe(stamp)}.")
     (out / "results.md").write_text(f"{note}\n\n{table}\n")
     print(f"\n{note}\n\n{table}")
+    if args.cell:
+        write_household_cells(rows, out)
+        print(f"suite cells: {out / 'cells.jsonl'}, {out / 'cells.md'}")
 
 
 if __name__ == "__main__":
