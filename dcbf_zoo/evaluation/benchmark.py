@@ -174,7 +174,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "heading_deg": math.degrees(record.spec.heading),
         "perception": job.perception,
         "friction_cone": job.friction_cone,
-        **{key: list(value) for key, value in Library(*job.library).fields().items()},
+        **({key: list(value) for key, value in Library(*job.library)._asdict().items()} if Library(*job.library).objects_from else {}),
         "arm_contact_steps": int(result.arm_contact_steps),
         "tracking_error_median": float(result.tracking_error_median),
         "tracking_error_max": float(result.tracking_error_max),
@@ -354,7 +354,7 @@ def job_key(job: Job) -> tuple:
     """What makes an episode's result reusable: the method (and, for Initial, which barrier it is),
     count, seed, control period, scene family, robot, heading and perception."""
     initial = job.initial if job.method == INITIAL else None
-    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot, *row_settings(job._asdict()), *library_key(Library(*job.library).fields())
+    return job.method, job.objects, job.seed, initial, round(job.control_period, 9), job.family, job.robot, *row_settings(job._asdict()), *library_key(Library(*job.library)._asdict())
 
 
 def row_key(row: dict[str, Any]) -> tuple:

@@ -53,9 +53,10 @@ class Library(NamedTuple):
     object_names: tuple[str, ...] = ()
     object_up: tuple[str, ...] = ()
 
-    def fields(self) -> dict[str, tuple[str, ...]]:
-        """The SceneConfig fields it sets ({} without a library)."""
-        return {k: tuple(v) for k, v in self._asdict().items()} if self.objects_from else {}
+    def fields(self) -> dict[str, tuple]:
+        """The SceneConfig fields it sets ({} without a library): the models in place of any kinds
+        the family has (a shelf of your objects keeps the shelf's layout and push height)."""
+        return {"kinds": (), **{k: tuple(v) for k, v in self._asdict().items()}} if self.objects_from else {}
 
     def base(self, name: str) -> str:
         """The family whose layout and push height the models take: the household family's for the
