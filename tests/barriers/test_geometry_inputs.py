@@ -5,15 +5,19 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import lightning as L
 import numpy as np
 import pytest
 import torch
 
 from dcbf_zoo.barriers.configuration_dcbf import BarrierConfig
 from dcbf_zoo.barriers.features import EXTRA, GEOMETRY, object_features
-from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.data.collect import CollectRequest, collect
+from dcbf_zoo.sim.config import ObjectKind, SceneConfig
+from dcbf_zoo.sim.families import family
 from dcbf_zoo.sim.scene import sample_scene
 from dcbf_zoo.sim.world import ClutterWorld
+from dcbf_zoo.training import BarrierDataModule, BarrierModule
 from dcbf_zoo.training.geometry_inputs import episode_extras
 from dcbf_zoo.zoo import load_barrier
 
@@ -60,3 +64,22 @@ def test_a_thin_box_reads_its_half_thickness_pushed_on_its_face_and_half_length_
     assert mass == pytest.approx(0.1)
     assert extent[0, 0] == pytest.approx(0.0085, abs=1e-4) and extent[1, 0] == pytest.approx(0.06, abs=1e-4)
     assert com == pytest.approx(0.03, abs=1e-3)
+
+
+def test_a_barrier_reading_extent_trains_on_a_collected_dataset_with_six_columns(tmp_path):
+    """Collected in real MuJoCo (generated light objects), cut with extra_geometry: every sample's
+    geometry has six finite columns whose mass is the drawn one, and a barrier naming `extent` fits."""
+    kind = ObjectKind(radius=(0.02, 0.03), height=(0.06, 0.12), mass=(0.01, 0.2))
+    scene = family("bottles", n_objects=3, area=(0.3, 0.3), ee_height=0.04, kinds=(kind,))
+    collect(tmp_path / "light", CollectRequest(scene=scene.to_dict(), episodes=3, seed=0), progress=False)
+    dm = BarrierDataModule(dataset=str(tmp_path / "light"), history=4, batch_size=128, val_fraction=0.34, extra_geometry=True)
+    dm.setup()
+    w = dm.transitions.windows(np.arange(len(dm.transitions)))
+    assert w["geometry"].shape == (len(dm.transitions), 6) and np.isfinite(w["geometry"]).all()
+    assert 0.01 <= w["geometry"][:, 3].min() and w["geometry"][:, 3].max() <= 0.2
+    assert np.allclose(w["geometry"][:, 4], w["geometry"][:, 0], atol=1e-3), "a cylinder reaches its radius along any push"
+    module = BarrierModule(BarrierConfig(history=4, object_features=(*GEOMETRY, "extent"), lstm_hidden=8, robot_hidden=(8,), head_hidden=(8,)))
+    L.Trainer(max_epochs=1, accelerator="cpu", logger=False, enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False).fit(
+        module, datamodule=dm
+    )
+    assert module.barrier.object_mean.shape == (8,) and torch.isfinite(module.barrier.object_std).all()
