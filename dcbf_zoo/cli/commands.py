@@ -52,7 +52,7 @@ from dcbf_zoo.jobs import EXECUTORS, Executor
 from dcbf_zoo.places import is_path
 from dcbf_zoo.refinement.round import MODES, RefineConfig, refine
 from dcbf_zoo.sim.config import FRICTION_CONES, SceneConfig
-from dcbf_zoo.sim.families import FAMILIES
+from dcbf_zoo.sim.families import FAMILIES, Library
 from dcbf_zoo.sim.heading import HEADING_LIMIT, NO_TURN, RANDOM, heading_setting, setting_range
 from dcbf_zoo.sim.robots import ROBOTS
 from dcbf_zoo.zoo.load import check_zoo, user_cards_dir, zoo_entries, zoo_search_path
@@ -433,10 +433,8 @@ def _family_fields(name: str, args: argparse.Namespace) -> dict:
     """Family `name`'s fields, with the library the command names (--objects-from and its
     companions) in place of the family's own; --objects-from with the default family takes the
     household family's push height and layout for the named models."""
-    fields = dict(FAMILIES["household" if args.objects_from and name == "bottles" else name])
-    if args.objects_from:
-        fields.update({k: tuple(getattr(args, k)) for k in LIBRARY_FIELDS})
-    return fields
+    library = Library(*(tuple(getattr(args, k)) for k in LIBRARY_FIELDS))
+    return {**FAMILIES[library.base(name)], **library.fields()}
 
 
 def _library_flags(config: SceneConfig, args: argparse.Namespace) -> str:
