@@ -30,6 +30,7 @@ nav:
   - Results:
       - The paper's benchmark: results/benchmark.md
       - Other objects, headings and cameras: results/generalisation.md
+      - Household objects: results/household.md
   - Design notes: design.md
   - Develop and test: develop.md
   - API reference: api.md
