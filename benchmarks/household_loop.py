@@ -18,7 +18,7 @@ from typing import Any
 import mujoco
 import numpy as np
 from household_world import TABLES, HouseholdTask, make_task, task_mjcf
-from user_loop import FROZEN_PATH, REACH_TOLERANCE, SAFETY_THRESHOLD_DEG, STALL_MOTION, STALL_WINDOW, _clip, _Scene, _travelled, default_max_steps, task_heading
+from user_loop import FROZEN_PATH, SAFETY_THRESHOLD_DEG, STALL_WINDOW, _clip, _Scene, _travelled, advance, default_max_steps, task_heading
 
 from dcbf_zoo import MujocoSafetyFilter, PhysicsOracleFilter, load_barrier
 
@@ -109,13 +109,8 @@ def run_episode(kind: str, task: HouseholdTask, barrier=None, max_steps: int | N
             if control is not None:
                 u, info = control(u)
                 notes["fallbacks"] += bool(info.get("fallback"))
-            scene.move(np.asarray(u, dtype=np.float64))
-            path.append(scene.pusher_xy())
-            peak = np.maximum(peak, scene.tilts_deg())
-            if np.linalg.norm(path[-1] - task.goal) <= REACH_TOLERANCE:
-                reached = True
-                break
-            if _travelled(path, STALL_WINDOW) < STALL_MOTION and scene.resting():
+            peak, reached, ended = advance(scene, u, path, peak, task.goal)
+            if ended:
                 break
     notes["warnings"] = sorted({f"{w.category.__name__}: {str(w.message)[:300]}" for w in caught})
     return _row(kind, task, path, peak, reached, notes, time.perf_counter() - started)

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from user_world import PUSHER_RADIUS, START_MARGIN, TABLE_FRICTION, TIMESTEP, UserFamily, _path, _place
+from table_mjcf import PUSHER_RADIUS, exact, table_mjcf
+from user_world import UserFamily, _path, _place
 
 TEST_PACKS = (1, 4, 5)
 VALIDATION_PACKS = (2, 3)
@@ -199,29 +200,11 @@ def _rows(radius: np.ndarray, table: HouseholdTable, rng: np.random.Generator) -
 def task_mjcf(task: HouseholdTask) -> str:
     """The scene: a table top at z = 0, a mocap sphere `pusher` at the start, free bodies `item<i>` each holding
     its library model's `object` body as `item<i>_object`."""
-    g = lambda v: f"{float(v):.17g}"  # noqa: E731 - exact round trip of every number
     t = task.table
-    reach = 0.5 * math.hypot(t.area[0] + 2 * START_MARGIN, t.area[1]) + 0.2  # any heading fits on the table
     names = sorted({i.name for i in task.items})
     models = "\n    ".join(f'<model name="{n}" file="{next(i.path for i in task.items if i.name == n)}"/>' for n in names)
-    bodies = "\n    ".join(_item_xml(k, task, g) for k in range(task.n_objects))
-    cx, cy = t.centre
-    return f"""<mujoco model="household_{t.name}">
-  <option timestep="{TIMESTEP}" integrator="implicitfast">
-    <flag multiccd="enable"/>
-  </option>
-  <asset>
-    {models}
-  </asset>
-  <worldbody>
-    <light pos="{g(cx)} {g(cy)} 2.5" dir="0 0 -1"/>
-    <geom name="tabletop" type="box" pos="{g(cx)} {g(cy)} -0.02" size="{g(reach)} {g(reach)} 0.02" friction="{TABLE_FRICTION} 0.005 0.0001" rgba="0.55 0.4 0.3 1"/>
-    <body name="pusher" mocap="true" pos="{g(task.start[0])} {g(task.start[1])} {g(t.push_height)}">
-      <geom type="sphere" size="{PUSHER_RADIUS}" condim="1" rgba="0.2 0.7 0.3 1"/>
-    </body>
-    {bodies}
-  </worldbody>
-</mujoco>"""
+    bodies = "\n    ".join(_item_xml(k, task, exact) for k in range(task.n_objects))
+    return table_mjcf(f"household_{t.name}", t.area, t.centre, task.start, t.push_height, bodies, models)
 
 
 DROP = 0.0005  # each item starts this far above the table, m

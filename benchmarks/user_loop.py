@@ -128,6 +128,18 @@ def _clip(u: np.ndarray) -> np.ndarray:
     return u * (MAX_STEP / norm) if norm > MAX_STEP else u
 
 
+def advance(scene, u, path: list, peak: np.ndarray, goal: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+    """One control step of an episode: move the pusher by `u`, append where it is to `path`, and
+    return the peak tilts so far, whether it reached `goal`, and whether the episode ends (reached,
+    or nothing moved for STALL_WINDOW steps)."""
+    scene.move(np.asarray(u, dtype=np.float64))
+    path.append(scene.pusher_xy())
+    peak = np.maximum(peak, scene.tilts_deg())
+    if np.linalg.norm(path[-1] - goal) <= REACH_TOLERANCE:
+        return peak, True, True
+    return peak, False, _travelled(path, STALL_WINDOW) < STALL_MOTION and scene.resting()
+
+
 def run_task(barrier, task: UserTask, perception: PerceptionModel | None = None, max_steps: int | None = None) -> dict[str, Any]:
     """One closed-loop episode of `task`: the nominal straight to the goal, through `barrier`'s
     filter (None: unfiltered, Do Nothing), the filter reading through `perception` if given. Ends
@@ -152,13 +164,8 @@ def run_task(barrier, task: UserTask, perception: PerceptionModel | None = None,
                 kept += bool(info["nominal_kept"])
                 untrusted += info["untrusted"] is not None
                 envelope.update(info["envelope"])
-            scene.move(np.asarray(u, dtype=np.float64))
-            path.append(scene.pusher_xy())
-            peak = np.maximum(peak, scene.tilts_deg())
-            if np.linalg.norm(path[-1] - task.goal) <= REACH_TOLERANCE:
-                reached = True
-                break
-            if _travelled(path, STALL_WINDOW) < STALL_MOTION and scene.resting():
+            peak, reached, ended = advance(scene, u, path, peak, task.goal)
+            if ended:
                 break
     return _row(task, path, peak, reached, fallbacks, kept, untrusted, envelope, safety is not None)
 

@@ -16,10 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-TIMESTEP = 0.002  # MuJoCo timestep, s (implicitfast, multi-point CCD: cylinders on a table stay still at rest).
-PUSHER_RADIUS = 0.025  # The pusher sphere's radius, m.
-TABLE_FRICTION = 0.3  # Below every object's: MuJoCo takes the larger of two geoms' coefficients, so the object's own counts.
-START_MARGIN = 0.1  # The start and the goal lie this far outside the object area's ends, m.
+from table_mjcf import PUSHER_RADIUS, START_MARGIN, TABLE_FRICTION, TIMESTEP, exact, table_mjcf  # noqa: F401 (the writers' shared table)
 PATH_FRACTION = 0.6  # Start and goal lie across the middle 60% of the area's width.
 PLACEMENT_GAP = 0.005  # Least clearance between two objects as placed, m.
 HEADINGS = {"+x": 0.0, "+y": 90.0, "45": 45.0, "-x": 180.0}  # the issue tables' names, degrees ("random": the runner's)
@@ -209,24 +206,9 @@ def _path(local: np.ndarray, footprint: np.ndarray, fam: UserFamily, rng: np.ran
 
 def task_mjcf(task: UserTask) -> str:
     """The scene: a table top, a mocap sphere `pusher` at the start, free bodies `item0..` (origins at mid-height)."""
-    g = lambda v: f"{float(v):.17g}"  # noqa: E731 - exact round trip of every number
     fam = task.family
-    reach = 0.5 * math.hypot(fam.area[0] + 2 * START_MARGIN, fam.area[1]) + 0.2  # any heading fits on the table
-    items = "\n    ".join(_item_xml(i, task, g) for i in range(task.n_objects))
-    cx, cy = task.centre
-    return f"""<mujoco model="user_{fam.name}">
-  <option timestep="{TIMESTEP}" integrator="implicitfast">
-    <flag multiccd="enable"/>
-  </option>
-  <worldbody>
-    <light pos="{g(cx)} {g(cy)} 2.5" dir="0 0 -1"/>
-    <geom name="tabletop" type="box" pos="{g(cx)} {g(cy)} -0.02" size="{g(reach)} {g(reach)} 0.02" friction="{TABLE_FRICTION} 0.005 0.0001" rgba="0.55 0.4 0.3 1"/>
-    <body name="pusher" mocap="true" pos="{g(task.start[0])} {g(task.start[1])} {g(fam.push_height)}">
-      <geom type="sphere" size="{PUSHER_RADIUS}" condim="1" rgba="0.2 0.7 0.3 1"/>
-    </body>
-    {items}
-  </worldbody>
-</mujoco>"""
+    items = "\n    ".join(_item_xml(i, task, exact) for i in range(task.n_objects))
+    return table_mjcf(f"user_{fam.name}", fam.area, task.centre, task.start, fam.push_height, items)
 
 
 def _item_xml(i: int, task: UserTask, g) -> str:

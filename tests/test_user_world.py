@@ -165,12 +165,17 @@ def test_perception_changes_what_the_filter_reads_not_the_judgement():
     assert np.max(shown[:, 0, 3]) < np.radians(1.0)
 
 
+def _imports(name: str) -> set[str]:
+    tree = ast.parse((BENCHMARKS / name).read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    return imported | {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+
+
 def test_the_writer_imports_nothing_of_the_package_and_stays_small():
-    source = (BENCHMARKS / "user_world.py").read_text()
-    imported = {a.name for n in ast.walk(ast.parse(source)) if isinstance(n, ast.Import) for a in n.names}
-    imported |= {n.module for n in ast.walk(ast.parse(source)) if isinstance(n, ast.ImportFrom)}
-    assert imported == {"__future__", "math", "dataclasses", "numpy"}
-    assert len(source.splitlines()) <= 250
+    assert _imports("user_world.py") == {"__future__", "math", "dataclasses", "numpy", "table_mjcf"}
+    assert _imports("table_mjcf.py") == {"__future__", "math"}  # the table it shares with household_world.py
+    assert len((BENCHMARKS / "user_world.py").read_text().splitlines()) <= 250
+    assert len((BENCHMARKS / "table_mjcf.py").read_text().splitlines()) <= 50
 
 
 def test_the_user_cell_runs_every_family_with_the_published_barriers_only(tmp_path):
