@@ -30,12 +30,7 @@ class HouseholdScene(_Scene):
     `item<i>`, their tilts measured from the pose they settled in."""
 
     def __init__(self, task: HouseholdTask) -> None:
-        self.model = mujoco.MjModel.from_xml_string(task_mjcf(task))
-        self.data = mujoco.MjData(self.model)
-        self.items = np.array([mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"item{i}") for i in range(task.n_objects)])
-        dofs = self.model.jnt_dofadr[self.model.body_jntadr[self.items]]
-        self._dofs = (dofs[:, None] + np.arange(6)).ravel()
-        self.pusher = self.model.body_mocapid[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "pusher")]
+        super().__init__(task, task_mjcf(task))
         self._up = np.tile([0.0, 0.0, 1.0], (task.n_objects, 1))
 
     def settle(self) -> None:

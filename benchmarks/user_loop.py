@@ -88,8 +88,9 @@ def default_max_steps(task: UserTask) -> int:
 class _Scene:
     """The compiled task: MjData and named accessors for what the loop reads and moves."""
 
-    def __init__(self, task: UserTask) -> None:
-        self.model = mujoco.MjModel.from_xml_string(task_mjcf(task))
+    def __init__(self, task: UserTask, mjcf: str | None = None) -> None:
+        """`mjcf`: the scene's text, if not `user_world`'s (free bodies `item<i>` and a mocap `pusher`)."""
+        self.model = mujoco.MjModel.from_xml_string(task_mjcf(task) if mjcf is None else mjcf)
         self.data = mujoco.MjData(self.model)
         self.items = np.array([mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"item{i}") for i in range(task.n_objects)])
         dofs = self.model.jnt_dofadr[self.model.body_jntadr[self.items]]
