@@ -30,7 +30,7 @@ before headings existed: a heading-0 scene must compile from the very same text.
 
 def test_heading_zero_leaves_every_family_s_scenes_and_dicts_as_they_were():
     digest = hashlib.sha256()
-    for name in FAMILIES:
+    for name in [n for n in FAMILIES if not FAMILIES[n].get("objects_from")]:  # the generated families, as they were; the library ones came later
         config = family(name, n_objects=12, area=(0.8, 0.8))
         assert "heading" not in config.to_dict() and "heading" in LATER_DEFAULTS  # old dicts, run ids and cards unchanged
         spec, task = make_episode(config, 7)
