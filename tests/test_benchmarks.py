@@ -18,8 +18,9 @@ from pinned import exact_on_pinned_stack
 from dcbf_zoo.evaluation.benchmark import recorded_versions
 
 ROOT = Path(__file__).resolve().parents[1]
-HELPERS = ("harness.py", "user_world.py", "user_loop.py")
-"""Modules of benchmarks/ that the entry points import: the harness, and the outsider's world and its loop."""
+HELPERS = ("harness.py", "user_world.py", "user_loop.py", "household_world.py", "household_loop.py", "table_mjcf.py")
+"""Modules of benchmarks/ that the entry points import: the harness, the outsiders' worlds (bottles and household
+objects), their loops and the table they share."""
 ENTRY_POINTS = sorted(p.name for p in (ROOT / "benchmarks").glob("*.py") if p.name not in HELPERS)
 OTHERS = ("tools/compare_datasets.py", "examples/import_example.py")
 """Scripts outside benchmarks/ that measure nothing but run here the same way."""
@@ -54,6 +55,11 @@ TINY = {
     "rates.py fingerprint": (
         ["{tmp}/fingerprint", "--episodes", "1", "--objects", "4", "--oracle-episodes", "0", "--small"],
         '"benchmark_rows_differing_from_committed": []',
+    ),
+    "rates.py household": (
+        ["--tables", "groceries", "--tasks", "1", "--oracle-tasks", "0", "--objects", "3", "--max-steps", "10",
+         "--controllers", "straight", "filter", "--workers", "1", "--out", "{tmp}/household"],
+        "| groceries | 3–3 |",
     ),
     "rates.py panda-lead": (["--leads", "0.5", "--objects", "4", "--episodes", "1", "--workers", "1"], "best lead for the Panda: 0.5"),
     "rates.py panda-vs-sphere": (
