@@ -80,10 +80,15 @@ FAMILY_DEFAULTS: dict[str, Any] = {
 """The scene-family fields and their defaults. A config at these defaults is the paper's scene,
 and its dict leaves them out, so that every config written before they existed reads, hashes
 and collects as it did."""
-TASK_DEFAULTS: dict[str, Any] = {"heading": NO_TURN, "friction_cone": "pyramidal"}
+TASK_DEFAULTS: dict[str, Any] = {"heading": NO_TURN, "friction_cone": "pyramidal", "path_length": 0.0, "path_band": (-0.6, 0.6)}
 """The task and physics fields added after the first datasets, and their defaults: left out of
 the dict at them, as the scene-family fields are."""
-LATER_DEFAULTS: dict[str, Any] = {**FAMILY_DEFAULTS, **TASK_DEFAULTS}
+OTHERS = ("none", "hand")
+"""What moves objects besides the robot (`SceneConfig.others`): nothing (the paper's scene), or a
+person's hand (a kinematic box) sweeping a lane of the table on a scripted path (`dcbf_zoo.sim.others`)."""
+OTHERS_DEFAULTS: dict[str, Any] = {"others": "none", "hand_lane": 0.8, "hand_speed": 0.075}
+"""The fields of what moves objects besides the robot, left out of the dict at their defaults."""
+LATER_DEFAULTS: dict[str, Any] = {**FAMILY_DEFAULTS, **TASK_DEFAULTS, **OTHERS_DEFAULTS}
 """Every field a config's dict leaves out at its default."""
 
 
@@ -154,11 +159,26 @@ class SceneConfig:
     """MuJoCo's friction cone: pyramidal (MuJoCo's default and every shipped dataset's) has its
     edges along the world's x and y, so a bottle sliding along a diagonal drags with about 1/sqrt(2)
     of its friction and the physics depends on the heading; elliptic is the same at every heading."""
+    path_length: float = 0.0
+    """0: a task's start and goal lie in the margins on either side of the area, its path across the
+    whole of it (the paper's); else the length, m, of the path along x, centred, its ends inside the
+    area with every object moved clear of them (a long counter: `dcbf_zoo.sim.tasks`)."""
+    path_band: tuple[float, float] = (-0.6, 0.6)
+    """Range of the start's and the goal's y (each drawn on its own), as fractions of the area's half
+    width: the middle 60% by default; a counter worked from its near side, e.g. (-0.9, -0.45)."""
+    others: str = "none"
+    """What moves objects besides the robot: none, or hand (`OTHERS`): a kinematic box, low on the
+    table, sweeping the lane at y = hand_lane back and forth along the area's length at hand_speed."""
+    hand_lane: float = 0.8
+    """others=hand: the y of the hand's lane in the scene's frame (before its heading), m."""
+    hand_speed: float = 0.075
+    """others=hand: the hand's speed along its lane, m/s (0: it stands still at the lane's start)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.n_objects, bool) or not isinstance(self.n_objects, int):
             raise SceneConfigError(f"SceneConfig.n_objects={self.n_objects!r}: expected an integer")
         self._check_family()
+        self._check_task_and_others()
         if not isinstance(self.heading, (tuple, list)):
             raise SceneConfigError(f"SceneConfig.heading={self.heading!r}: expected a pair (low, high) of degrees")
         _check_interval("heading", tuple(self.heading), -HEADING_LIMIT, HEADING_LIMIT)
@@ -238,6 +258,29 @@ class SceneConfig:
             parse_up(self.object_up)
         except LibraryError as error:
             raise SceneConfigError(f"SceneConfig.object_up: {error}") from None
+
+    def _check_task_and_others(self) -> None:
+        """path_length, path_band, others and the hand's lane and speed: in range, the path inside the
+        area and the lane on the table."""
+        if not isinstance(self.path_band, (tuple, list)):
+            raise SceneConfigError(f"SceneConfig.path_band={self.path_band!r}: expected a pair (low, high) of fractions of the half width")
+        object.__setattr__(self, "path_band", tuple(float(v) for v in self.path_band))
+        _check_interval("path_band", self.path_band, -1.0, 1.0)
+        _check_range("path_length", self.path_length, 0.0, 20.0)
+        area = tuple(self.area) if isinstance(self.area, (tuple, list)) else ()
+        if self.path_length and len(area) == 2 and self.path_length > area[0] - 2 * (self.ee_radius + 0.01):
+            raise SceneConfigError(
+                f"SceneConfig.path_length={self.path_length} m does not fit inside the area's {area[0]} m length: "
+                f"expected at most {area[0] - 2 * (self.ee_radius + 0.01):.3f} m, or 0 for a path across the whole area"
+            )
+        if self.others not in OTHERS:
+            raise SceneConfigError(f"SceneConfig.others={self.others!r}: expected one of {', '.join(OTHERS)}")
+        _check_range("hand_speed", self.hand_speed, 0.0, 1.0)
+        _check_range("hand_lane", self.hand_lane, -10.0, 10.0)
+        if self.others != "none" and len(area) == 2 and abs(self.hand_lane) > area[1] / 2:
+            raise SceneConfigError(
+                f"SceneConfig.hand_lane={self.hand_lane} m is off the area: expected |hand_lane| <= {area[1] / 2:g} m (half the area's width)"
+            )
 
     @property
     def largest_radius(self) -> float:

@@ -6,6 +6,8 @@ object between 0.3 and 0.8 of its height. `bottles` is the paper's scene; the ot
 envelope that geometry-aware barriers are to be trained and tested on: radius 3-6 cm, height
 12-30 cm, mass 0.5-2 kg. `household` and `household-dense` (rows 2 mm apart) draw LIBERO's object
 models (`HOUSEHOLD`, `dcbf_zoo.sim.object_library`): 2-25 cm tall, 20-550 g, pushed at 5 cm.
+`counter` is a table of its own size, 3 m x 2 m, for 150 to 400 objects and 2.5 m paths, and
+`counter-hand` the same counter with a person's hand at work on its far side (`dcbf_zoo.sim.others`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,18 @@ HOUSEHOLD = ("libero:2", "libero:3")
 """The package's household library: LIBERO's object models, packs 2 and 3 (the `household` extra),
 the only packs training and validation data are drawn from; packs 1, 4 and 5 are held out for tests."""
 
+COUNTER_KINDS = (replace(THIN_TALL, share=3.0), SHORT_JAR, BOTTLE)
+"""A kitchen counter's objects, inside the envelope of the mixed barriers' data: mostly thin bottles, so
+that 400 stand on 3 m x 2 m (under 0.92 of the placement's limit, `SceneConfig.capacity`)."""
+COUNTER = {
+    "kinds": COUNTER_KINDS, "ee_height": 0.09, "area": (3.0, 2.0), "path_length": 2.5, "path_band": (-0.9, -0.45),
+}
+"""A long counter (issue 34): objects over 3 m x 2 m, a 2.5 m path along its length worked from the near
+side (start and goal at y from -0.9 to -0.45 m), its ends inside the area, cleared of objects."""
+HAND = {"others": "hand", "hand_lane": 0.8, "hand_speed": 0.075}
+"""A person's hand sweeping the counter's far side (`dcbf_zoo.sim.others`) at 7.5 cm/s, its lane at
+y = 0.8 m: 1.25 to 1.7 m from the robot's path."""
+
 FAMILIES: dict[str, dict[str, Any]] = {
     "bottles": {},
     "thin-tall": {"kinds": (THIN_TALL,), "ee_height": 0.12},
@@ -40,6 +54,8 @@ FAMILIES: dict[str, dict[str, Any]] = {
         "objects_from": HOUSEHOLD, "ee_height": 0.05, "layout": "rows", "placement_gap": 0.002,
         "row_gap": (0.002, 0.002), "row_spacing": (0.002, 0.002),
     },
+    "counter": COUNTER,
+    "counter-hand": {**COUNTER, **HAND},
 }
 """Each family's fields that differ from `SceneConfig`'s defaults."""
 
@@ -93,11 +109,18 @@ def scene_for(n_objects: int, control_period: float | None = None, family_name: 
     (s, a multiple of the 2 ms timestep) than the default 40 ms, with as many fewer or more MuJoCo
     steps per control step."""
     family_name, fields = library.base(family_name), library.fields()
+    if "area" in FAMILIES.get(family_name, {}):  # a family of its own size (a counter): every count on it
+        return at_period(family(family_name, n_objects=n_objects, **fields), control_period)
     side = max(1.0, math.sqrt(n_objects / DENSITY))
     scene = family(family_name, n_objects=1, area=(side, side), **fields)
     footprint = scene.area[0] * scene.area[1] / max(scene.capacity(), 1)  # m^2 per object at the limit
     side = max(side, math.sqrt(n_objects * footprint / PLACEABLE))
-    scene = family(family_name, n_objects=n_objects, area=(side, side), **fields)
+    return at_period(family(family_name, n_objects=n_objects, area=(side, side), **fields), control_period)
+
+
+def at_period(scene: SceneConfig, control_period: float | None) -> SceneConfig:
+    """`scene` at `control_period` s (a multiple of its timestep) by its MuJoCo steps per control
+    step; as it is for None."""
     if control_period is None:
         return scene
     substeps = round(control_period / scene.timestep)

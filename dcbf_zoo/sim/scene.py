@@ -17,6 +17,7 @@ import numpy as np
 from dcbf_zoo.sim.config import SceneConfig, SceneConfigError, friction_coefficient
 from dcbf_zoo.sim.heading import yaw_quat
 from dcbf_zoo.sim.object_library import mount
+from dcbf_zoo.sim.others import hand_mjcf, hand_path
 
 PLACEMENT_TRIES_PER_OBJECT = 400
 _BATCH = 256
@@ -308,10 +309,24 @@ def scene_mjcf(spec: SceneSpec, config: SceneConfig, robot_xy: tuple[float, floa
     <light pos="0 0 3" dir="0 0 -1"/>
     <geom name="table" type="plane" size="{tx + 1:.6g} {ty + 1:.6g} 0.05" friction="{_TABLE_FRICTION} 0.005 0.0001"{turn}
           rgba="0.8 0.75 0.65 1"/>
-    {_sphere_pusher(config, robot_xy) if end_effector else ""}
+    {_sphere_pusher(config, robot_xy) if end_effector else ""}{_others(spec, config, end_effector)}
     {"".join(bottles)}
   </worldbody>
 </mujoco>"""
+
+
+def _others(spec: SceneSpec, config: SceneConfig, end_effector: bool) -> str:
+    """The bodies of what moves objects besides the robot (`dcbf_zoo.sim.others`): none in the
+    paper's scene, whose text is then exactly what it always was."""
+    path = hand_path(config, spec.heading)
+    if path is None:
+        return ""
+    if not end_effector:
+        raise SceneConfigError(
+            f"SceneConfig.others={config.others!r}: only the sphere's world drives the hand (its mocap body follows the "
+            "end effector's); use robot='sphere' or others='none'"
+        )
+    return "\n    " + hand_mjcf(path)
 
 
 def _sphere_pusher(config: SceneConfig, robot_xy: tuple[float, float]) -> str:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.config import SceneConfig, SceneConfigError
 from dcbf_zoo.sim.heading import NO_TURN, episode_heading, turn_points
 from dcbf_zoo.sim.scene import SceneSpec, sample_scene
 
@@ -67,19 +67,57 @@ def segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
 
 
 def sample_task(spec: SceneSpec, config: SceneConfig, rng: np.random.Generator) -> Task:
-    """Draw a start and goal on opposite sides of the bottle area whose segment touches a bottle."""
-    half_x = config.area[0] / 2 + config.table_margin / 2
-    half_y = TASK_Y_FRACTION * config.area[1] / 2
+    """Draw a start and goal on opposite sides of the bottle area (or `path_length` apart inside it)
+    whose segment touches a bottle, their y in `path_band` of the area's half width."""
+    half_x = config.path_length / 2 if config.path_length else config.area[0] / 2 + config.table_margin / 2
+    low, high = (config.path_band[0] * config.area[1] / 2, config.path_band[1] * config.area[1] / 2)
+    if config.path_band == (-TASK_Y_FRACTION, TASK_Y_FRACTION):  # the paper's draw, bit for bit as it always was
+        low, high = -(TASK_Y_FRACTION * config.area[1] / 2), TASK_Y_FRACTION * config.area[1] / 2
     reach = spec.radius + config.ee_radius
     for _ in range(TASK_TRIES):
-        start = np.array([-half_x, rng.uniform(-half_y, half_y)])
-        goal = np.array([half_x, rng.uniform(-half_y, half_y)])
+        start = np.array([-half_x, rng.uniform(low, high)])
+        goal = np.array([half_x, rng.uniform(low, high)])
         if np.any(segment_distances(spec.positions, start, goal) < 0.8 * reach):
             return Task(start=start, goal=goal)
     # Cannot happen for a non-empty area of bottles; aim straight through bottle 0 if it does.
     through = spec.positions[0]
     start = np.array([-half_x, through[1]])
     return Task(start=start, goal=np.array([half_x, through[1]]))
+
+
+END_CLEARANCE = 0.01
+"""A path whose ends lie inside the area (`SceneConfig.path_length`) has every object at least this
+far, m, beyond the end effector's sphere at its start and its goal."""
+
+
+def clear_ends(spec: SceneSpec, config: SceneConfig, task: Task, rng: np.random.Generator) -> SceneSpec:
+    """The scene with every object that stands on the task's start or goal (within its radius + the
+    end effector's + END_CLEARANCE) moved to a free place drawn uniformly in the area."""
+    ends = np.stack([task.start, task.goal])
+    keep_out = config.ee_radius + END_CLEARANCE
+    near = np.linalg.norm(spec.positions[:, None, :] - ends[None], axis=2) < spec.radius[:, None] + keep_out
+    positions = spec.positions.copy()
+    for i in np.flatnonzero(near.any(axis=1)):
+        positions[i] = _free_place(i, positions, spec.radius, ends, keep_out, config, rng)
+    return replace(spec, positions=positions)
+
+
+def _free_place(i: int, positions: np.ndarray, radius: np.ndarray, ends: np.ndarray, keep_out: float, config: SceneConfig, rng: np.random.Generator) -> np.ndarray:
+    """(2,) a place in the area for object `i`, clear of every other object (by the placement gap)
+    and of both ends; SceneConfigError when the area has none left."""
+    others = np.arange(len(radius)) != i
+    bound = np.array(config.area) / 2 - radius[i]
+    for _ in range(TASK_TRIES // 10):
+        candidates = rng.uniform(-bound, bound, size=(256, 2))
+        apart = np.linalg.norm(candidates[:, None, :] - positions[others][None], axis=2) >= radius[i] + radius[others] + config.placement_gap
+        off = np.linalg.norm(candidates[:, None, :] - ends[None], axis=2) >= radius[i] + keep_out
+        fits = np.flatnonzero(apart.all(axis=1) & off.all(axis=1))
+        if len(fits):
+            return candidates[fits[0]]
+    raise SceneConfigError(
+        f"no free place for object {i} off the task's start and goal in an area of {config.area[0]} x {config.area[1]} m "
+        f"with {len(radius)} objects: lower n_objects or enlarge SceneConfig.area"
+    )
 
 
 def turn_episode(spec: SceneSpec, task: Task, angle: float) -> tuple[SceneSpec, Task]:
@@ -96,6 +134,8 @@ def make_episode(config: SceneConfig, seed: int) -> tuple[SceneSpec, Task]:
     rng = np.random.default_rng(seed)
     spec = sample_scene(config, rng)
     task = sample_task(spec, config, rng)
+    if config.path_length:
+        spec = clear_ends(spec, config, task, rng)
     if config.heading == NO_TURN:
         return spec, task
     return turn_episode(spec, task, episode_heading(config.heading, seed))

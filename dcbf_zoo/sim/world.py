@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.others import hand_path
 from dcbf_zoo.sim.scene import SceneSpec, scene_mjcf
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -88,6 +89,8 @@ class ClutterWorld:
         # Free joints come first and in bottle order: qpos = [x y z qw qx qy qz] * N.
         self._qpos_bottles = self.data.qpos[: 7 * n].reshape(n, 7)
         self._mocap = self.data.mocap_pos
+        self._hand = hand_path(config, spec.heading)
+        """The scripted path of the hand that moves objects besides the robot (mocap body 1), or None."""
         self._state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
 
     # -- physics accessors --------------------------------------------------------------
@@ -146,6 +149,9 @@ class ClutterWorld:
         Raises ActionError, before touching the simulator, when the action is not a finite (2,).
         """
         u = clip_action(action, self.config.max_step)
+        if self._hand is not None:
+            self._step_with_hand(u)
+            return u
         # Plain floats: this loop runs `substeps` times per control step, next to mj_step.
         mocap = self._mocap[0]
         sx, sy = float(mocap[0]), float(mocap[1])
@@ -158,6 +164,26 @@ class ClutterWorld:
             mocap[1] = sy + f * uy
             mujoco.mj_step(model, data)
         return u
+
+    def _step_with_hand(self, u: np.ndarray) -> None:
+        """`step`'s substeps with the hand moved too: before each MuJoCo step it is put where its path
+        has it at the end of that step (a function of the simulated time, so a restored state replays it)."""
+        mocap, hand = self._mocap[0], self._mocap[1]
+        sx, sy = float(mocap[0]), float(mocap[1])
+        ux, uy = float(u[0]), float(u[1])
+        n, dt, at = self.config.substeps, self.model.opt.timestep, self._hand.at
+        model, data = self.model, self.data
+        for k in range(1, n + 1):
+            f = k / n
+            mocap[0] = sx + f * ux
+            mocap[1] = sy + f * uy
+            hand[0], hand[1] = at(data.time + dt)
+            mujoco.mj_step(model, data)
+
+    @property
+    def hand_xy(self) -> np.ndarray | None:
+        """(2,) the hand's planar position now (a copy), or None in a scene without one."""
+        return None if self._hand is None else self._mocap[1, :2].copy()
 
     # -- full state ---------------------------------------------------------------------
 

@@ -26,11 +26,13 @@ TINY = SceneConfig(n_objects=4, area=(0.36, 0.36), table_margin=0.06)
 HEADING_ZERO_SCENES = "d227c1553e7c196ed54da6e7342cd58e148bb13a87da8c11c108445764d5c853"
 """sha256 of the MJCF, start and goal of episode 7 of every family (12 objects, 0.8 m) as they were
 before headings existed: a heading-0 scene must compile from the very same text."""
+HASHED_FAMILIES = ("bottles", "thin-tall", "short-jars", "mixed", "shelf", "clusters", "medium")
+"""The families `HEADING_ZERO_SCENES` was made on."""
 
 
 def test_heading_zero_leaves_every_family_s_scenes_and_dicts_as_they_were():
     digest = hashlib.sha256()
-    for name in [n for n in FAMILIES if not FAMILIES[n].get("objects_from")]:  # the generated families, as they were; the library ones came later
+    for name in HASHED_FAMILIES:  # the generated families, as they were; the library ones and the counters came later
         config = family(name, n_objects=12, area=(0.8, 0.8))
         assert "heading" not in config.to_dict() and "heading" in LATER_DEFAULTS  # old dicts, run ids and cards unchanged
         spec, task = make_episode(config, 7)
