@@ -13,7 +13,7 @@ CONSTRAINTS ?= constraints.txt
 TEST_WORKERS ?= 3  # pytest-xdist workers: 3 keep two cores busy while some tests wait on subprocesses
 BIN := $(VENV)/bin
 
-.PHONY: demo test setup clean bench lock
+.PHONY: demo test setup native clean bench lock
 
 $(BIN)/.installed: pyproject.toml $(CONSTRAINTS)
 	$(PYTHON) -m venv $(VENV)
@@ -22,7 +22,17 @@ $(BIN)/.installed: pyproject.toml $(CONSTRAINTS)
 	$(BIN)/pip install --quiet -c $(CONSTRAINTS) -e ".[dev,ray,viewer,onnx,household,household-test]"
 	touch $@
 
-setup: $(BIN)/.installed
+setup: $(BIN)/.installed native
+
+# The C++ library of the native backend (native/, `Deployment(backend="native")`), built where cmake
+# and a C++ compiler are present; without them, or if the build fails, set-up goes on without it.
+NATIVE_BUILD ?= native/build
+native:
+	@if command -v cmake >/dev/null 2>&1 && command -v $${CXX:-c++} >/dev/null 2>&1; then \
+	  if cmake -S native -B $(NATIVE_BUILD) -DCMAKE_BUILD_TYPE=Release >$(NATIVE_BUILD).log 2>&1 && cmake --build $(NATIVE_BUILD) -j2 >>$(NATIVE_BUILD).log 2>&1; then \
+	    echo "native: built $(NATIVE_BUILD)/libdcbf_native.so"; \
+	  else echo "native: the build failed (see $(NATIVE_BUILD).log); the native backend is not available, the others are"; fi; \
+	else echo "native: no cmake or C++ compiler ($${CXX:-c++}); the native backend is not available, the others are"; fi
 
 demo: setup
 	$(BIN)/dcbf demo --objects 40 --seed 3 --out demo.png --video demo.mp4

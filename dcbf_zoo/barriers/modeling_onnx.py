@@ -51,6 +51,10 @@ META = "dcbf."
 """Prefix of the keys the export writes into each graph's metadata_props."""
 
 
+NATIVE_WEIGHTS = "weights.safetensors"
+"""The barrier's tensors as its card holds them (the card's model.safetensors, byte for byte): what the
+C++ runtime (`native/`) reads. Listed in export.json with `weights_sha256` as its checksum; an export
+made before it was written lists none, and loads as before for the ONNX graphs."""
 MANIFEST = "export.json"
 """The list of an exported folder's files with their checksums, and the barrier's record."""
 EXPORT_VERSION = 2
@@ -327,6 +331,12 @@ def _checked_files(folder: Path, values: dict[str, Any]) -> dict[str, bytes]:
         if digest != listed:
             raise OnnxFolderError(f"{folder / name}: checksum {digest}, {MANIFEST} lists {listed}; expected the file the export wrote (export again)")
         read[name] = data
+    weights = files.get(NATIVE_WEIGHTS)
+    if weights is not None and weights.get("sha256") != values["weights_sha256"]:
+        raise OnnxFolderError(
+            f"{path}: lists {NATIVE_WEIGHTS} with checksum {weights.get('sha256')!r}; expected weights_sha256 {values['weights_sha256']!r}, "
+            "the weights the graphs were made from (export again)"
+        )
     return read
 
 

@@ -59,6 +59,7 @@ from dcbf_zoo.runtime.envelope import Envelope, is_close
 from dcbf_zoo.runtime.envelope_watch import EnvelopeWatch
 from dcbf_zoo.runtime.explain import explanation, nothing_evaluated, out_of_reach_keys
 from dcbf_zoo.runtime.inputs import missing_geometry, read_extras, read_input, read_inputs
+from dcbf_zoo.runtime.native import NativeScorer
 from dcbf_zoo.runtime.observed import ObservedObjects
 from dcbf_zoo.runtime.reach import Reach
 from dcbf_zoo.runtime.settings import Deployment, FilterConfig, settings
@@ -94,7 +95,7 @@ class SafetyFilter:
         self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
         # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
         d = self.deployment
-        self._scorer = StepScorer(barrier, d.backend, d.threads, d.keep_still, d.traced)
+        self._scorer = NativeScorer(barrier) if d.backend == "native" else StepScorer(barrier, d.backend, d.threads, d.keep_still, d.traced)
         self._fell_back = False  # the parts above start fresh: `reset` is for the next episode
 
     def reset(self) -> None:

@@ -117,7 +117,8 @@ class Deployment:
     (`python benchmarks/latency.py filter --busy-core`)."""
     backend: str = "torch"
     """What runs the barrier: `torch`, or `onnxruntime` (its encode and score ONNX graphs, on `threads`
-    threads; `pip install "dcbf_zoo[onnx]"`). A deployment choice: cards do not store it."""
+    threads; `pip install "dcbf_zoo[onnx]"`), or `native` (the C++ library of `native/`, one thread,
+    built by `make setup` where there is a compiler: `runtime.native`). A deployment choice: cards do not store it."""
     scoring: str = "nearest-first"
     """How a refused u's candidates are scored: `nearest-first`, in batches nearest u until the choice
     is settled (`BATCHES`), or `all`, u alone and then every candidate (u among them) in one call, the
@@ -160,7 +161,7 @@ def settings(defaults: dict[str, Any] | None, **overrides: Any) -> tuple[FilterC
     return config, Deployment.from_card(defaults or {}, **mine)
 
 
-BACKENDS = ("torch", "onnxruntime")
+BACKENDS = ("torch", "onnxruntime", "native")
 SCORING = ("nearest-first", "all")
 DEPLOYMENT = ("backend", "scoring", "keep_still", "traced", "threads")
 """The settings that change how fast a step is taken, not what it decides (`Deployment`)."""

@@ -53,7 +53,7 @@ import numpy as np
 
 from dcbf_zoo._version import __version__
 from dcbf_zoo.barriers.inference import torch_threads
-from dcbf_zoo.barriers.modeling_onnx import EXPORT_VERSION, FILES, MANIFEST, META, onnxruntime, read_metadata, require_onnx, session
+from dcbf_zoo.barriers.modeling_onnx import EXPORT_VERSION, FILES, MANIFEST, META, NATIVE_WEIGHTS, onnxruntime, read_metadata, require_onnx, session
 from dcbf_zoo.barriers.onnx_graphs import GRAPHS, OPSET, barrier_graph
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.files import crash_point, file_sha256, fsync_path
@@ -262,9 +262,11 @@ def export_onnx(
         onnx.helper.set_model_props(model, {**{p.key: p.value for p in model.metadata_props}, META + "check_max_abs_delta_b": f"{report.largest:.3g}"})
         contents[FILES[role]] = model.SerializeToString()
     contents[GUIDE] = runtime_guide(barrier).encode()  # the step around the graphs, for a runtime outside dcbf_zoo
+    contents[NATIVE_WEIGHTS] = native_weights(folder / WEIGHTS, digest)  # the tensors, for a runtime without ONNX (native/)
     report.exported = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     listed = {name: {"graph": role, "sha256": sha256_of(contents[name])} for role, name in FILES.items()}
     listed[GUIDE] = {"sha256": sha256_of(contents[GUIDE])}
+    listed[NATIVE_WEIGHTS] = {"sha256": digest, "weights": True}
     manifest = {
         "format_version": EXPORT_VERSION,
         "name": record.name,
@@ -287,6 +289,16 @@ def export_onnx(
     return report
 
 
+def native_weights(path: Path, digest: str) -> bytes:
+    """The card's weights file as it was checked (`digest`), copied into the export as
+    `NATIVE_WEIGHTS`: the tensors and the config in a format a C++ runtime reads without ONNX (a
+    safetensors file: an 8-byte header length, a JSON header, raw little-endian float32)."""
+    data = path.read_bytes()
+    if sha256_of(data) != digest:
+        raise ExportCheckError(f"{path}: changed while it was exported (checksum {sha256_of(data)}, {digest} before); export again")
+    return data
+
+
 def sha256_of(data: bytes) -> str:
     """"sha256:<hex>" of bytes, as `files.file_sha256` gives a file's."""
     return "sha256:" + hashlib.sha256(data).hexdigest()
@@ -294,7 +306,7 @@ def sha256_of(data: bytes) -> str:
 
 # -- the folder, replaced whole ---------------------------------------------------------
 
-WRITTEN = (*FILES.values(), GUIDE, MANIFEST)
+WRITTEN = (*FILES.values(), GUIDE, NATIVE_WEIGHTS, MANIFEST)
 """The files an export writes: all that a folder it replaces may hold."""
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100

@@ -25,7 +25,7 @@ def test_the_export_writes_checked_graphs_with_the_cards_metadata(tmp_path, caps
     assert "| golden | 4352 |" in printed and "| mixed-6-sample | 5100 |" in printed
     largest = float(printed.split("largest |ΔB| = ")[1].split()[0])
     assert 0 < largest <= 1e-5
-    assert sorted(p.name for p in out.iterdir()) == sorted([*FILES.values(), "RUNTIME.md", "export.json"])
+    assert sorted(p.name for p in out.iterdir()) == sorted([*FILES.values(), "RUNTIME.md", "weights.safetensors", "export.json"])
     barrier = dcbf_zoo.load_barrier("recommended")
     digest = file_sha256(resolve("recommended") / "model.safetensors")
     for role, name in FILES.items():
@@ -36,7 +36,7 @@ def test_the_export_writes_checked_graphs_with_the_cards_metadata(tmp_path, caps
         assert float(meta["check_max_abs_delta_b"]) == pytest.approx(largest, rel=0.01)
     manifest = json.loads((out / "export.json").read_text())
     assert manifest["name"] == "mixed-canonical-refined" and manifest["weights_sha256"] == digest
-    assert {f: v["sha256"] for f, v in manifest["files"].items()} == {f: file_sha256(out / f) for f in [*FILES.values(), "RUNTIME.md"]}
+    assert {f: v["sha256"] for f, v in manifest["files"].items()} == {f: file_sha256(out / f) for f in [*FILES.values(), "RUNTIME.md", "weights.safetensors"]}
     assert manifest["filter_defaults"] == barrier.record.filter_defaults and manifest["envelope"] == barrier.record.envelope
 
 

@@ -56,7 +56,7 @@ def test_a_recorded_export_is_in_the_card_and_comes_back_with_the_record(mine, t
     record = load_barrier("test-tiny").record  # the rewritten pair loads: checksum and card agree
     (entry,) = record.exports
     assert entry["format"] == "onnx" and entry["folder"] == "onnx" and entry["opset"] == OPSET
-    assert sorted(entry["files"]) == sorted([*FILES.values(), "RUNTIME.md", "export.json"]) and entry["files"] == on_disk(out)
+    assert sorted(entry["files"]) == sorted([*FILES.values(), "RUNTIME.md", "weights.safetensors", "export.json"]) and entry["files"] == on_disk(out)
     assert entry["weights_sha256"] == json.loads((out / "export.json").read_text())["weights_sha256"]
     assert entry["weights_sha256"] == exporting.exported_metadata(out / "barrier.onnx")["weights_sha256"]
     assert 0 < entry["check"]["max_abs_delta_b"] <= exporting.TOLERANCE and entry["check"]["values_compared"] == SAMPLES * 17

@@ -1,0 +1,34 @@
+# dcbf_native: the learned contact barrier of dcbf_zoo in C++17, standard library only.
+#   cmake -S native -B native/build -DCMAKE_BUILD_TYPE=Release && cmake --build native/build
+#   ctest --test-dir native/build
+cmake_minimum_required(VERSION 3.16)
+project(dcbf_native VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(DCBF_NATIVE_ARCH "Compile for this machine's instruction set (-march=native): faster, not portable" ON)
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-march=native DCBF_HAS_MARCH_NATIVE)
+
+# the shared library a C or C++ loop links and Python loads with ctypes; only the C interface is exported
+add_library(dcbf_native SHARED src/json.cpp src/sha256.cpp src/barrier.cpp src/load.cpp src/c_api.cpp)
+target_include_directories(dcbf_native PUBLIC include PRIVATE src)
+target_compile_options(dcbf_native PRIVATE -Wall -Wextra -O3)
+if(DCBF_NATIVE_ARCH AND DCBF_HAS_MARCH_NATIVE)
+  target_compile_options(dcbf_native PRIVATE -march=native)
+endif()
+
+enable_testing()
+# DCBF_TEST_EXPORT: an exported folder, and DCBF_TEST_PROBE: inputs with torch's B (tests/native writes both)
+set(DCBF_TEST_EXPORT "" CACHE PATH "an exported folder the C++ test opens (empty: the checksum tests only)")
+set(DCBF_TEST_PROBE "" CACHE FILEPATH "a probe file of inputs and torch's B for the exported folder")
+add_executable(dcbf_native_test tests/native_test.cpp)
+target_link_libraries(dcbf_native_test PRIVATE dcbf_native)
+add_test(NAME dcbf_native_test COMMAND dcbf_native_test ${DCBF_TEST_EXPORT} ${DCBF_TEST_PROBE})
+

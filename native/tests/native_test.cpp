@@ -1,0 +1,101 @@
+// The library's own test, run by ctest (and by the Python suite through ctest): SHA-256 on the
+// standard's test vectors; with an exported folder, that it opens, refuses a wrong checksum, and
+// allocates nothing on a call the size of one before; with a probe file, that its B are torch's.
+//   dcbf_native_test [EXPORT_FOLDER [PROBE_FILE]]
+// A probe file: int32 M, T, G, C, then float32 history (M, T, 4), geometry (M, G), reference (M, 2),
+// robot (M, C, 2) and torch's B (M, C).
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "dcbf_native.h"
+
+static long allocations = 0;
+void* operator new(std::size_t size) {
+    ++allocations;
+    if (void* p = std::malloc(size ? size : 1)) return p;
+    throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+static int failures = 0;
+#define CHECK(cond, ...)                                              \
+    do {                                                              \
+        if (!(cond)) {                                                \
+            ++failures;                                               \
+            std::fprintf(stderr, "FAILED %s:%d: ", __FILE__, __LINE__); \
+            std::fprintf(stderr, __VA_ARGS__);                        \
+            std::fprintf(stderr, "\n");                               \
+        }                                                             \
+    } while (0)
+
+static void test_sha256() {
+    struct Case { std::string text, digest; } cases[] = {
+        {"", "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"},
+        {"abc", "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"},
+        {"abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq", "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1"},
+        {std::string(1000000, 'a'), "cdc76e5c9914fb9281a1c7e284d73e67f1809a48a497200e046d39ccc7112cd0"},
+    };
+    for (const Case& c : cases) {
+        char out[80];
+        dcbf_sha256(reinterpret_cast<const unsigned char*>(c.text.data()), c.text.size(), out, sizeof out);
+        CHECK(std::string(out) == "sha256:" + c.digest, "sha256 of %zu bytes: %s", c.text.size(), out);
+    }
+}
+
+static std::vector<float> take(std::ifstream& in, size_t n) {
+    std::vector<float> v(n);
+    in.read(reinterpret_cast<char*>(v.data()), std::streamsize(4 * n));
+    return v;
+}
+
+static void test_probe(dcbf_barrier* b, const char* path) {
+    std::ifstream in(path, std::ios::binary);
+    int32_t dims[4];
+    in.read(reinterpret_cast<char*>(dims), sizeof dims);
+    const int m = dims[0], t = dims[1], g = dims[2], c = dims[3];
+    std::vector<float> hist = take(in, size_t(m) * t * 4), geometry = take(in, size_t(m) * g), reference = take(in, size_t(m) * 2);
+    std::vector<float> robot = take(in, size_t(m) * c * 2), expected = take(in, size_t(m) * c);
+    CHECK(in.good(), "probe %s: shorter than its sizes say", path);
+    int history, hidden, width, columns, canonical;
+    dcbf_shape(b, &history, &hidden, &width, &columns, &canonical);
+    std::vector<float> encoding(size_t(m) * width), got(size_t(m) * c);
+    const int rc = dcbf_encode(b, hist.data(), m, g ? geometry.data() : nullptr, g, canonical ? reference.data() : nullptr, encoding.data());
+    CHECK(rc == 0 && dcbf_score(b, encoding.data(), m, robot.data(), c, got.data()) == 0, "encode/score: %s", dcbf_last_error(b));
+    double worst = 0;
+    for (size_t k = 0; k < got.size(); ++k) worst = std::fmax(worst, std::fabs(double(got[k]) - expected[k]));
+    std::printf("probe: %d histories x %d moves, max |B - torch's B| = %.3g\n", m, c, worst);
+    CHECK(worst <= 1e-5, "B differs from torch's by %.3g (tolerance 1e-5)", worst);
+    const long before = allocations;  // the same sizes again: nothing may be allocated
+    dcbf_encode(b, hist.data(), m, g ? geometry.data() : nullptr, g, canonical ? reference.data() : nullptr, encoding.data());
+    dcbf_score(b, encoding.data(), m, robot.data(), c, got.data());
+    CHECK(allocations == before, "a repeated call allocated %ld times; expected none", allocations - before);
+}
+
+static void test_export(const char* folder, const char* probe) {
+    char error[512] = {0};
+    dcbf_barrier* b = dcbf_open_export(folder, error, sizeof error);
+    CHECK(b != nullptr, "cannot open %s: %s", folder, error);
+    if (b == nullptr) return;
+    std::ifstream in(std::string(folder) + "/weights.safetensors", std::ios::binary);
+    std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const char* wrong = "sha256:0000000000000000000000000000000000000000000000000000000000000001";
+    CHECK(dcbf_open_safetensors(bytes.data(), bytes.size(), wrong, error, sizeof error) == nullptr, "a wrong checksum was not refused");
+    CHECK(std::strstr(error, "checksum") != nullptr, "the refusal does not name the checksum: %s", error);
+    if (probe != nullptr) test_probe(b, probe);
+    dcbf_close(b);
+}
+
+int main(int argc, char** argv) {
+    test_sha256();
+    if (argc > 1 && argv[1][0]) test_export(argv[1], argc > 2 && argv[2][0] ? argv[2] : nullptr);
+    std::printf("%s: %d failure(s)\n", argc > 1 ? argv[1] : "checksums only", failures);
+    return failures ? 1 : 0;
+}
