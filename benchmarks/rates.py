@@ -728,6 +728,121 @@ beside the suite, e.g. `docs/rates/headings/heading-random/user-mjcf`, came from
     print(f"\nMade with {describe(stack_versions())}, in {time.perf_counter() - started:.0f} s.")
 
 
+# -- counter -----------------------------------------------------------------------------------------
+
+HANDS = {"moving": None, "still": 0.0}
+"""The hand's settings side by side: at the counter-hand family's speed (7.5 cm/s), and standing at its lane's start."""
+
+
+class Tallied:
+    """A filtered controller that counts, over an episode, the steps on which the filter kept the
+    nominal move and those on which no candidate was safe (its fallback)."""
+
+    def __init__(self, controller) -> None:
+        self.controller, self.kept, self.fallbacks = controller, 0, 0
+
+    def reset(self) -> None:
+        self.controller.reset()
+        self.kept = self.fallbacks = 0
+
+    def act(self, observation):
+        u = self.controller.act(observation)
+        info = self.controller.last_info
+        self.kept += bool(info["nominal_kept"])
+        self.fallbacks += bool(info["fallback"])
+        return u
+
+
+def hand_moved(record, config: SceneConfig) -> int:
+    """How many objects on the counter's far half (y > 0 in its own frame) moved more than 1 cm."""
+    from dcbf_zoo.sim.heading import turn_points
+
+    first, last = (turn_points(record.objects[k][:, :2], -record.spec.heading) for k in (0, -1))
+    return int(np.sum((first[:, 1] > 0) & (np.linalg.norm(last - first, axis=1) > 0.01)))
+
+
+def counter_episode(job: tuple[str, int, int, str, str, int | None]) -> dict[str, Any]:
+    """One task on the counter with the hand moving or still: Do Nothing behind `barrier`."""
+    from dcbf_zoo.sim.heading import setting_range
+
+    hand, n, seed, barrier, heading, max_steps = job
+    torch.set_num_threads(1)
+    config = replace(scene_for(n, family_name="counter-hand"), heading=setting_range(heading))
+    config = config if HANDS[hand] is None else replace(config, hand_speed=HANDS[hand])
+    controller = Tallied(filtered_nominal(scene_filter(published_barrier(barrier), config), config))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the envelope's notes on a counter denser than its data
+        result, record = run_episode(config, seed, controller, max_steps=max_steps, record_states=False)
+    return {
+        "hand": hand, "objects": n, "seed": seed, "heading": heading, "safe": bool(result.safe), "reached": bool(result.reached),
+        "steps": result.steps, "kept": controller.kept, "fallbacks": controller.fallbacks, "max_tilt_deg": float(result.max_tilt_deg.max()),
+        "hand_moved": hand_moved(record, config), "wall_s": result.wall_time,
+    }
+
+
+def counter_table(rows: list[dict], counts: list[int]) -> str:
+    """Moving beside still, per count: rates with 95% Wilson intervals, the crossing's steps, the filter's share of steps."""
+    lines = [
+        "| objects | hand | tasks | safe & reach | safe | steps to cross (mean, reached) | moving / still steps (same tasks) | nominal kept | fallback | objects the hand moved (mean) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n in counts:
+        cell = {h: sorted((r for r in rows if r["objects"] == n and r["hand"] == h), key=lambda r: r["seed"]) for h in HANDS}
+        both = [(m, s) for m, s in zip(cell["moving"], cell["still"]) if m["reached"] and s["reached"]]
+        ratio = f"{sum(m['steps'] for m, _ in both) / sum(s['steps'] for _, s in both):.2f} ({len(both)})" if both else "–"
+        for hand, got in cell.items():
+            if not got:
+                continue
+            k, sr, safe, steps = len(got), sum(r["safe"] and r["reached"] for r in got), sum(r["safe"] for r in got), sum(r["steps"] for r in got)
+            crossing = np.mean([r["steps"] for r in got if r["reached"]]) if any(r["reached"] for r in got) else float("nan")
+            (lo, hi), (slo, shi) = wilson(sr, k), wilson(safe, k)
+            lines.append(
+                f"| {n} | {hand} | {k} | {100 * sr / k:.0f}% [{100 * lo:.0f}–{100 * hi:.0f}] | {100 * safe / k:.0f}% [{100 * slo:.0f}–{100 * shi:.0f}] | "
+                f"{crossing:.0f} | {ratio if hand == 'moving' else '1'} | {100 * sum(r['kept'] for r in got) / steps:.0f}% | "
+                f"{100 * sum(r['fallbacks'] for r in got) / steps:.1f}% | {np.mean([r['hand_moved'] for r in got]):.1f} |"
+            )
+    return "\n".join(lines)
+
+
+@suite.command(
+    "counter",
+    arg("--objects", type=int, nargs="+", default=[150]),
+    arg("--tasks", type=int, default=20, help="seeded tasks per count, the same for the hand moving and still"),
+    arg("--seed", type=int, default=10_000, help="the first task's seed (10000+: the figures; below 10000: choosing things)"),
+    arg("--barrier", default="recommended"),
+    arg("--heading", default="0", help="DEG|random: the heading of every task"),
+    arg("--hands", nargs="+", default=list(HANDS), choices=list(HANDS)),
+    arg("--max-steps", type=int, default=None, help="control steps per task (default: 2.5 x the straight path + 50)"),
+    arg("--workers", type=int, default=2),
+    arg("--out", type=Path, default=None, help="also write OUT/rows.jsonl and OUT/results.md"),
+)
+def counter(args) -> None:
+    """A long counter with a person's hand at work on its far side, moving beside still (issue 34.2-3).
+
+    python benchmarks/rates.py counter [--objects 150] [--tasks 20] [--seed 10000] [--heading 0]
+        [--barrier recommended] [--workers 2] [--out DIR]
+
+The `counter-hand` family (`dcbf_zoo.sim.families`): objects over 3 m x 2 m, a 2.5 m path along the
+near side, a hand (`dcbf_zoo.sim.others`) sweeping the lane 1.25-1.7 m beyond it at 7.5 cm/s
+("moving") or standing at the lane's start ("still"), on the same seeded tasks. Do Nothing behind
+--barrier through the SafetyFilter. Per count and hand: safe-and-reach and safe (95% Wilson
+intervals), the mean steps of the crossings that reached, the moving/still ratio of steps over
+the tasks reached in both, the share of steps the filter kept the nominal move and fell back,
+and how many far-side objects moved more than 1 cm.
+"""
+    jobs = [(h, n, args.seed + k, args.barrier, args.heading, args.max_steps) for n in args.objects for k in range(args.tasks) for h in args.hands]
+    started = time.perf_counter()
+    rows = list(run_jobs(counter_episode, jobs, args.workers, desc="counter"))
+    table = counter_table(rows, args.objects)
+    note = (f"Do Nothing behind {args.barrier} on the counter-hand family, {args.tasks} tasks per cell (seeds {args.seed}-{args.seed + args.tasks - 1}), "
+            f"heading {args.heading}; {describe(stack_versions())}; {time.perf_counter() - started:.0f} s.")
+    print(f"\n{note}\n\n{table}")
+    if args.out:
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "rows.jsonl").write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+        (args.out / "results.md").write_text(f"{note}\n\n{table}\n")
+
+
 # -- household ---------------------------------------------------------------------------------------
 
 

@@ -52,6 +52,7 @@ TINY = {
     "physics.py tipping": ([], "agreement: 36/36"),
     "rates.py baselines": (["--seeds", "1", "--objects", "4"], "| apf | 4 |"),
     "rates.py committed": (["--objects", "4", "--episodes", "3", "--methods", "do_nothing", "--workers", "1"], "committed rates inside"),
+    "rates.py counter": (["--objects", "150", "--tasks", "1", "--max-steps", "10", "--workers", "1"], "| 150 | still | 1 |"),
     "rates.py fingerprint": (
         ["{tmp}/fingerprint", "--episodes", "1", "--objects", "4", "--oracle-episodes", "0", "--small"],
         '"benchmark_rows_differing_from_committed": []',

@@ -5,7 +5,8 @@ envelope but not the exact ones trained on (`medium`), a mix of sizes (`mixed`),
 gaps (`shelf`), 80 and 160 objects at 40 per square metre, and household objects: `household`
 (sparse) and `household-dense` (rows 2 mm apart), LIBERO's validation packs 2 and 3 (the
 `household` extra; where it is not installed their cells are skipped, and the log says so), always
-at headings drawn per task. Each (family, counts) cell is an ordinary benchmark in its own folder
+at headings drawn per task, and a long `counter` (3 m x 2 m, 2.5 m paths) at 160 and 400 objects, at
+headings drawn per task too. Each (family, counts) cell is an ordinary benchmark in its own folder
 (resumable, with its tables and pictures); the suite adds `suite.md`, `suite.csv` and `suite.png`
 over all of them. The base config's heading, perception and friction cone hold for every other
 cell: `--heading random` runs every cell's tasks at headings drawn per task, so a suite at heading
@@ -41,7 +42,7 @@ PERCEIVED_SPEC = "noise=0.005,tilt=1.5,delay=1"
 SUITES: dict[str, tuple[tuple[str, tuple[int, ...]], ...]] = {
     "generalisation": (
         ("medium", (10, 40)), ("mixed", (10, 40)), ("shelf", (10, 40)), ("mixed", (80, 160)), (PERCEIVED, (40,)),
-        ("household", (10, 25)), ("household-dense", (25, 30)),
+        ("household", (10, 25)), ("household-dense", (25, 30)), ("counter", (160, 400)),
     ),
 }
 HOUSEHOLD_CELLS = ("household", "household-dense")
@@ -119,7 +120,7 @@ def unavailable(name: str) -> str | None:
     return None
 
 
-CELL_RUNNERS: dict[str, CellRunner] = {PERCEIVED: perceived_cell, **{name: household_cell for name in HOUSEHOLD_CELLS}}
+CELL_RUNNERS: dict[str, CellRunner] = {PERCEIVED: perceived_cell, **{name: household_cell for name in HOUSEHOLD_CELLS}, "counter": household_cell}
 """Cells that are not a scene family of the package, by the name a plan gives them (any other
 name is a family, run by `family_cell`)."""
 
