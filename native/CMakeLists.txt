@@ -25,10 +25,9 @@ if(DCBF_NATIVE_ARCH AND DCBF_HAS_MARCH_NATIVE)
 endif()
 
 enable_testing()
-# DCBF_TEST_EXPORT: an exported folder, and DCBF_TEST_PROBE: inputs with torch's B (tests/native writes both)
-set(DCBF_TEST_EXPORT "" CACHE PATH "an exported folder the C++ test opens (empty: the checksum tests only)")
-set(DCBF_TEST_PROBE "" CACHE FILEPATH "a probe file of inputs and torch's B for the exported folder")
+# the test opens the exported folder named by the environment's DCBF_TEST_EXPORT, and compares its B with
+# torch's in DCBF_TEST_PROBE, where set (tests/native/test_ctest.py sets both); else the checksum tests alone
 add_executable(dcbf_native_test tests/native_test.cpp)
 target_link_libraries(dcbf_native_test PRIVATE dcbf_native)
-add_test(NAME dcbf_native_test COMMAND dcbf_native_test ${DCBF_TEST_EXPORT} ${DCBF_TEST_PROBE})
+add_test(NAME dcbf_native_test COMMAND dcbf_native_test)
 

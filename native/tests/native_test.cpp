@@ -1,7 +1,7 @@
 // The library's own test, run by ctest (and by the Python suite through ctest): SHA-256 on the
 // standard's test vectors; with an exported folder, that it opens, refuses a wrong checksum, and
 // allocates nothing on a call the size of one before; with a probe file, that its B are torch's.
-//   dcbf_native_test [EXPORT_FOLDER [PROBE_FILE]]
+//   dcbf_native_test [EXPORT_FOLDER [PROBE_FILE]]   (or the environment's DCBF_TEST_EXPORT, DCBF_TEST_PROBE)
 // A probe file: int32 M, T, G, C, then float32 history (M, T, 4), geometry (M, G), reference (M, 2),
 // robot (M, C, 2) and torch's B (M, C).
 #include <cmath>
@@ -95,7 +95,9 @@ static void test_export(const char* folder, const char* probe) {
 
 int main(int argc, char** argv) {
     test_sha256();
-    if (argc > 1 && argv[1][0]) test_export(argv[1], argc > 2 && argv[2][0] ? argv[2] : nullptr);
-    std::printf("%s: %d failure(s)\n", argc > 1 ? argv[1] : "checksums only", failures);
+    const char* folder = argc > 1 ? argv[1] : std::getenv("DCBF_TEST_EXPORT");
+    const char* probe = argc > 2 ? argv[2] : std::getenv("DCBF_TEST_PROBE");
+    if (folder != nullptr && folder[0]) test_export(folder, probe != nullptr && probe[0] ? probe : nullptr);
+    std::printf("%s: %d failure(s)\n", folder != nullptr && folder[0] ? folder : "checksums only", failures);
     return failures ? 1 : 0;
 }
