@@ -86,5 +86,11 @@ def test_a_tiny_collection_with_the_hand_writes_a_valid_dataset(tmp_path):
     assert validate_dataset(tmp_path / "hand") == []
     part = open_dataset(tmp_path / "hand").parts[0]
     assert part.scene_config == config and part.scene_config.others == "hand"
-    spec, _ = make_episode(config, 1)
-    assert part.read("steps/sim_state").shape[1] == ClutterWorld(spec, config).state_size  # the hand's place is in every stored state
+    states, actions = part.read("steps/sim_state"), part.read("steps/action")
+    world = ClutterWorld(part.scene_spec(0), part.scene_config)  # rebuilt as relabelling and refinement rebuild it
+    assert states.shape[1] == world.state_size  # the hand's place is in every stored state
+    rows = part.episode_rows(0)
+    k = (rows.start + rows.stop) // 2
+    world.set_state(states[k])
+    world.step(actions[k])
+    assert np.array_equal(world.get_state(), states[k + 1])  # a stored state replays the hand and the physics exactly
