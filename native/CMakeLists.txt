@@ -17,7 +17,7 @@ include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native DCBF_HAS_MARCH_NATIVE)
 
 # the shared library a C or C++ loop links and Python loads with ctypes; only the C interface is exported
-add_library(dcbf_native SHARED src/json.cpp src/sha256.cpp src/barrier.cpp src/load.cpp src/c_api.cpp)
+add_library(dcbf_native SHARED src/json.cpp src/sha256.cpp src/barrier.cpp src/load.cpp src/step.cpp src/c_api.cpp)
 target_include_directories(dcbf_native PUBLIC include PRIVATE src)
 target_compile_options(dcbf_native PRIVATE -Wall -Wextra -O3)
 if(DCBF_NATIVE_ARCH AND DCBF_HAS_MARCH_NATIVE)

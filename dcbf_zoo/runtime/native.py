@@ -33,6 +33,9 @@ import numpy as np
 from dcbf_zoo.barriers.inference import Barrier, object_frames, reads_reference
 from dcbf_zoo.barriers.modeling_onnx import OnnxBarrier
 from dcbf_zoo.places import checkout_root
+from dcbf_zoo.runtime.envelope import Envelope
+from dcbf_zoo.runtime.reach import Reach
+from dcbf_zoo.runtime.settings import settings
 
 LIBRARY_ENV = "DCBF_NATIVE_LIB"
 """An environment variable naming the shared library to load instead of the checkout's build."""
@@ -198,3 +201,106 @@ class NativeScorer:
     def score(self, moves: np.ndarray) -> np.ndarray:
         robots = (self._robot[None, None, :] + moves[None, :, :] - self._origin[:, None, :]).astype(np.float32)
         return self.native.score(self._encoding, robots).astype(np.float64)
+
+
+INFO_COUNTS = ("nominal_kept", "fallback", "binding_object", "n_objects_evaluated", "n_out_of_reach", "n_candidates")
+INFO_COUNTS += ("history_reset", "n_missing", "n_unknown", "n_unseen")
+"""The integer fields of `dcbf_info`, in order (after b_global, b_nominal and control_period)."""
+FLAGS = ("nominal_kept", "fallback", "history_reset")
+
+
+class _Info(ctypes.Structure):
+    """`dcbf_info` of native/include/dcbf_native.h."""
+
+    _fields_ = [
+        ("b_global", ctypes.c_double),
+        ("b_nominal", ctypes.c_double),
+        ("control_period", ctypes.c_double),
+        *((name, ctypes.c_int) for name in INFO_COUNTS),
+        ("untrusted", ctypes.c_int),
+        ("reason", ctypes.c_char * 256),
+    ]
+
+
+def _filter_functions(lib: ctypes.CDLL) -> ctypes.CDLL:
+    """The filter half of the library's functions, typed (once per library)."""
+    if getattr(lib, "_dcbf_filter_typed", False):
+        return lib
+    doubles = ctypes.POINTER(ctypes.c_double)
+    lib.dcbf_filter_new.restype = ctypes.c_void_p
+    lib.dcbf_filter_new.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_size_t]
+    lib.dcbf_filter_close.argtypes = [ctypes.c_void_p]
+    lib.dcbf_filter_reset.argtypes = [ctypes.c_void_p]
+    lib.dcbf_filter_reserve.argtypes = [ctypes.c_void_p, ctypes.c_int]
+    lib.dcbf_filter_step.argtypes = [ctypes.c_void_p, ctypes.c_double, doubles, doubles, ctypes.c_int, doubles, doubles, ctypes.c_double, doubles, ctypes.POINTER(_Info)]
+    lib._dcbf_filter_typed = True
+    return lib
+
+
+def native_settings(barrier: Barrier, **overrides) -> dict:
+    """The settings the library's step takes (`dcbf_filter_new`): the card's filter settings with
+    `overrides` (`runtime.settings`), the barrier's envelope, and the reach they give (`runtime.reach`)."""
+    record = getattr(barrier, "record", None)
+    config, _ = settings(None if record is None else record.filter_defaults, **overrides)
+    envelope = Envelope.from_dict(getattr(record, "envelope", None))
+    reach = Reach.of(config.max_step, None if envelope.radius is None else envelope.radius[1])
+    return {
+        "filter": asdict(config),
+        "envelope": {"control_period": envelope.control_period},
+        "reach": {"distance": reach.distance, "ee_radius": reach.ee_radius, "object_radius": reach.object_radius},
+    }
+
+
+def _doubles(array: np.ndarray | None):
+    return None if array is None else array.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+class NativeFilter:
+    """The whole filter step in the C++ library (`dcbf_filter_step`): `SafetyFilter.step`'s arguments
+    and its move, with its `info` (the keys the library computes; `envelope` is [] and the noise
+    estimates 0: the envelope's warnings and the noise meter are the Python filter's). On exact
+    states, objects missing or not, at any call period, it takes the Python filter's decisions
+    (`tests/native`); under measured noise it reads the states as exact, where the Python filter
+    looks for motion above the noise and smooths objects at rest. For a control loop in C or C++,
+    `native/include/dcbf_native.h` is the same step without Python."""
+
+    def __init__(self, barrier: Barrier, **overrides) -> None:
+        self.native = NativeBarrier(barrier)
+        self._lib = _filter_functions(self.native._lib)
+        error = ctypes.create_string_buffer(1024)
+        values = json.dumps(native_settings(barrier, **overrides)).encode()
+        handle = self._lib.dcbf_filter_new(self.native._handle, values, error, len(error))
+        if not handle:
+            raise ValueError(f"the native filter: {error.value.decode(errors='replace')}")
+        self._handle = handle
+        self._u, self._info = np.zeros(2), _Info()
+
+    def __del__(self) -> None:
+        handle, self._handle = getattr(self, "_handle", None), None
+        if handle:
+            self._lib.dcbf_filter_close(handle)
+
+    def reset(self) -> None:
+        """Forget every object's history (an episode's start)."""
+        self._lib.dcbf_filter_reset(self._handle)
+
+    def step(self, robot_xy, objects, u_nom, time=None, sizes=None, push_height=None) -> tuple[np.ndarray, dict]:
+        """u_safe (2,) and info, as `SafetyFilter.step` (without `explain`)."""
+        robot = np.ascontiguousarray(robot_xy, np.float64).reshape(-1)[:2] if np.size(robot_xy) >= 2 else np.full(2, np.nan)
+        table = np.ascontiguousarray(objects, np.float64).reshape(-1, 4)
+        u = np.ascontiguousarray(u_nom, np.float64).reshape(-1)[:2] if np.size(u_nom) >= 2 else np.full(2, np.nan)
+        table_sizes = None if sizes is None else np.ascontiguousarray(sizes, np.float64).reshape(len(table), 2)
+        when = np.nan if time is None else float(time)
+        push = np.nan if push_height is None else float(push_height)
+        code = self._lib.dcbf_filter_step(self._handle, when, _doubles(robot), _doubles(table), len(table), _doubles(u), _doubles(table_sizes), push, _doubles(self._u), ctypes.byref(self._info))
+        if code != 0:
+            raise RuntimeError(f"the native filter: {self._lib.dcbf_filter_last_error(self._handle).decode(errors='replace')}")
+        return self._u.copy(), self.info()
+
+    def info(self) -> dict:
+        """The last step's info as `SafetyFilter.step` gives it."""
+        got = self._info
+        info = {"b_global": got.b_global, "b_nominal": got.b_nominal, "control_period": got.control_period}
+        info.update({name: (bool(getattr(got, name)) if name in FLAGS else int(getattr(got, name))) for name in INFO_COUNTS})
+        info.update(untrusted=got.reason.decode(errors="replace") if got.untrusted else None, envelope=[], noise_pos_estimate=0.0, noise_tilt_estimate_deg=0.0)
+        return info

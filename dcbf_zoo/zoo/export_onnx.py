@@ -58,6 +58,8 @@ from dcbf_zoo.barriers.onnx_graphs import GRAPHS, OPSET, barrier_graph
 from dcbf_zoo.data import TransitionConfig, build_transitions, open_dataset
 from dcbf_zoo.files import crash_point, file_sha256, fsync_path
 from dcbf_zoo.places import CARDS, DATASETS, SHIPPED, checkout_root, find, is_path, shipped_dir
+from dcbf_zoo.runtime.reach import Reach
+from dcbf_zoo.runtime.settings import FilterConfig
 from dcbf_zoo.zoo.load import load_barrier, resolve, user_cards_dir
 from dcbf_zoo.zoo.publish import write_published
 from dcbf_zoo.zoo.record import CARD, WEIGHTS
@@ -282,11 +284,21 @@ def export_onnx(
         "exported": report.exported,
         "code_version": __version__,
         "guide": GUIDE,
+        "reach": reach_entry(record),
     }
     contents[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
     write_folder(out, contents)
     report.files = [out / name for name in contents]
     return report
+
+
+def reach_entry(record) -> dict[str, float]:
+    """The reach rule's numbers for the card's settings (`runtime.reach.Reach`), m: what a runtime
+    outside dcbf_zoo (native/) needs to tell the objects it may leave unasked."""
+    defaults = FilterConfig.from_card(record.filter_defaults)
+    radius = (record.envelope or {}).get("radius")
+    reach = Reach.of(defaults.max_step, None if radius is None else radius[1])
+    return {"distance": reach.distance, "ee_radius": reach.ee_radius, "object_radius": reach.object_radius}
 
 
 def native_weights(path: Path, digest: str) -> bytes:

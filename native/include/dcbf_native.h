@@ -60,6 +60,46 @@ int dcbf_encode(dcbf_barrier* barrier, const float* history, int m, const float*
 /* B (M, C) of robot positions (M, C, 2) against encodings (M, E). */
 int dcbf_score(dcbf_barrier* barrier, const float* encoding, int m, const float* robot, int c, float* b);
 
+/* ---- the filter's step (dcbf_zoo.runtime.SafetyFilter.step), around a barrier ---------------------
+ * Histories kept at the barrier's period P from time-stamped states (a loop may call at any period:
+ * a move commanded for p < P is judged as P of travel at its speed), objects missing from an
+ * observation (a row of NaN) carried for hold_missing seconds and then unknown, the objects asked
+ * about (near the robot, or moving within its reach), u judged and, when refused, the candidate grid
+ * scored nearest u first with the card's tie and fallback rules. Input that cannot be trusted gives
+ * the zero move and says why. Not here (the Python filter's): the noise meter (noisy states are read
+ * as exact ones), the envelope's warnings, `explain`. */
+typedef struct dcbf_filter dcbf_filter;
+
+typedef struct {
+    double b_global, b_nominal, control_period;
+    int nominal_kept, fallback, binding_object, n_objects_evaluated, n_out_of_reach, n_candidates;
+    int history_reset, n_missing, n_unknown, n_unseen;
+    int untrusted;    /* 0: the step was taken; 1: the zero move, `reason` says why */
+    char reason[256];
+} dcbf_info;
+
+/* A filter on the exported folder `folder` (its barrier, the card's filter_defaults, envelope and reach). */
+dcbf_filter* dcbf_filter_open(const char* folder, char* error, size_t error_size);
+
+/* A filter on `barrier` (which must outlive it) with settings as JSON: {"filter": filter_defaults,
+ * "envelope": envelope, "reach": {"distance", "ee_radius", "object_radius"}} (export.json's keys). */
+dcbf_filter* dcbf_filter_new(dcbf_barrier* barrier, const char* settings_json, char* error, size_t error_size);
+
+void dcbf_filter_close(dcbf_filter* filter);
+const char* dcbf_filter_last_error(const dcbf_filter* filter);
+
+/* Forget every history (an episode's start). */
+int dcbf_filter_reset(dcbf_filter* filter);
+
+/* Make room for `objects` objects: steps with at most these allocate nothing (at a steady period). */
+int dcbf_filter_reserve(dcbf_filter* filter, int objects);
+
+/* u_safe (2) and info for one step. time: seconds (NaN: none given, the steps counted at the period);
+ * robot (2); objects (n, 4) x, y, z, tilt (a NaN row: not seen); u_nom (2); sizes (n, 2) radius and
+ * height or NULL; push_height (m, NaN: none). */
+int dcbf_filter_step(dcbf_filter* filter, double time, const double* robot, const double* objects, int n, const double* u_nom,
+                     const double* sizes, double push_height, double* u_safe, dcbf_info* info);
+
 /* SHA-256 of bytes as "sha256:<64 hex>" into out (at least 72 bytes). For tests. */
 int dcbf_sha256(const unsigned char* data, size_t size, char* out, size_t out_size);
 
