@@ -1180,5 +1180,71 @@ def counter_rows(load: str, episodes: dict) -> None:
               f"{e.kept / len(e.times):.0%} | {median:.3f} | {1e3 * np.percentile(e.times, 90):.3f} | {1e3 * np.percentile(e.times, 99):.3f} | {cell} |")
 
 
+# -- native: the C++ library beside torch and onnxruntime ---------------------------------------------
+
+
+def native_cells(barrier, state, shapes: dict) -> dict:
+    """One `Cell` per (state, backend): torch and onnxruntime (where installed) on the Python step; the
+    native library's barrier in the Python step (`backend="native"`); the whole step in C++ (`NativeFilter`)."""
+    from dcbf_zoo.runtime.native import NativeFilter, unavailable_reason
+
+    _, window, robot, u_nom, sizes, push = state
+    native = unavailable_reason() is None
+    cells = {}
+    for label, (n, extra) in shapes.items():
+        w, s = scaled_window(window, sizes, robot, n)
+        for backend in default_backends() + (["native"] if native else []):
+            cells[(label, f"{backend}, Python step")] = Cell(SafetyFilter(barrier, backend=backend, **extra), w, s, push, robot, u_nom)
+        if native:
+            cells[(label, "native, C++ step")] = Cell(NativeFilter(barrier, **extra), w, s, push, robot, u_nom)
+    return cells
+
+
+@suite.command(
+    "native",
+    arg("--barrier", default="recommended"),
+    arg("--repeats", type=int, default=300, help="timed steps per cell, the cells taking turns step by step"),
+    arg("--no-busy-core", action="store_true", help="time on idle cores only"),
+)
+def native_latency(args) -> None:
+    """The filter's step on torch, onnxruntime and the native C++ library side by side (issue 37).
+
+    python benchmarks/latency.py native [--barrier recommended] [--repeats 300] [--no-busy-core]
+
+The 40-bottle state where the filter refuses Do Nothing's move (`rejected_state`; K = 64 candidates)
+at N = 40 (the selective rule) and N = 160 with every object evaluated (radius 1000 m), one thread.
+Each cell is primed with the window's first T - 1 steps and its last step timed; the cells take
+turns step by step, idle and then with the other core busy. Rows: each backend's barrier inside the
+Python step, and the whole step in C++ (`runtime.native.NativeFilter`, called through ctypes: the
+call's own cost, some microseconds, included). Without a built library (`make setup`) the native
+rows are left out, saying why. Targets (issue 37): N = 40 median <= 0.1 ms, p99 <= 0.3 ms idle and
+<= 0.6 ms with a core busy; N = 160 median <= 1 ms.
+"""
+    from dcbf_zoo.runtime.native import unavailable_reason
+
+    one_torch_thread()
+    warnings.simplefilter("ignore", EnvelopeWarning)
+    barrier = load_barrier(args.barrier)
+    state = rejected_state(barrier)
+    reason = unavailable_reason()
+    print(f"barrier {barrier.record.name}; {args.repeats} timed steps per cell, nominal refused, K = 64; one thread; {utc_now()}")
+    if reason is not None:
+        print(f"native rows left out: {reason}")
+    shapes = {"N = 40, selective": (40, {}), "N = 160, every object": (160, {"radius": 1e3})}
+    print("| load | state | backend | evaluated | candidates scored | median (ms) | p99 (ms) | max (ms) |")
+    print("|---|---|---|---|---|---|---|---|")
+    loads = (("idle", nullcontext),) if args.no_busy_core else (("idle", nullcontext), ("other core busy", busy_core))
+    for load, context in loads:
+        cells = native_cells(barrier, state, shapes)
+        alternate(cells, 3)  # warm-up: traced graphs, sessions, the library's buffers
+        for cell in cells.values():
+            cell.times = []
+        with context():
+            alternate(cells, args.repeats)
+        for (label, backend), cell in cells.items():
+            info = cell.info
+            print(f"| {load} | {label} | {backend} | {info['n_objects_evaluated']} | {info['n_candidates']} | {fmt(cell.stats())} |")
+
+
 if __name__ == "__main__":
     sys.exit(suite.main())

@@ -31,3 +31,11 @@ add_executable(dcbf_native_test tests/native_test.cpp)
 target_link_libraries(dcbf_native_test PRIVATE dcbf_native)
 add_test(NAME dcbf_native_test COMMAND dcbf_native_test)
 
+
+# a loop to copy: a recorded steps file (.csv) replayed through the filter at 1 kHz, latency printed
+add_executable(replay_1khz examples/replay_1khz.cpp)
+target_link_libraries(replay_1khz PRIVATE dcbf_native)
+find_package(Threads)
+if(Threads_FOUND)
+  target_link_libraries(replay_1khz PRIVATE Threads::Threads)
+endif()

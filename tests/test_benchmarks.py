@@ -44,6 +44,7 @@ TINY = {
     "latency.py frame": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
     "latency.py geometry": (["--repeats", "2", "--objects", "10"], "| same widths, random weights |"),
     "latency.py inference": (["--repeats", "3"], "| onnxruntime, nearest-first |"),
+    "latency.py native": (["--repeats", "3", "--no-busy-core"], "| idle | N = 40, selective | torch, Python step |"),
     "latency.py kilohertz": (["--objects", "4", "--seeds", "10000", "--max-steps", "30"], "torch, every step: median"),
     "latency.py step-overhead": (["dcbf_zoo/runtime/filter.py", "--seeds", "1", "--steps", "5", "--repeats", "1"], "ratio of medians"),
     "latency.py step-speedup": (["--repeats", "2", "--backends", "torch", "--before", "HEAD"], "| torch | 10 |"),

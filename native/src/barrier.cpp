@@ -177,9 +177,11 @@ Barrier::Barrier(const std::vector<Tensor>& tensors, const std::vector<std::stri
         const std::string s = std::to_string(k);
         const Tensor& ih = w.get("history_encoder.weight_ih_l" + s, 2);
         const Tensor& hh = w.get("history_encoder.weight_hh_l" + s, 2);
-        LstmLayer layer{int(ih.shape[1]), int(hh.shape[1]), transpose(ih), transpose(hh), vector_of(w, "history_encoder.bias_ih_l" + s, ih.shape[0])};
+        LstmLayer layer{int(ih.shape[1]), int(hh.shape[1]), transpose(ih), transpose(hh), vector_of(w, "history_encoder.bias_ih_l" + s, ih.shape[0]), {}};
         std::vector<float> b_hh = vector_of(w, "history_encoder.bias_hh_l" + s, ih.shape[0]);
         for (size_t g = 0; g < layer.bias.size(); ++g) layer.bias[g] += b_hh[g];
+        layer.gates = Dense{layer.in + layer.hidden, 4 * layer.hidden, layer.wt_ih, layer.bias};
+        layer.gates.wt.insert(layer.gates.wt.end(), layer.wt_hh.begin(), layer.wt_hh.end());  // rows: x's, then h's
         if (ih.shape[0] != 4 * layer.hidden || hh.shape[0] != 4 * layer.hidden || layer.in != (k ? lstm_.back().hidden : n_obj))
             throw std::runtime_error("history_encoder layer " + s + ": shapes do not match an LSTM over the config's features");
         lstm_.push_back(std::move(layer));
@@ -201,22 +203,34 @@ Barrier::Barrier(const std::vector<Tensor>& tensors, const std::vector<std::stri
 }
 
 void Barrier::reserve(int objects, int candidates) {
-    const size_t t = size_t(history), f = features_.size() + 1, gates = 4 * size_t(lstm_[0].hidden);
     size_t widest = size_t(robot_inputs_);
     for (const Dense& d : robot_encoder_) widest = std::max(widest, size_t(d.out));
     for (const Dense& d : head_) widest = std::max(widest, size_t(d.out));
-    size_t lstm_width = 0;
-    for (const LstmLayer& l : lstm_) lstm_width = std::max(lstm_width, size_t(std::max(l.in, l.hidden)));
     auto grow = [](std::vector<float>& v, size_t n) { if (v.size() < n) v.resize(n); };
-    grow(values_, t * f);
-    grow(frame_, FRAME_WIDTH);
-    grow(gates_, gates);
-    grow(h_, size_t(hidden));
-    grow(c_, size_t(hidden));
-    grow(layer_in_, t * lstm_width);
     grow(pairs_a_, size_t(objects) * size_t(candidates) * widest);
     grow(pairs_b_, size_t(objects) * size_t(candidates) * widest);
     grow(from_history_, size_t(head_history_.out));
+    grow_encode(objects);
+}
+
+// Room for encoding `objects` histories at once (grows only).
+void Barrier::grow_encode(int objects) {
+    const size_t t = size_t(history), f = features_.size() + 1, m = size_t(std::max(objects, 1));
+    size_t width = f, gates = 0, state = 0;
+    for (const LstmLayer& l : lstm_) {
+        width = std::max(width, size_t(std::max(l.in, l.hidden)));
+        gates = std::max(gates, size_t(4 * l.hidden));
+        state = std::max(state, size_t(l.in + l.hidden));
+    }
+    seq_width_ = int(width);
+    auto grow = [](std::vector<float>& v, size_t n) { if (v.size() < n) v.resize(n); };
+    grow(values_, t * f);
+    grow(frame_, FRAME_WIDTH);
+    grow(seq_, t * m * width);
+    grow(xin_, m * state);
+    grow(gates_, m * gates);
+    grow(h_, m * size_t(hidden));
+    grow(c_, m * size_t(hidden));
 }
 
 // One object's (T, 4) history -> its normalised (T, F') features in `out` (row stride `stride`) and,
@@ -267,40 +281,32 @@ void Barrier::features(const float* hist, const float* g, int columns, const flo
         for (int k = 0; k < stride; ++k) out[size_t(t) * stride + k] = (out[size_t(t) * stride + k] - object_mean_[k]) / object_std_[k];
 }
 
-// The LSTM's last layer's final state over `steps` inputs in layer_in_ (row stride: the widest
-// layer), from zero state, into `state` (H).
-void Barrier::lstm_last(int steps, float* state) {
-    size_t stride = 0;
-    for (const LstmLayer& l : lstm_) stride = std::max(stride, size_t(std::max(l.in, l.hidden)));
-    for (size_t k = 0; k < lstm_.size(); ++k) {
-        const LstmLayer& l = lstm_[k];
-        const int hd = l.hidden, width = 4 * hd;
-        std::fill(h_.begin(), h_.begin() + hd, 0.0f);
-        std::fill(c_.begin(), c_.begin() + hd, 0.0f);
-        for (int t = 0; t < steps; ++t) {
-            float* x = layer_in_.data() + size_t(t) * stride;
-            float* gates = gates_.data();
-            std::memcpy(gates, l.bias.data(), sizeof(float) * width);
-            for (int i = 0; i < l.in; ++i) {
-                const float xi = x[i];
-                const float* w = l.wt_ih.data() + size_t(i) * width;
-                for (int o = 0; o < width; ++o) gates[o] += xi * w[o];
-            }
-            for (int i = 0; i < hd; ++i) {
-                const float hi = h_[i];
-                const float* w = l.wt_hh.data() + size_t(i) * width;
-                for (int o = 0; o < width; ++o) gates[o] += hi * w[o];
-            }
+// One LSTM layer over the M sequences of seq_ ((T, M, width), from zero state), all objects a step at
+// a time: [x_t, h] times both weights at once, then the gates; its outputs replace its inputs in seq_
+// unless it is the `last` (whose final state stays in h_).
+void Barrier::lstm_layer(const LstmLayer& l, int m, bool last) {
+    const int hd = l.hidden, in = l.in, row = in + hd, width = seq_width_;
+    std::fill(h_.begin(), h_.begin() + size_t(m) * hd, 0.0f);
+    std::fill(c_.begin(), c_.begin() + size_t(m) * hd, 0.0f);
+    for (int t = 0; t < history; ++t) {
+        float* seq = seq_.data() + size_t(t) * m * width;
+        for (int k = 0; k < m; ++k) {
+            std::memcpy(xin_.data() + size_t(k) * row, seq + size_t(k) * width, sizeof(float) * in);
+            std::memcpy(xin_.data() + size_t(k) * row + in, h_.data() + size_t(k) * hd, sizeof(float) * hd);
+        }
+        apply(l.gates, xin_.data(), m, gates_.data(), false);
+        for (int k = 0; k < m; ++k) {
+            const float* g = gates_.data() + size_t(k) * 4 * hd;
+            float* c = c_.data() + size_t(k) * hd;
+            float* h = h_.data() + size_t(k) * hd;
             for (int j = 0; j < hd; ++j) {
-                const float in_gate = sigmoid(gates[j]), forget = sigmoid(gates[hd + j]);
-                const float cell = tanh_approx(gates[2 * hd + j]), out_gate = sigmoid(gates[3 * hd + j]);
-                c_[j] = forget * c_[j] + in_gate * cell;
-                h_[j] = out_gate * tanh_approx(c_[j]);
+                const float in_gate = sigmoid(g[j]), forget = sigmoid(g[hd + j]), cell = tanh_approx(g[2 * hd + j]), out_gate = sigmoid(g[3 * hd + j]);
+                c[j] = forget * c[j] + in_gate * cell;
+                h[j] = out_gate * tanh_approx(c[j]);
             }
-            if (k + 1 < lstm_.size()) std::memcpy(x, h_.data(), sizeof(float) * hd);  // the next layer's input at t
+            if (!last) std::memcpy(seq + size_t(k) * width, h, sizeof(float) * hd);  // the next layer's input at t
         }
     }
-    std::memcpy(state, h_.data(), sizeof(float) * hidden);
 }
 
 void Barrier::encode(const float* hist, int m, const float* geometry, int columns, const float* reference, float* encoding) {
@@ -309,17 +315,24 @@ void Barrier::encode(const float* hist, int m, const float* geometry, int column
                                  (geometry ? std::to_string(columns) : std::string("none")));
     if (canonical && reference == nullptr)
         throw std::runtime_error("this barrier reads objects in the canonical frame: pass the robot now in each object's frame (M, 2)");
-    const int f = int(features_.size()) + (canonical ? 1 : 0);
-    size_t stride = 0;
-    for (const LstmLayer& l : lstm_) stride = std::max(stride, size_t(std::max(l.in, l.hidden)));
+    grow_encode(m);
+    const int f = int(features_.size()) + (canonical ? 1 : 0), width = seq_width_;
     for (int k = 0; k < m; ++k) {
-        float* row = encoding + size_t(k) * encoding_width;
         features(hist + size_t(k) * history * 4, geometry ? geometry + size_t(k) * columns : nullptr, columns,
                  reference ? reference + 2 * k : nullptr, values_.data(), frame_.data());
-        for (int t = 0; t < history; ++t) std::memcpy(layer_in_.data() + size_t(t) * stride, values_.data() + size_t(t) * f, sizeof(float) * f);
-        lstm_last(history, row);
-        if (canonical) std::memcpy(row + hidden, frame_.data(), sizeof(float) * FRAME_WIDTH);
+        for (int t = 0; t < history; ++t)
+            std::memcpy(seq_.data() + (size_t(t) * m + size_t(k)) * width, values_.data() + size_t(t) * f, sizeof(float) * f);
+        if (canonical) std::memcpy(encoding + size_t(k) * encoding_width + hidden, frame_.data(), sizeof(float) * FRAME_WIDTH);
     }
+    for (size_t layer = 0; layer < lstm_.size(); ++layer) lstm_layer(lstm_[layer], m, layer + 1 == lstm_.size());
+    for (int k = 0; k < m; ++k) std::memcpy(encoding + size_t(k) * encoding_width, h_.data() + size_t(k) * hidden, sizeof(float) * hidden);
+}
+
+void Barrier::still_frame(const float* reference, float* frame) {
+    const float norm = std::max(std::sqrt(reference[0] * reference[0] + reference[1] * reference[1]), 1e-12f);
+    const float cs = reference[0] / norm, sn = reference[1] / norm;
+    const float values[FRAME_WIDTH] = {cs, -sn, 0.0f, sn, cs, 0.0f};  // scoring.still_frames
+    std::memcpy(frame, values, sizeof values);
 }
 
 void Barrier::score(const float* encoding, int m, const float* robot, int c, float* b) {

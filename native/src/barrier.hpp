@@ -24,6 +24,7 @@ struct LstmLayer {
     std::vector<float> wt_ih;  // (in, 4H) transposed, gates i, f, g, o
     std::vector<float> wt_hh;  // (H, 4H)
     std::vector<float> bias;   // (4H,) b_ih + b_hh
+    Dense gates;               // both at once: [x, h] (in + H) -> the four gates (4H), for a batch of objects
 };
 
 struct Tensor {
@@ -40,6 +41,9 @@ public:
     bool canonical = false;
 
     void reserve(int objects, int candidates);
+    int lstm_layers() const { return int(lstm_.size()); }
+    // The canonical frame (6) of an object at rest (mirror sign 0) given the robot in its frame (2).
+    static void still_frame(const float* reference, float* frame);
     void encode(const float* history, int m, const float* geometry, int columns, const float* reference, float* encoding);
     void score(const float* encoding, int m, const float* robot, int c, float* b);
 
@@ -51,10 +55,12 @@ private:
     Dense head_history_;  // the head's first layer's columns that act on the encoding (no bias)
     int robot_inputs_ = 2;
     // scratch, grown to the largest call and reused
-    std::vector<float> values_, frame_, gates_, h_, c_, layer_in_, pairs_a_, pairs_b_, from_history_;
+    std::vector<float> values_, frame_, gates_, h_, c_, seq_, xin_, pairs_a_, pairs_b_, from_history_;
+    int seq_width_ = 0;
+    void grow_encode(int objects);
 
     void features(const float* hist, const float* geometry, int columns, const float* reference, float* out, float* frame);
-    void lstm_last(int steps, float* state);
+    void lstm_layer(const LstmLayer& layer, int m, bool last);
     void run_pairs(const float* encoding, int m, const float* robot, int c, float* b);
 };
 

@@ -76,6 +76,7 @@ void Filter::reset() {
     track_time_set_ = false;
     have_geometry_ = false;
     fell_back_ = false;
+    forget();
 }
 
 void Filter::reserve(int objects) {
@@ -89,6 +90,12 @@ void Filter::reserve(int objects) {
     scores_.reserve(n * size_t(c)); origin_.reserve(n * 2);
     hist_.reserve(n * size_t(t_) * 4); ref_.reserve(n * 2); enc_.reserve(n * size_t(barrier_.encoding_width));
     robots_.reserve(n * size_t(c) * 2); part_.reserve(n * size_t(c));
+    kept_.reserve(n * 4); mask_.reserve(size_t(c)); robots_moves_.reserve(size_t(c) * 2); batch_scores_.reserve(n * size_t(c));
+    part_geometry_.reserve(n * 3); hit_.reserve(n); still_.reserve(n); miss_.reserve(n);
+    miss_hist_.reserve(n * size_t(t_) * 4); miss_geometry_.reserve(n * 3); miss_ref_.reserve(n * 2);
+    miss_enc_.reserve(n * size_t(barrier_.encoding_width));
+    kept_valid_.reserve(n); kept_h_.reserve(n * size_t(barrier_.hidden)); kept_key_.reserve(n * size_t(t_) * 2); kept_geometry_.reserve(n * 3);
+    stamps_.reserve(size_t(std::max(cap_, std::max(2 * t_, 16)))); states_.reserve(size_t(std::max(cap_, std::max(2 * t_, 16))) * n * 4);
     barrier_.reserve(objects, c);
 }
 
@@ -281,6 +288,7 @@ bool Filter::push(double now, const double* objects, int n, double& period) {
     }
     track(now, objects, n, kept_);
     const bool restarted = push_states(now, kept_.data(), n);
+    if (restarted) forget();  // histories that start over forget their kept encodings too
     build_window();
     ++steps_;
     if (s_.control_period > 0) period = s_.control_period;
@@ -360,7 +368,73 @@ void Filter::begin() {
         ref_[size_t(2 * i + 1)] = float(robot_[1] - y0);
         if (have_geometry_) std::copy(geometry_.begin() + 3 * j, geometry_.begin() + 3 * j + 3, part_geometry_.begin() + 3 * i);
     }
-    if (m) barrier_.encode(hist_.data(), m, have_geometry_ ? part_geometry_.data() : nullptr, 3, ref_.data(), enc_.data());
+    if (m) encode_known();
+}
+
+// The step's encodings: those of objects at rest kept from an earlier step where their height, tilt
+// and geometry are unchanged (to STILL), the frame computed again; the rest encoded (StepScorer.begin).
+void Filter::encode_known() {
+    const int m = n_known_, t = t_, h = barrier_.hidden, e = barrier_.encoding_width;
+    const float still_limit = 1e-6f;  // scoring.STILL
+    const float* geometry = have_geometry_ ? part_geometry_.data() : nullptr;
+    if (m < 32 || barrier_.lstm_layers() != 1) {  // scoring.KEEP_FROM: below it, encode them all
+        barrier_.encode(hist_.data(), m, geometry, 3, ref_.data(), enc_.data());
+        return;
+    }
+    if (kept_valid_.size() < size_t(n_)) {
+        kept_valid_.resize(size_t(n_), 0);
+        kept_h_.resize(size_t(n_) * h);
+        kept_key_.resize(size_t(n_) * t * 2);
+        kept_geometry_.resize(size_t(n_) * 3);
+    }
+    hit_.assign(size_t(m), 0);
+    still_.assign(size_t(m), 0);
+    miss_.clear();
+    for (int i = 0; i < m; ++i) {
+        const float* hi = hist_.data() + size_t(i) * t * 4;
+        bool still = true;
+        for (int k = 0; k < t && still; ++k) still = std::fabs(hi[4 * k]) <= still_limit && std::fabs(hi[4 * k + 1]) <= still_limit;
+        const int j = which_[size_t(i)];
+        bool hit = still && kept_valid_[size_t(j)];
+        for (int k = 0; k < t && hit; ++k)
+            hit = std::fabs(kept_key_[(size_t(j) * t + k) * 2] - hi[4 * k + 2]) <= still_limit && std::fabs(kept_key_[(size_t(j) * t + k) * 2 + 1] - hi[4 * k + 3]) <= still_limit;
+        for (int q = 0; q < 3 && hit && geometry; ++q) hit = kept_geometry_[size_t(3 * j + q)] == geometry[3 * i + q];
+        still_[size_t(i)] = still;
+        hit_[size_t(i)] = hit;
+        if (!hit) miss_.push_back(i);
+    }
+    const int misses = int(miss_.size());
+    miss_hist_.resize(size_t(misses) * t * 4);
+    miss_geometry_.resize(size_t(misses) * 3);
+    miss_ref_.resize(size_t(misses) * 2);
+    miss_enc_.resize(size_t(misses) * e);
+    for (int q = 0; q < misses; ++q) {
+        const int i = miss_[size_t(q)];
+        std::copy(hist_.begin() + long(size_t(i) * t * 4), hist_.begin() + long(size_t(i + 1) * t * 4), miss_hist_.begin() + long(size_t(q) * t * 4));
+        if (geometry) std::copy(geometry + 3 * i, geometry + 3 * i + 3, miss_geometry_.begin() + 3 * q);
+        miss_ref_[size_t(2 * q)] = ref_[size_t(2 * i)];
+        miss_ref_[size_t(2 * q + 1)] = ref_[size_t(2 * i + 1)];
+    }
+    if (misses) barrier_.encode(miss_hist_.data(), misses, geometry ? miss_geometry_.data() : nullptr, 3, miss_ref_.data(), miss_enc_.data());
+    for (int q = 0; q < misses; ++q) {
+        const int i = miss_[size_t(q)], j = which_[size_t(i)];
+        std::copy(miss_enc_.begin() + long(size_t(q) * e), miss_enc_.begin() + long(size_t(q + 1) * e), enc_.begin() + long(size_t(i) * e));
+        if (!still_[size_t(i)]) continue;
+        kept_valid_[size_t(j)] = 1;  // at rest: its encoding stands while it stays so
+        std::copy(miss_enc_.begin() + long(size_t(q) * e), miss_enc_.begin() + long(size_t(q) * e + h), kept_h_.begin() + long(size_t(j) * h));
+        for (int k = 0; k < t; ++k) {
+            kept_key_[(size_t(j) * t + k) * 2] = miss_hist_[(size_t(q) * t + k) * 4 + 2];
+            kept_key_[(size_t(j) * t + k) * 2 + 1] = miss_hist_[(size_t(q) * t + k) * 4 + 3];
+        }
+        if (geometry) std::copy(geometry + 3 * i, geometry + 3 * i + 3, kept_geometry_.begin() + 3 * j);
+    }
+    for (int i = 0; i < m; ++i) {
+        if (!hit_[size_t(i)]) continue;
+        const int j = which_[size_t(i)];
+        float* row = enc_.data() + size_t(i) * e;
+        std::copy(kept_h_.begin() + long(size_t(j) * h), kept_h_.begin() + long(size_t(j + 1) * h), row);
+        if (barrier_.canonical) barrier_.still_frame(ref_.data() + 2 * i, row + h);
+    }
 }
 
 // B (rows, c) of c moves (the filter's `_scores`): the barrier's rows, then each unknown object's
@@ -432,7 +506,12 @@ int Filter::decide(const double* u, double& b_nominal, bool& kept, bool& fallbac
     }
     order_.resize(size_t(c));
     for (int k = 0; k < c; ++k) order_[size_t(k)] = k;
-    std::stable_sort(order_.begin(), order_.end(), [&](int a, int b) { return dist_[size_t(a)] < dist_[size_t(b)]; });
+    for (int k = 1; k < c; ++k) {  // a stable insertion sort by distance (np.argsort kind="stable"; std::stable_sort allocates)
+        const int v = order_[size_t(k)];
+        int q = k;
+        for (; q > 0 && dist_[size_t(order_[size_t(q - 1)])] > dist_[size_t(v)]; --q) order_[size_t(q)] = order_[size_t(q - 1)];
+        order_[size_t(q)] = v;
+    }
     done_.assign(size_t(c), 0);
     b_.assign(size_t(c), -INF);
     scores_.resize(size_t(rows) * size_t(c));

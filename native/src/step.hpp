@@ -65,6 +65,13 @@ private:
     std::vector<float> part_geometry_;
     std::vector<float> hist_, ref_, enc_, robots_, part_;
     int n_known_ = 0, n_beyond_ = 0;
+    // encodings kept for objects at rest (barriers/scoring.py): by object, the history encoder's state
+    // and the height, tilt and geometry it was encoded with
+    std::vector<float> kept_h_, kept_key_, kept_geometry_, miss_hist_, miss_geometry_, miss_ref_, miss_enc_;
+    std::vector<char> kept_valid_, hit_, still_;
+    std::vector<int> miss_;
+    void forget() { std::fill(kept_valid_.begin(), kept_valid_.end(), 0); }
+    void encode_known();
     double robot_[2] = {0, 0};
 
     bool read(double time, const double* robot, const double* objects, int n, const double* u, const double* sizes, double push_height,

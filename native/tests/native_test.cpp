@@ -79,6 +79,44 @@ static void test_probe(dcbf_barrier* b, const char* path) {
     CHECK(allocations == before, "a repeated call allocated %ld times; expected none", allocations - before);
 }
 
+// The filter's step on a made-up scene: a bottle pushed ahead of the robot, others at rest, one
+// missing for a while; after the first steps no step allocates, and the moves stay finite.
+static void test_step(const char* folder) {
+    char error[512] = {0};
+    dcbf_filter* f = dcbf_filter_open(folder, error, sizeof error);
+    CHECK(f != nullptr, "cannot open the filter on %s: %s", folder, error);
+    if (f == nullptr) return;
+    const int n = 40;
+    std::vector<double> objects(4 * n), sizes(2 * n);
+    for (int i = 0; i < n; ++i) {
+        objects[4 * i] = 0.06 * (i % 8) - 0.2;
+        objects[4 * i + 1] = 0.06 * (i / 8) - 0.1;
+        objects[4 * i + 2] = 0.1;
+        sizes[2 * i] = 0.03;
+        sizes[2 * i + 1] = 0.2;
+    }
+    dcbf_filter_reserve(f, n);
+    double robot[2] = {-0.3, 0.0}, u_nom[2] = {0.01, 0.0}, u[2];
+    dcbf_info info;
+    long before = 0, refused = 0;
+    for (int k = 0; k < 300; ++k) {
+        if (k == 100) before = allocations;
+        objects[4 * 3] += 0.001;  // one bottle sliding
+        const bool hidden = k % 50 > 40;
+        if (hidden) objects[4 * 5] = objects[4 * 5 + 1] = objects[4 * 5 + 2] = objects[4 * 5 + 3] = NAN;
+        dcbf_filter_step(f, 0.01 * k, robot, objects.data(), n, u_nom, sizes.data(), 0.1, u, &info);
+        if (hidden) { objects[4 * 5] = 0.1; objects[4 * 5 + 1] = -0.04; objects[4 * 5 + 2] = 0.1; objects[4 * 5 + 3] = 0.0; }
+        CHECK(!info.untrusted && std::isfinite(u[0]) && std::isfinite(u[1]), "step %d: %s", k, info.reason);
+        refused += !info.nominal_kept;
+        robot[0] += u[0];
+        robot[1] += u[1];
+    }
+    std::printf("step: 300 calls at 100 Hz on %d objects, %ld refused; %ld allocations after the 100th\n", n, refused, allocations - before);
+    CHECK(allocations == before, "the step allocated %ld times after its first 100 calls; expected none", allocations - before);
+    CHECK(refused > 0, "no move was refused: the scene does not exercise the grid");
+    dcbf_filter_close(f);
+}
+
 static void test_export(const char* folder, const char* probe) {
     char error[512] = {0};
     dcbf_barrier* b = dcbf_open_export(folder, error, sizeof error);
@@ -91,6 +129,7 @@ static void test_export(const char* folder, const char* probe) {
     CHECK(std::strstr(error, "checksum") != nullptr, "the refusal does not name the checksum: %s", error);
     if (probe != nullptr) test_probe(b, probe);
     dcbf_close(b);
+    test_step(folder);
 }
 
 int main(int argc, char** argv) {

@@ -98,6 +98,14 @@ def test_a_1khz_caller_gets_the_python_filters_moves(native_build):
     assert sum(not s[3]["nominal_kept"] for s in twin.steps) > 50  # refused moves, and fallbacks, at 1 kHz
 
 
+def test_40_objects_all_evaluated_keep_their_still_encodings_and_the_decisions(native_build):
+    """32 or more objects evaluated: both keep the encodings of objects at rest from step to step (`barriers.scoring`)."""
+    twin = Twin(dcbf_zoo.load_barrier("mixed-canonical-refined"), radius=10.0)
+    run_episode(SceneConfig(n_objects=40), seed=3, controller=FilteredController(DoNothing(), twin), max_steps=40, record_states=False)
+    assert mismatches(twin) == []
+    assert all(s[3]["n_objects_evaluated"] == 40 for s in twin.steps) and not all(s[3]["nominal_kept"] for s in twin.steps)
+
+
 @pytest.mark.filterwarnings("ignore::dcbf_zoo.runtime.InputWarning")
 def test_untrusted_input_gives_the_zero_move_on_both(native_build):
     twin = Twin(dcbf_zoo.load_barrier("bottles4-initial"))
