@@ -18,6 +18,7 @@ import math
 from typing import NamedTuple
 
 from dcbf_zoo.sim.config import SceneConfig
+from dcbf_zoo.sim.heading import yaw_quat
 
 HAND_HALF_SIZE = (0.02, 0.06, 0.015)
 """Half sizes of the hand's box, m: 4 cm along its lane (its pushing face leads), 12 cm across, 3 cm tall."""
@@ -72,10 +73,10 @@ def hand_path(config: SceneConfig, heading: float) -> HandPath | None:
 def hand_mjcf(path: HandPath) -> str:
     """The hand's mocap body, at its place at time 0 (after the end effector's, so mocap index 1)."""
     x, y = path.at(0.0)
-    w, _, _, z = math.cos(path.yaw / 2), 0.0, 0.0, math.sin(path.yaw / 2)
+    quat = " ".join(f"{q:.17g}" for q in yaw_quat(path.yaw))
     size = " ".join(f"{v:.17g}" for v in HAND_HALF_SIZE)
     return (
-        f'<body name="hand" mocap="true" pos="{x:.17g} {y:.17g} {path.height:.17g}" quat="{w:.17g} 0 0 {z:.17g}">'
+        f'<body name="hand" mocap="true" pos="{x:.17g} {y:.17g} {path.height:.17g}" quat="{quat}">'
         f'<geom name="hand" type="box" size="{size}" condim="1" priority="1" rgba="0.95 0.75 0.6 1"/>'
         f"</body>"
     )

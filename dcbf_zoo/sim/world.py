@@ -89,8 +89,7 @@ class ClutterWorld:
         # Free joints come first and in bottle order: qpos = [x y z qw qx qy qz] * N.
         self._qpos_bottles = self.data.qpos[: 7 * n].reshape(n, 7)
         self._mocap = self.data.mocap_pos
-        self._hand = hand_path(config, spec.heading)
-        """The scripted path of the hand that moves objects besides the robot (mocap body 1), or None."""
+        self._hand = hand_path(config, spec.heading)  # the path of a hand that moves objects too (mocap body 1), or None
         self._state_size = mujoco.mj_stateSize(self.model, STATE_SPEC)
 
     # -- physics accessors --------------------------------------------------------------
