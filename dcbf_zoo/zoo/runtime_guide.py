@@ -40,8 +40,9 @@ def runtime_guide(barrier) -> str:
     """The guide (Markdown) for a loaded barrier: its config, envelope and filter defaults."""
     record, config = barrier.record, barrier.config
     settings = FilterConfig.from_card(record.filter_defaults)
-    period = Envelope.from_dict(record.envelope).control_period
-    lines = _before(record.name) + _states(settings, period, config.history) + _inputs(settings, config) + _move(settings) + _left(settings)
+    envelope = Envelope.from_dict(record.envelope)
+    lines = _before(record.name) + _states(settings, envelope, config.history, config.uses_geometry) + _inputs(settings, config)
+    lines += _move(settings) + _left(settings)
     return "\n".join(lines)
 
 
@@ -67,24 +68,27 @@ def _before(name: str) -> list[str]:
     ]
 
 
-def _states(settings: FilterConfig, period: float, t: int) -> list[str]:
+def _states(settings: FilterConfig, envelope: Envelope, t: int, geometry: bool) -> list[str]:
     """Each step's states and which objects are asked about."""
-    reach = Reach.of(settings.max_step)
+    period = envelope.control_period
+    reach = Reach.of(settings.max_step, None if envelope.radius is None else envelope.radius[1])
+    radius = "r_i its radius" if geometry else f"r_i = {reach.object_radius:g} m, the largest radius of the envelope, for every object"
     return [
         "## Each step's states",
         "",
         f"- Call the filter every {1e3 * period:g} ms (the barrier's control period P). Each call gives the robot's",
         "  planar position r (m) and every object's state (x, y, z, tilt): position of its centre (m) and the angle of its",
         "  axis from the vertical (rad, >= 0), world frame, z up.",
-        f"- Keep each object's last T = {t} states, oldest first, as float32. At an episode's first step, the window is T",
-        "  copies of the first state; each later step drops the oldest and appends the newest.",
+        f"- Keep each object's last T = {t} states, oldest first, in float64 (rounded to float32 only once each object's",
+        "  frame is subtracted, below: a float32 9 km from the world's origin is off by half a millimetre). At an episode's",
+        "  first step, the window is T copies of the first state; each later step drops the oldest and appends the newest.",
         "",
         "## Which objects are asked",
         "",
         f"An object is evaluated when its newest planar position lies within {settings.radius:g} m of r, or when some",
         f"state of its window lies farther than {settings.motion_tolerance:g} m (planar) from the window's oldest, or",
         f"its tilt differs from the oldest's by more than {settings.tilt_tolerance_deg:g} deg. A moving object beyond the",
-        f"radius is evaluated only while within reach: |o - r| - r_i - {reach.ee_radius:g} <= {reach.distance:g} m (its surface within",
+        f"radius is evaluated only while within reach: |o - r| - r_i - {reach.ee_radius:g} <= {reach.distance:g} m ({radius}; its surface within",
         "what the robot can travel over the barrier's horizon, `dcbf_zoo.runtime.reach`). None evaluated: the move is u (below).",
         "",
     ]
@@ -98,8 +102,8 @@ def _inputs(settings: FilterConfig, config) -> list[str]:
     lines = [
         "## The graphs' inputs, per evaluated object (M of them)",
         "",
-        "With (x0, y0) the object's oldest planar position in its window (float32; the other inputs computed in float64",
-        "and cast to float32):",
+        "With (x0, y0) the object's oldest planar position in its window (float64: every input below is computed in float64",
+        "and only then cast to float32, as `dcbf_zoo.barriers.inference.object_frames` does):",
         "",
         "- `history` (M, T, 4): the window with x0, y0 subtracted from every planar position (z and tilt as they are).",
     ]
@@ -151,5 +155,12 @@ def _left(settings: FilterConfig) -> list[str]:
         "`info` shows what it decided and why. The simplest step is one `barrier.onnx` call with all",
         f"{settings.candidates + 2} moves, u first; cheaper, score u alone (or with its nearest candidates) and the rest with",
         "`score.onnx` only when u is refused.",
+        "",
+        "## Without ONNX",
+        "",
+        "`weights.safetensors` is the barrier's tensors (its card's weights file, byte for byte: its sha256 is",
+        "`weights_sha256`), and export.json's `reach` the reach rule's numbers. The C++ library in `native/` of the dcbf_zoo",
+        "repository (C++17, the standard library only) opens this folder, checks every checksum itself, and runs the whole",
+        "step above and the rest of the Python filter's but its noise meter and envelope warnings (`native/include/dcbf_native.h`).",
         "",
     ]

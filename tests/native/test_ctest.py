@@ -59,3 +59,18 @@ def test_the_cpp_test_can_fail(native_build, exported, tmp_path):
     probe.write_bytes(bytes(data))
     run = subprocess.run([str(native_build / "dcbf_native_test"), str(out), str(probe)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 1 and "differs from torch's" in run.stderr
+
+
+def test_the_1khz_replay_example_runs_a_recorded_steps_file(native_build, exported, tmp_path):
+    """native/examples: an episode of the package's world written as a .csv steps file, replayed
+    through the library at 1 kHz (not paced: the test measures nothing), its latency printed."""
+    import sys
+
+    sys.path.insert(0, str(native_build.parent / "examples"))
+    from record_episode import record
+
+    steps = tmp_path / "steps.csv"
+    record(str(steps), objects=10, seed=1, steps=12, barrier="mixed-canonical-refined")
+    run = subprocess.run([str(native_build / "replay_1khz"), str(exported), str(steps), "--no-pace"], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert "calls at 1000 Hz" in run.stdout and "latency (ms): median" in run.stdout and "0 untrusted" in run.stdout
