@@ -3,7 +3,8 @@
 The start lies in the table margin left of the bottle area and the goal in the margin right of
 it, so the straight line from one to the other crosses the whole area; it is redrawn until it
 passes close enough to some bottle for the end effector to touch it, so that going straight
-is never trivially safe. A config with a heading range then turns the whole episode about the
+is never trivially safe. A long counter (`SceneConfig.path_length`) has both ends inside the area
+instead, and every object standing on either end moved clear of it (`clear_ends`). A config with a heading range then turns the whole episode about the
 table's centre (`turn_episode`), so that the robot travels at a heading drawn per episode.
 """
 
