@@ -377,7 +377,9 @@ void Filter::encode_known() {
     const int m = n_known_, t = t_, h = barrier_.hidden, e = barrier_.encoding_width;
     const float still_limit = 1e-6f;  // scoring.STILL
     const float* geometry = have_geometry_ ? part_geometry_.data() : nullptr;
-    if (m < 32 || barrier_.lstm_layers() != 1) {  // scoring.KEEP_FROM: below it, encode them all
+    // Python keeps them from 32 objects (scoring.KEEP_FROM: below it its lookup costs more than it saves);
+    // here the lookup costs less than one object's encoding, so they are kept from one
+    if (barrier_.lstm_layers() != 1) {
         barrier_.encode(hist_.data(), m, geometry, 3, ref_.data(), enc_.data());
         return;
     }

@@ -128,3 +128,16 @@ def test_the_python_loader_refuses_weights_listed_under_another_checksum(exporte
     (other / "export.json").write_text(json.dumps(manifest))
     with pytest.raises(OnnxFolderError, match="expected weights_sha256"):
         load_onnx_barrier(other)
+
+
+def test_without_a_built_library_the_native_backend_says_why_and_torch_still_runs(tmp_path, monkeypatch):
+    from dcbf_zoo.runtime import SafetyFilter
+    from dcbf_zoo.runtime.native import LIBRARY_ENV, NativeUnavailable, unavailable_reason
+
+    monkeypatch.setenv(LIBRARY_ENV, str(tmp_path / "libdcbf_native.so"))
+    assert "is not built; build it with make setup" in unavailable_reason()
+    barrier = dcbf_zoo.load_barrier("bottles4-initial")
+    with pytest.raises(NativeUnavailable, match="is not built; build it with make setup .*needs cmake >= 3.16 and a C\\+\\+17 compiler"):
+        SafetyFilter(barrier, backend="native")
+    u, info = SafetyFilter(barrier).step([0.0, 0.0], [[0.2, 0.0, 0.1, 0.0]], [0.01, 0.0])
+    assert info["untrusted"] is None and np.isfinite(u).all()

@@ -113,6 +113,6 @@ def test_without_onnxruntime_the_backend_is_refused_in_one_line(monkeypatch):
 
 
 def test_an_unknown_backend_is_refused_naming_the_choices():
-    with pytest.raises(ValueError, match=r"Deployment.backend='tensorrt': expected one of \('torch', 'onnxruntime'\)"):
+    with pytest.raises(ValueError, match=r"Deployment.backend='tensorrt': expected one of \('torch', 'onnxruntime', 'native'\)"):
         Deployment(backend="tensorrt")
     assert "backend" not in FilterConfig().to_card(Deployment(backend="onnxruntime"))  # a deployment choice, not the card's
