@@ -95,7 +95,7 @@ class SafetyFilter:
         self._watch = EnvelopeWatch(self.envelope, self.config.max_step, self.config.strict)
         # the barrier's questions of a step, on its backend (an onnxruntime missing is one line here)
         d = self.deployment
-        self._scorer = NativeScorer(barrier) if d.backend == "native" else StepScorer(barrier, d.backend, d.threads, d.keep_still, d.traced)
+        self._scorer = NativeScorer(barrier, d.keep_still) if d.backend == "native" else StepScorer(barrier, d.backend, d.threads, d.keep_still, d.traced)
         self._fell_back = False  # the parts above start fresh: `reset` is for the next episode
 
     def reset(self) -> None:

@@ -1,12 +1,10 @@
 """The native backend (issue 37): the barrier's encode and score run by the C++ library of `native/`
 (C++17, the standard library only), loaded with ctypes; the step's rules stay the Python filter's.
 
-`Deployment(backend="native")` asks `native_scorer` for a scorer with `barriers.scoring.StepScorer`'s
-interface (`begin`, `score`, `forget`, `encoded`): each evaluated object's history is put in its own
-frame in float64 and rounded after (`inference.object_frames`), as on the other backends, and the
-library computes B in float32 as torch does, to float error (`tests/native`). Every evaluated object
-is encoded every step: the library's encoder costs microseconds an object, less than finding the
-still ones costs in numpy.
+`Deployment(backend="native")` runs the Python step on a `NativeScorer`: `barriers.scoring.StepScorer`
+(each evaluated object's history put in its own frame in float64 and rounded after, the encodings of
+objects at rest kept), the library computing B in float32 as torch does, to float error
+(`tests/native`). `NativeFilter` runs the whole step in the library.
 
 The library is built by `make setup` when cmake and a C++ compiler are present (`native/build/`),
 or by hand: `cmake -S native -B native/build && cmake --build native/build`. `DCBF_NATIVE_LIB` names
@@ -30,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from dcbf_zoo.barriers.inference import Barrier, object_frames, reads_reference
+from dcbf_zoo.barriers.inference import Barrier
 from dcbf_zoo.barriers.modeling_onnx import OnnxBarrier
+from dcbf_zoo.barriers.scoring import StepScorer
 from dcbf_zoo.places import checkout_root
 from dcbf_zoo.runtime.envelope import Envelope
 from dcbf_zoo.runtime.reach import Reach
@@ -167,41 +166,31 @@ class NativeBarrier:
         return out
 
 
-class NativeScorer:
-    """`barriers.scoring.StepScorer`'s interface on the native library: `begin` encodes the step's
-    histories once, `score` gives B (M, C) float64 of moves (C, 2) from the robot of `begin`."""
+class NativeScorer(StepScorer):
+    """`barriers.scoring.StepScorer` on the native library: the same steps (each object put in its
+    own frame in float64, the encodings of objects at rest kept from step to step), the library
+    answering each encode and score. B (M, C) float64 of moves (C, 2) from the robot of `begin`."""
 
-    backend = "native"
-
-    def __init__(self, barrier: Barrier) -> None:
-        self.barrier = barrier
-        self.native = NativeBarrier(barrier)
-        self._reference = reads_reference(barrier)
-        self.encoded = 0
+    def __init__(self, barrier: Barrier, keep_still: bool = True) -> None:
+        self.native = NativeBarrier(barrier)  # first: a library that is not there is said before anything else
+        super().__init__(barrier, "torch", threads=1, keep_still=keep_still, traced=False)
+        self.backend = "native"
 
     def __getstate__(self) -> dict:
-        """A scorer pickles (a filter sent to another process) without the library's handle: it is opened again where unpickled."""
-        return {k: v for k, v in self.__dict__.items() if k not in ("native", "_encoding")}
+        """A scorer pickles (a filter sent to another process) without the library's handle: opened again where unpickled."""
+        return {k: v for k, v in super().__getstate__().items() if k != "native"}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._graphs = None
         self.native = NativeBarrier(self.barrier)
 
-    def forget(self) -> None:
-        """Nothing is kept from step to step (every evaluated object is encoded each step)."""
-
-    def begin(self, window: np.ndarray, geometry: np.ndarray | None, robot: np.ndarray, ids: np.ndarray | None = None) -> None:
-        """Encode the histories `window` (T, M, 4), oldest first, with geometry (M, 3) where read, the robot now at `robot` (2,)."""
-        hist, origin = object_frames(window)
-        self._origin, self._robot = origin, robot
-        reference = (robot - origin).astype(np.float32) if self._reference else None
-        self._encoding = self.native.encode(hist, geometry, reference)
-        self.encoded = len(hist)
+    def _encode(self, hist: np.ndarray, geometry: np.ndarray | None, reference: np.ndarray | None) -> np.ndarray:
+        return self.native.encode(hist, geometry, reference)
 
     def score(self, moves: np.ndarray) -> np.ndarray:
         robots = (self._robot[None, None, :] + moves[None, :, :] - self._origin[:, None, :]).astype(np.float32)
         return self.native.score(self._encoding, robots).astype(np.float64)
-
 
 INFO_COUNTS = ("nominal_kept", "fallback", "binding_object", "n_objects_evaluated", "n_out_of_reach", "n_candidates")
 INFO_COUNTS += ("history_reset", "n_missing", "n_unknown", "n_unseen")
