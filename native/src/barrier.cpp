@@ -44,7 +44,7 @@ inline float silu(float x) { return x / (1.0f + exp_approx(-x)); }
 inline float tanh_approx(float x) { return 2.0f / (1.0f + exp_approx(-2.0f * x)) - 1.0f; }
 
 // R rows by CH outputs of y = x W^T + b from column `oc` on, the accumulators held in registers.
-const int BLOCK = 4, CHUNK = 32;
+const int BLOCK = 8, CHUNK = 32;
 template <int R, int CH>
 void tile(const Dense& layer, const float* __restrict x, float* __restrict y, int oc) {
     const int in = layer.in, out = layer.out;
@@ -76,6 +76,8 @@ void apply(const Dense& layer, const float* x, int rows, float* y, bool activate
         int r = 0;
         for (; r + BLOCK <= rows; r += BLOCK)
             for (int oc = 0; oc < out; oc += CHUNK) tile<BLOCK, CHUNK>(layer, x + size_t(r) * in, y + size_t(r) * out, oc);
+        for (; r + BLOCK / 2 <= rows; r += BLOCK / 2)
+            for (int oc = 0; oc < out; oc += CHUNK) tile<BLOCK / 2, CHUNK>(layer, x + size_t(r) * in, y + size_t(r) * out, oc);
         for (; r < rows; ++r)
             for (int oc = 0; oc < out; oc += CHUNK) tile<1, CHUNK>(layer, x + size_t(r) * in, y + size_t(r) * out, oc);
     } else {
