@@ -989,6 +989,15 @@ def kilohertz_scene(n_objects: int, period: float):
     return replace(scene, timestep=period, substeps=1, max_step=ZOO_SPEED * period)
 
 
+def kilohertz_filter(barrier, backend: str):
+    """The filter of a `kilohertz` backend: SafetyFilter on it, or for `native-step` the whole step in C++ (`NativeFilter`)."""
+    if backend == "native-step":
+        from dcbf_zoo.runtime.native import NativeFilter
+
+        return NativeFilter(barrier)
+    return SafetyFilter(barrier, backend=backend)
+
+
 @suite.command(
     "kilohertz",
     arg("--barrier", default="recommended"),
@@ -1002,6 +1011,8 @@ def kilohertz_loop(args) -> None:
     """The learned filter inside a 1 kHz control loop: closed-loop episodes on the sphere scene at a 1 ms period.
 
     python benchmarks/latency.py kilohertz [--barrier recommended] [--objects 40] [--seeds 10000 10001] [--backends torch onnxruntime]
+
+(`--backends torch native-step` puts the native library's whole step in the loop, `runtime.native.NativeFilter`.)
 
 The scene is the benchmark's (`scene_for`), simulated at a 1 ms MuJoCo timestep with one step per
 control step, and Do Nothing moves at the zoo's speed (1 cm per 40 ms: 0.25 mm a step). The filter
@@ -1023,7 +1034,7 @@ Target (issue 26): the filter's p99 inside the 1 ms period.
     summary: dict[str, list[float]] = {}
     for seed in args.seeds:
         for backend in backends:
-            timed = TimedFilter(SafetyFilter(barrier, backend=backend), args.period)
+            timed = TimedFilter(kilohertz_filter(barrier, backend), args.period)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", EnvelopeWarning)  # the period is outside the card's: adapted, as intended
                 result, _ = run_episode(config, seed, filtered_nominal(timed, config), max_steps=args.max_steps, record_states=False)
