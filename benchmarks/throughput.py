@@ -141,6 +141,8 @@ def write_synthetic(root: Path, episodes: int = 1200, steps: int = 2000, objects
         "episodes/origin_step": np.full(episodes, -1, np.int64),
         "episodes/context": np.zeros(episodes, np.int64),  # dataset format 2: no history-only rows here
         **{f"episodes/{k}": np.ones((episodes, objects)) for k in ("mass", "friction", "static_friction", "dynamic_friction", "radius", "height")},
+        "episodes/yaw": np.zeros((episodes, objects)),  # dataset format 4: generated objects, no library models
+        "episodes/model": np.full((episodes, objects), -1, np.int64),
         **empty_overrides(),
     }
     with writer_lock(root):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -152,7 +153,8 @@ def test_ray_is_an_optional_extra_that_make_setup_installs():
     project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
     assert any(d.startswith("ray") for d in project["optional-dependencies"]["ray"])
     assert not any(d.startswith("ray") for d in project["dependencies"])
-    assert '-e ".[dev,ray,viewer,onnx]"' in (REPO / "Makefile").read_text()
+    extras = re.search(r'-e "\.\[([^\]]*)\]"', (REPO / "Makefile").read_text())
+    assert extras and "ray" in extras.group(1).split(","), "make setup installs the ray extra"
 
 
 # -- Ray: same seeds, same bytes --------------------------------------------------------
