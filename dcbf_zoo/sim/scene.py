@@ -343,8 +343,9 @@ def _sphere_pusher(config: SceneConfig, robot_xy: tuple[float, float]) -> str:
 # about its up (uniform over the circle), and its place as the layout asks, from the disc that
 # holds its footprint (`LibraryObject.radius`, about the footprint's centre). Its `SceneSpec`
 # records the model (`model`, an index into `library_objects()`) and the turn (`yaw`) of each
-# object, with radius, height, mass and friction filled from the model as read, so every reader
-# of a spec keeps working.
+# object, with radius (the footprint's larger half-extent, the radius the filter reads of a
+# user's model), height, mass and friction filled from the model as read, so every reader of a
+# spec keeps working.
 #
 # Its MJCF is the package's own table and end effector with one free body per object, named
 # `bottle_<i>` as the generated objects are (their free joints lead qpos, in object order), each
@@ -361,12 +362,11 @@ def sample_library_scene(config: SceneConfig, rng: np.random.Generator) -> Scene
     n = config.n_objects
     which = rng.integers(len(objects), size=n)
     drawn = [objects[k] for k in which]
-    radius = np.array([o.radius for o in drawn])
     friction = np.array([o.friction for o in drawn])
     yaw = rng.uniform(-np.pi, np.pi, size=n)
-    positions = place_layout(radius, config, rng)
-    return SceneSpec(
-        positions=positions, radius=radius, height=np.array([o.height for o in drawn]), mass=np.array([o.mass for o in drawn]),
+    positions = place_layout(np.array([o.radius for o in drawn]), config, rng)  # the disc that holds each footprint
+    return SceneSpec(  # radius: the footprint's larger half-extent, as MujocoSafetyFilter reads a user's object (runtime.model_reader)
+        positions=positions, radius=np.array([o.footprint[0] for o in drawn]), height=np.array([o.height for o in drawn]), mass=np.array([o.mass for o in drawn]),
         static_friction=friction, dynamic_friction=friction.copy(), model=which, yaw=yaw,
     )
 
