@@ -62,8 +62,17 @@ void tile(const Dense& layer, const float* __restrict x, float* __restrict y, in
         for (int o = 0; o < CH; ++o) y[size_t(r) * out + oc + o] = acc[r][o];
 }
 
-// One row of y = x W^T + b, any width (the head's last layer: one output).
-void row_any(const Dense& layer, const float* x, float* y) {
+// One row of y = x W^T + b, any width (the head's last layer: one output). With one output, the sum
+// runs in eight interleaved partial sums (one vector's lanes), added at the end.
+void row_any(const Dense& layer, const float* __restrict x, float* __restrict y) {
+    if (layer.out == 1 && layer.in % 8 == 0) {
+        const float* __restrict w = layer.wt.data();
+        float acc[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+        for (int i = 0; i < layer.in; i += 8)
+            for (int j = 0; j < 8; ++j) acc[j] += x[i + j] * w[i + j];
+        y[0] = layer.bias[0] + (((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])));
+        return;
+    }
     for (int o = 0; o < layer.out; ++o) y[o] = layer.bias[size_t(o)];
     for (int i = 0; i < layer.in; ++i)
         for (int o = 0; o < layer.out; ++o) y[o] += x[i] * layer.wt[size_t(i) * layer.out + o];
@@ -372,9 +381,10 @@ void Barrier::run_pairs(const float* encoding, int m, const float* robot, int c,
     apply(first, a, int(pairs), z, false);  // the robot's share, with the bias
     for (int k = 0; k < m; ++k) {
         apply(head_history_, encoding + size_t(k) * encoding_width, 1, from_history_.data(), false);
+        const float* __restrict share = from_history_.data();
         for (int j = 0; j < c; ++j) {
-            float* row = z + (size_t(k) * c + j) * first.out;
-            for (int o = 0; o < first.out; ++o) row[o] = silu(row[o] + from_history_[o]);
+            float* __restrict row = z + (size_t(k) * c + j) * first.out;
+            for (int o = 0; o < first.out; ++o) row[o] = silu(row[o] + share[o]);
         }
     }
     std::swap(a, z);
