@@ -6,11 +6,10 @@ Turned, noisy, with objects missing, with and without geometry."""
 import numpy as np
 import pytest
 
+from native_episodes import drive
+
 import dcbf_zoo
-from dcbf_zoo.control import DoNothing
-from dcbf_zoo.rollout import run_episode
-from dcbf_zoo.runtime import FilteredController, Perception, PerceptionConfig, SafetyFilter
-from dcbf_zoo.sim import SceneConfig
+from dcbf_zoo.runtime import SafetyFilter
 
 NEAR_TIE = 1e-5
 """B closer than this are one value (tests/zoo/test_golden.py): which of two such moves wins is float order."""
@@ -66,9 +65,7 @@ CASES = {
 def test_the_native_backend_takes_the_python_filters_moves(case, native_build):
     name, scene, seeing = CASES[case]
     twin = Twin(dcbf_zoo.load_barrier(name))
-    perception = None if seeing is None else Perception(PerceptionConfig(**seeing), seed=1)
-    controller = FilteredController(DoNothing(), twin, perception=perception)
-    run_episode(SceneConfig(**scene), seed=2, controller=controller, max_steps=70, record_states=False)
+    drive(twin, scene, seeing)
     decided = compare(twin)
     assert decided >= 20  # the barrier was asked on most steps ...
     assert not all(s[2]["nominal_kept"] for s in twin.steps)  # ... and refused some moves

@@ -6,10 +6,12 @@ resampled at the barrier's period, the move judged as P of travel); untrusted in
 import numpy as np
 import pytest
 
+from native_episodes import drive
+
 import dcbf_zoo
 from dcbf_zoo.control import DoNothing
 from dcbf_zoo.rollout import run_episode
-from dcbf_zoo.runtime import FilteredController, Perception, PerceptionConfig, SafetyFilter
+from dcbf_zoo.runtime import FilteredController, SafetyFilter
 from dcbf_zoo.runtime.native import NativeFilter
 from dcbf_zoo.sim import SceneConfig
 
@@ -70,8 +72,7 @@ CASES = {
 def test_the_native_step_takes_the_python_filters_decisions(case, native_build):
     name, scene, seeing = CASES[case]
     twin = Twin(dcbf_zoo.load_barrier(name))
-    perception = None if seeing is None else Perception(PerceptionConfig(**seeing), seed=1)
-    run_episode(SceneConfig(**scene), seed=2, controller=FilteredController(DoNothing(), twin, perception=perception), max_steps=70, record_states=False)
+    drive(twin, scene, seeing)
     assert mismatches(twin) == []
     infos = [s[3] for s in twin.steps]
     assert sum(i["n_objects_evaluated"] > 0 for i in infos) >= 20 and not all(i["nominal_kept"] for i in infos)
