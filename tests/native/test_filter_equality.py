@@ -6,6 +6,7 @@ Turned, noisy, with objects missing, with and without geometry."""
 import numpy as np
 import pytest
 
+import native_episodes
 from native_episodes import drive
 
 import dcbf_zoo
@@ -16,25 +17,16 @@ NEAR_TIE = 1e-5
 SAME_INFO = ("nominal_kept", "fallback", "n_objects_evaluated", "n_out_of_reach", "untrusted", "n_missing", "n_unknown", "history_reset")
 
 
-class Twin:
-    """A filter that steps torch's and the native backend's filters on the same inputs, returns
-    torch's move, and keeps both steps' answers."""
+class Twin(native_episodes.Twin):
+    """Torch's filter and the native backend's on the same inputs; torch's move, and B of both
+    moves where they differ (taken at the step, from the native filter's state then)."""
 
     def __init__(self, barrier) -> None:
-        self.python = SafetyFilter(barrier)
-        self.native = SafetyFilter(barrier, backend="native")
-        self.steps = []
+        super().__init__(SafetyFilter(barrier), SafetyFilter(barrier, backend="native"))
 
-    def reset(self) -> None:
-        self.python.reset()
-        self.native.reset()
-
-    def step(self, robot, objects, u_nom, **extras):
-        u, info = self.python.step(robot, objects, u_nom, **extras)
-        u_native, info_native = self.native.step(robot, objects, u_nom, **extras)
+    def record(self, robot, u_nom, u, info, u_native, info_native) -> tuple:
         b_pair = self.native.global_b(robot, [u, u_native]) if not np.allclose(u, u_native, atol=1e-7) else None
-        self.steps.append((np.array(robot, float), u, info, u_native, info_native, b_pair))
-        return u, info
+        return robot, u, info, u_native, info_native, b_pair
 
 
 def compare(twin: Twin) -> int:
@@ -63,9 +55,8 @@ CASES = {
 @pytest.mark.filterwarnings("ignore::dcbf_zoo.runtime.envelope.EnvelopeWarning")
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_the_native_backend_takes_the_python_filters_moves(case, native_build):
-    name, scene, seeing = CASES[case]
-    twin = Twin(dcbf_zoo.load_barrier(name))
-    drive(twin, scene, seeing)
+    twin = drive(Twin, CASES[case])
+    seeing = CASES[case][2]
     decided = compare(twin)
     assert decided >= 20  # the barrier was asked on most steps ...
     assert not all(s[2]["nominal_kept"] for s in twin.steps)  # ... and refused some moves

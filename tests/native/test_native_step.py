@@ -6,6 +6,7 @@ resampled at the barrier's period, the move judged as P of travel); untrusted in
 import numpy as np
 import pytest
 
+import native_episodes
 from native_episodes import drive
 
 import dcbf_zoo
@@ -21,23 +22,11 @@ PYTHON_ONLY = ("envelope", "noise_pos_estimate", "noise_tilt_estimate_deg")
 """info keys the native step does not compute (the envelope's warnings, the noise meter)."""
 
 
-class Twin:
-    """Steps the Python filter and the native one on the same inputs; returns the Python filter's move."""
+class Twin(native_episodes.Twin):
+    """The Python filter and the native step on the same inputs; the Python filter's move."""
 
     def __init__(self, barrier, **overrides) -> None:
-        self.python = SafetyFilter(barrier, **overrides)
-        self.native = NativeFilter(barrier, **overrides)
-        self.steps = []
-
-    def reset(self) -> None:
-        self.python.reset()
-        self.native.reset()
-
-    def step(self, robot, objects, u_nom, **extras):
-        u, info = self.python.step(robot, objects, u_nom, **extras)
-        u_native, info_native = self.native.step(robot, objects, u_nom, **extras)
-        self.steps.append((np.array(robot, float), np.array(u_nom, float), u, info, u_native, info_native))
-        return u, info
+        super().__init__(SafetyFilter(barrier, **overrides), NativeFilter(barrier, **overrides))
 
 
 def mismatches(twin: Twin) -> list[str]:
@@ -70,9 +59,8 @@ CASES = {
 @pytest.mark.filterwarnings("ignore::dcbf_zoo.runtime.envelope.EnvelopeWarning")
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_the_native_step_takes_the_python_filters_decisions(case, native_build):
-    name, scene, seeing = CASES[case]
-    twin = Twin(dcbf_zoo.load_barrier(name))
-    drive(twin, scene, seeing)
+    twin = drive(Twin, CASES[case])
+    seeing = CASES[case][2]
     assert mismatches(twin) == []
     infos = [s[3] for s in twin.steps]
     assert sum(i["n_objects_evaluated"] > 0 for i in infos) >= 20 and not all(i["nominal_kept"] for i in infos)
