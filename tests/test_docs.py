@@ -195,7 +195,15 @@ def test_every_command_not_run_still_parses():
     import contextlib
     import io
 
-    from dcbf_zoo.cli import parse
+    from dcbf_zoo.cli import build_parser
+
+    parser = build_parser()  # once: building it takes most of a second, parsing a line does not
+
+    def parse(argv: list[str]):
+        try:
+            return parser.parse_args(argv)
+        except SystemExit as stop:  # a bad option, reported in one line on stderr
+            return stop.code if isinstance(stop.code, int) else 2
 
     checked, wrong = 0, []
     for where, line in shell_lines(quick=False):
